@@ -1,0 +1,98 @@
+//! Contact geometry of two disks (SPEC §3): overlap, normal, tangent and lever arms.
+
+use crate::real::Real;
+
+/// Geometry of one touching pair `i`, `j`, computed at the current positions.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ContactGeometry<F> {
+    /// Unit normal from `i` to `j`.
+    pub n: [F; 2],
+    /// Centre distance D.
+    pub distance: F,
+    /// Overlap δ = R_i + R_j − D (> 0 for a contact).
+    pub overlap: F,
+    /// Radius of `i`.
+    pub r_i: F,
+    /// Radius of `j`.
+    pub r_j: F,
+}
+
+impl<F: Real> ContactGeometry<F> {
+    /// The geometry of disks at `x_i` and `x_j` with radii `r_i`, `r_j`, or `None` when they do not overlap.
+    /// `dx = x_j − x_i` is passed in so that callers can use periodic images or a precomputed difference.
+    #[inline(always)]
+    pub fn from_separation(dx: [F; 2], r_i: F, r_j: F) -> Option<Self> {
+        let reach = r_i + r_j;
+        let d2 = dx[0] * dx[0] + dx[1] * dx[1];
+        if d2 >= reach * reach || d2 <= F::zero() {
+            return None;
+        }
+        let distance = d2.sqrt();
+        let inv = distance.recip();
+        Some(Self {
+            n: [dx[0] * inv, dx[1] * inv],
+            distance,
+            overlap: reach - distance,
+            r_i,
+            r_j,
+        })
+    }
+
+    /// Tangent t: the normal rotated by +90°.
+    #[inline(always)]
+    pub fn t(&self) -> [F; 2] {
+        [-self.n[1], self.n[0]]
+    }
+
+    /// Lever arms a_i = R_i − δ/2 and a_j = R_j − δ/2 (SPEC §3).
+    #[inline(always)]
+    pub fn lever_arms(&self) -> (F, F) {
+        let half = self.overlap * F::of(0.5);
+        (self.r_i - half, self.r_j - half)
+    }
+
+    /// Chord of the two overlapping circles: x = (D² + R_i² − R_j²)/(2D), l = 2 sqrt(R_i² − x²) (SPEC §3.3).
+    #[inline(always)]
+    pub fn chord(&self) -> F {
+        let d = self.distance;
+        let x = (d * d + self.r_i * self.r_i - self.r_j * self.r_j) / (d + d);
+        let h2 = self.r_i * self.r_i - x * x;
+        F::of(2.0) * h2.max(F::zero()).sqrt()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn chord_matches_small_overlap_limit() {
+        // l_c ≈ 2 sqrt(2 R_eff δ) for δ ≪ R (SPEC §3.3).
+        let (ri, rj, delta) = (0.5_f64, 0.45_f64, 1e-4);
+        let g = ContactGeometry::from_separation([ri + rj - delta, 0.0], ri, rj).unwrap();
+        let r_eff = ri * rj / (ri + rj);
+        let approx = 2.0 * (2.0 * r_eff * delta).sqrt();
+        assert!(
+            (g.chord() / approx - 1.0).abs() < 1e-3,
+            "{} vs {}",
+            g.chord(),
+            approx
+        );
+        assert!((g.overlap - delta).abs() < 1e-15);
+    }
+
+    #[test]
+    fn separated_disks_have_no_geometry() {
+        assert!(ContactGeometry::from_separation([1.0_f64, 0.0], 0.5, 0.5).is_none());
+        assert!(ContactGeometry::from_separation([0.6_f64, 0.8], 0.5, 0.4).is_none());
+    }
+
+    #[test]
+    fn frame_is_right_handed() {
+        let g = ContactGeometry::from_separation([0.0_f64, 0.9], 0.5, 0.5).unwrap();
+        let t = g.t();
+        assert_eq!(g.n, [0.0, 1.0]);
+        assert_eq!(t, [-1.0, 0.0]);
+        assert!((g.n[0] * t[1] - g.n[1] * t[0] - 1.0).abs() < 1e-15);
+    }
+}

@@ -1,0 +1,394 @@
+//! A contact law set composed once from a scenario, and the one kernel both engines call.
+//!
+//! Composition follows LAMMPS `pair granular`: each sub-model (normal, tangential, rolling) declares the
+//! per-contact history it needs when the set is compiled, so a scene pays only for what it uses — no rolling
+//! slot and no rolling work without rolling resistance, no tangential slot for frictionless contacts.
+//! The arithmetic lives in the stateless kernels of [`crate::normal`], [`crate::slider`] and
+//! [`crate::rolling`]; [`ContactLaws::evaluate`] strings them together.
+//!
+//! ## Which velocities the kernel sees (SPEC §4)
+//! Engines integrate with velocity Verlet. When forces are evaluated at x(t) the engine has the half-step
+//! velocities v(t − dt/2). The kernel takes two sets of relative motion:
+//! - `half`: v(t − dt/2), ω(t − dt/2), used to advance the spring histories ξ and δ_r. Positions advance by
+//!   exactly v(t − dt/2) dt, so the springs stretch exactly as the grains moved (the rolling spring is then a
+//!   leapfrog-integrated oscillator, energy-conserving without damping);
+//! - `now`: the predicted v(t) = v(t − dt/2) + (dt/2) a(t − dt), used by the dashpots. Using the half-step
+//!   velocity there lags the dashpot by dt/2 and makes every damped contact first-order accurate.
+//!
+//! ## Contact onset (`onset_correction`)
+//! The dashpot force jumps from 0 to −γ v_n when a contact appears, and an explicit step samples that jump once:
+//! the impulse it applies is off by up to γ v_n dt/2, a first-order error in the restitution (2.6% at
+//! dt = t_c/100 for ζ = 0.5). With the correction on, a contact's first evaluation estimates how long ago it
+//! began, τ = δ/(−v_n) ∈ [0, dt], weights its dashpots by (1/2 + τ/dt) — the fraction of the kick interval
+//! [t − dt/2, t + dt/2] plus the missed part of the previous one that the contact really covered — and advances
+//! the springs over τ instead of dt. The error becomes second order. The switch is a scenario field so that the
+//! plain (LAMMPS-like) scheme stays available for comparison.
+
+use serde::{Deserialize, Serialize};
+
+use crate::error::LawError;
+use crate::geometry::ContactGeometry;
+use crate::normal::{spring_dashpot, NormalConfig};
+use crate::real::Real;
+use crate::rolling::{self, ContactLength, RollingConfig};
+use crate::slider::capped_spring;
+use crate::tangential::{self, TangentialConfig};
+
+/// Scenario section `laws`.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LawConfig {
+    /// Normal spring-dashpot.
+    #[serde(default)]
+    pub normal: NormalConfig,
+    /// Tangential spring with Coulomb cap, or none.
+    #[serde(default)]
+    pub tangential: TangentialConfig,
+    /// Rolling resistance model.
+    #[serde(default)]
+    pub rolling: RollingConfig,
+    /// Weight the dashpots of a contact's first step by the time it really existed (see the module docs).
+    #[serde(default = "default_true")]
+    pub onset_correction: bool,
+}
+
+fn default_true() -> bool {
+    true
+}
+
+/// Where each sub-model keeps its history inside a contact's history slice.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct HistoryLayout {
+    /// Offset of the tangential spring ξ, if the law has friction.
+    pub tangential: Option<usize>,
+    /// Offset of the rolling displacement δ_r, if the law has rolling resistance.
+    pub rolling: Option<usize>,
+    /// Number of history values per contact.
+    pub len: usize,
+}
+
+/// Relative motion of a pair: v_j − v_i and both angular velocities.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct RelativeMotion<F> {
+    /// v_j − v_i.
+    pub dv: [F; 2],
+    /// ω_i (counter-clockwise positive).
+    pub w_i: F,
+    /// ω_j.
+    pub w_j: F,
+}
+
+/// The two velocity sets the kernel uses (see the module docs).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Kinematics<F> {
+    /// Half-step motion: advances spring histories.
+    pub half: RelativeMotion<F>,
+    /// Predicted motion at the force time: dashpots.
+    pub now: RelativeMotion<F>,
+}
+
+/// How far the contact's clock moves in this evaluation.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Advance<F> {
+    /// Time step over which histories advance; 0 for an evaluation that must not advance them (initial forces).
+    pub dt: F,
+    /// The contact was created by this evaluation.
+    pub fresh: bool,
+}
+
+/// What the kernel returns for one contact.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct ContactResponse<F> {
+    /// Force on j (the force on i is its opposite).
+    pub force_on_j: [F; 2],
+    /// Torque on i.
+    pub torque_i: F,
+    /// Torque on j.
+    pub torque_j: F,
+    /// Normal force f_n ≥ 0.
+    pub f_n: F,
+    /// Elastic normal force k_n δ.
+    pub f_el: F,
+    /// Tangential force f_t (component along t, on j).
+    pub f_t: F,
+    /// Rolling moment on i.
+    pub rolling_moment: F,
+    /// The Coulomb cap is reached.
+    pub sliding: bool,
+    /// The rolling cap is reached.
+    pub rolling_at_cap: bool,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct Tangential<F> {
+    mu: F,
+    k_t: F,
+    gamma_ratio: F,
+    slot: usize,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct Rolling<F> {
+    length: ContactLength<F>,
+    k_n: F,
+    mu: F,
+    gamma_r: F,
+    slot: usize,
+}
+
+/// A compiled law set: parameters in the engine's float type and the history layout.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ContactLaws<F> {
+    k_n: F,
+    /// γ_n = damping_coefficient · sqrt(m_eff), with damping_coefficient = 2 ζ sqrt(k_n).
+    damping_coefficient: F,
+    tangential: Option<Tangential<F>>,
+    rolling: Option<Rolling<F>>,
+    onset_correction: bool,
+    layout: HistoryLayout,
+    /// The configuration it was built from, with ζ resolved.
+    summary: LawSummary,
+}
+
+/// The resolved parameters of a law set in f64, for reports and stability bounds.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct LawSummary {
+    /// k_n.
+    pub k_n: f64,
+    /// ζ (resolved from e_n if needed).
+    pub zeta: f64,
+    /// μ, if frictional.
+    pub mu: Option<f64>,
+    /// k_t, if frictional.
+    pub k_t: Option<f64>,
+    /// γ_t / γ_n.
+    pub gamma_t_ratio: Option<f64>,
+    /// Rolling model description: `none`, `fixed`, `contact_length/chord`, `contact_length/overlap`.
+    pub rolling: String,
+    /// Fixed l_c, if the rolling model is fixed.
+    pub l_c: Option<f64>,
+    /// γ_r.
+    pub gamma_r: f64,
+}
+
+impl ContactLaws<f64> {
+    /// Composes a law set from its configuration, rejecting impossible combinations.
+    pub fn compile(cfg: &LawConfig) -> Result<Self, LawError> {
+        let zeta = cfg.normal.damping_ratio()?;
+        let k_n = cfg.normal.k_n;
+        let tan = tangential::resolve(&cfg.tangential, k_n)?;
+        let roll = rolling::resolve(&cfg.rolling, k_n, tan.map(|t| t.0))?;
+        let mut layout = HistoryLayout::default();
+        let tangential = tan.map(|(mu, k_t, gamma_ratio)| {
+            layout.tangential = Some(layout.len);
+            layout.len += 1;
+            Tangential {
+                mu,
+                k_t,
+                gamma_ratio,
+                slot: layout.tangential.unwrap(),
+            }
+        });
+        let rolling = roll.map(|(length, gamma_r)| {
+            layout.rolling = Some(layout.len);
+            layout.len += 1;
+            Rolling {
+                length,
+                k_n,
+                mu: tan.map(|t| t.0).unwrap_or(0.0),
+                gamma_r,
+                slot: layout.rolling.unwrap(),
+            }
+        });
+        let summary = LawSummary {
+            k_n,
+            zeta,
+            mu: tan.map(|t| t.0),
+            k_t: tan.map(|t| t.1),
+            gamma_t_ratio: tan.map(|t| t.2),
+            rolling: match cfg.rolling {
+                RollingConfig::None => "none".into(),
+                RollingConfig::Fixed { .. } => "fixed".into(),
+                RollingConfig::ContactLength { rule, .. } => format!(
+                    "contact_length/{}",
+                    match rule {
+                        rolling::ContactLengthRule::Chord => "chord",
+                        rolling::ContactLengthRule::Overlap => "overlap",
+                    }
+                ),
+            },
+            l_c: match cfg.rolling {
+                RollingConfig::Fixed { l_c, .. } if rolling.is_some() => Some(l_c),
+                _ => None,
+            },
+            gamma_r: rolling.map(|r| r.gamma_r).unwrap_or(0.0),
+        };
+        Ok(Self {
+            k_n,
+            damping_coefficient: 2.0 * zeta * k_n.sqrt(),
+            tangential,
+            rolling,
+            onset_correction: cfg.onset_correction,
+            layout,
+            summary,
+        })
+    }
+}
+
+impl ContactLaws<f64> {
+    /// The same law set in another float type (parameters rounded once, here).
+    pub fn to_precision<F: Real>(&self) -> ContactLaws<F> {
+        ContactLaws {
+            k_n: F::of(self.k_n),
+            damping_coefficient: F::of(self.damping_coefficient),
+            tangential: self.tangential.map(|t| Tangential {
+                mu: F::of(t.mu),
+                k_t: F::of(t.k_t),
+                gamma_ratio: F::of(t.gamma_ratio),
+                slot: t.slot,
+            }),
+            rolling: self.rolling.map(|r| Rolling {
+                length: match r.length {
+                    ContactLength::Fixed { k_r, mu_r } => ContactLength::Fixed {
+                        k_r: F::of(k_r),
+                        mu_r: F::of(mu_r),
+                    },
+                    ContactLength::Rule(rule) => ContactLength::Rule(rule),
+                },
+                k_n: F::of(r.k_n),
+                mu: F::of(r.mu),
+                gamma_r: F::of(r.gamma_r),
+                slot: r.slot,
+            }),
+            onset_correction: self.onset_correction,
+            layout: self.layout,
+            summary: self.summary.clone(),
+        }
+    }
+}
+
+impl<F: Real> ContactLaws<F> {
+    /// Per-contact history layout, fixed at compile time.
+    pub fn layout(&self) -> HistoryLayout {
+        self.layout
+    }
+
+    /// Number of history values per contact (0, 1 or 2).
+    pub fn history_len(&self) -> usize {
+        self.layout.len
+    }
+
+    /// The resolved parameters.
+    pub fn summary(&self) -> &LawSummary {
+        &self.summary
+    }
+
+    /// The rolling contact-length model, if the law set has rolling resistance.
+    pub fn rolling_length(&self) -> Option<ContactLength<F>> {
+        self.rolling.map(|r| r.length)
+    }
+
+    /// Whether the law set has rolling resistance.
+    pub fn has_rolling(&self) -> bool {
+        self.rolling.is_some()
+    }
+
+    /// Normal damping coefficient γ_n = 2 ζ sqrt(m_eff k_n) of a pair.
+    #[inline(always)]
+    pub fn gamma_n(&self, m_eff: F) -> F {
+        self.damping_coefficient * m_eff.sqrt()
+    }
+
+    /// The contact kernel: forces and torques of one touching pair, advancing its `history`
+    /// (a slice of [`Self::history_len`] values, zero for a fresh contact).
+    ///
+    /// Sign conventions of SPEC §3: n points from i to j, t is n rotated +90°, the force on j is
+    /// f_n n + f_t t, torques are counter-clockwise positive.
+    #[inline(always)]
+    pub fn evaluate(
+        &self,
+        g: &ContactGeometry<F>,
+        m_eff: F,
+        kin: &Kinematics<F>,
+        history: &mut [F],
+        advance: Advance<F>,
+    ) -> ContactResponse<F> {
+        let half = F::of(0.5);
+        let n = g.n;
+        let t = g.t();
+        let (a_i, a_j) = g.lever_arms();
+        let dot = |v: [F; 2], u: [F; 2]| v[0] * u[0] + v[1] * u[1];
+        let v_n = dot(kin.now.dv, n);
+
+        // Onset (module docs): span over which histories advance and weight of the dashpots.
+        let (span, weight) = if advance.dt == F::zero() {
+            (F::zero(), F::one())
+        } else if advance.fresh && self.onset_correction {
+            let tau = if v_n < F::zero() {
+                (g.overlap / -v_n).min(advance.dt)
+            } else {
+                advance.dt
+            };
+            (tau, half + tau / advance.dt)
+        } else {
+            (advance.dt, F::one())
+        };
+
+        // Normal (SPEC §3.1).
+        let gamma_n = self.gamma_n(m_eff);
+        let (f_el, f_n) = spring_dashpot(self.k_n, gamma_n, g.overlap, v_n, weight);
+        let mut out = ContactResponse {
+            f_n,
+            f_el,
+            ..Default::default()
+        };
+
+        // Tangential (SPEC §3.2): ξ += v_t(t − dt/2) span; dashpot on v_t(t).
+        if let Some(tan) = &self.tangential {
+            let v_t_half = dot(kin.half.dv, t) - (kin.half.w_i * a_i + kin.half.w_j * a_j);
+            let v_t_now = dot(kin.now.dv, t) - (kin.now.w_i * a_i + kin.now.w_j * a_j);
+            let xi = &mut history[tan.slot];
+            *xi = *xi + v_t_half * span;
+            let s = capped_spring(
+                tan.k_t,
+                tan.gamma_ratio * gamma_n,
+                tan.mu * f_n,
+                xi,
+                v_t_now,
+                weight,
+            );
+            out.f_t = s.value;
+            out.sliding = s.at_cap;
+            out.torque_i = -a_i * s.value;
+            out.torque_j = -a_j * s.value;
+        }
+
+        // Rolling (SPEC §3.3): δ_r += (ω_i − ω_j)(t − dt/2) span; τ_rr on i, −τ_rr on j.
+        if let Some(roll) = &self.rolling {
+            let (k_r, mu_r) = match roll.length {
+                ContactLength::Fixed { k_r, mu_r } => (k_r, mu_r),
+                ContactLength::Rule(rule) => {
+                    let l_c = rule.length(g);
+                    (roll.k_n * l_c * l_c, roll.mu * l_c)
+                }
+            };
+            let dr = &mut history[roll.slot];
+            *dr = *dr + (kin.half.w_i - kin.half.w_j) * span;
+            let s = capped_spring(
+                k_r,
+                roll.gamma_r,
+                mu_r * f_el,
+                dr,
+                kin.now.w_i - kin.now.w_j,
+                weight,
+            );
+            out.rolling_moment = s.value;
+            out.rolling_at_cap = s.at_cap;
+            out.torque_i = out.torque_i + s.value;
+            out.torque_j = out.torque_j - s.value;
+        }
+
+        out.force_on_j = [f_n * n[0] + out.f_t * t[0], f_n * n[1] + out.f_t * t[1]];
+        out
+    }
+}

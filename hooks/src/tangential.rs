@@ -1,0 +1,86 @@
+//! Tangential law: Cundall–Strack spring with a Coulomb cap (SPEC §3.2).
+//!
+//! ξ accumulates v_t dt over the life of the contact; f_t* = −k_t ξ − γ_t v_t; |f_t| ≤ μ f_n.
+//! Defaults (SPEC choices): k_t = k_n / 2 and γ_t = γ_n. A `none` tangential law makes the scene frictionless
+//! and stores no tangential history.
+
+use serde::{Deserialize, Serialize};
+
+use crate::error::LawError;
+
+/// Scenario section `laws.tangential`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "model", rename_all = "snake_case", deny_unknown_fields)]
+pub enum TangentialConfig {
+    /// Frictionless contacts: no tangential force, no history.
+    None,
+    /// Cundall–Strack spring with Coulomb cap.
+    CundallStrack {
+        /// Coulomb friction coefficient μ ≥ 0 (paper: 0.5).
+        #[serde(default = "default_mu")]
+        mu: f64,
+        /// Tangential stiffness; default k_n / 2.
+        #[serde(default)]
+        k_t: Option<f64>,
+        /// Tangential damping as a fraction of γ_n (γ_t = ratio · γ_n); default 1.
+        #[serde(default = "default_gamma_ratio")]
+        gamma_t_ratio: f64,
+    },
+}
+
+fn default_mu() -> f64 {
+    0.5
+}
+fn default_gamma_ratio() -> f64 {
+    1.0
+}
+
+impl Default for TangentialConfig {
+    fn default() -> Self {
+        TangentialConfig::CundallStrack {
+            mu: default_mu(),
+            k_t: None,
+            gamma_t_ratio: default_gamma_ratio(),
+        }
+    }
+}
+
+/// Validated tangential parameters: (μ, k_t, γ_t/γ_n), or `None` when frictionless.
+pub(crate) fn resolve(
+    cfg: &TangentialConfig,
+    k_n: f64,
+) -> Result<Option<(f64, f64, f64)>, LawError> {
+    match *cfg {
+        TangentialConfig::None => Ok(None),
+        TangentialConfig::CundallStrack {
+            mu,
+            k_t,
+            gamma_t_ratio,
+        } => {
+            if !(mu.is_finite() && mu >= 0.0) {
+                return Err(LawError::new(
+                    "laws.tangential.mu",
+                    format!("must be a finite number ≥ 0, got {mu} (use model \"none\" for frictionless)"),
+                ));
+            }
+            let k_t = k_t.unwrap_or(0.5 * k_n);
+            if !(k_t.is_finite() && k_t > 0.0) {
+                return Err(LawError::new(
+                    "laws.tangential.k_t",
+                    format!("must be a finite number > 0, got {k_t}"),
+                ));
+            }
+            if !(gamma_t_ratio.is_finite() && gamma_t_ratio >= 0.0) {
+                return Err(LawError::new(
+                    "laws.tangential.gamma_t_ratio",
+                    format!("must be a finite number ≥ 0, got {gamma_t_ratio}"),
+                ));
+            }
+            if mu == 0.0 {
+                // A zero cap is a frictionless contact: store no history for it.
+                return Ok(None);
+            }
+            Ok(Some((mu, k_t, gamma_t_ratio)))
+        }
+    }
+}
