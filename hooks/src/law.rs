@@ -113,6 +113,10 @@ pub struct ContactResponse<F> {
     pub f_t: F,
     /// Rolling moment on i.
     pub rolling_moment: F,
+    /// The Coulomb cap μ f_n (0 when frictionless).
+    pub friction_cap: F,
+    /// The rolling cap μ_r f_el (0 without rolling resistance).
+    pub rolling_cap: F,
     /// The Coulomb cap is reached.
     pub sliding: bool,
     /// The rolling cap is reached.
@@ -358,6 +362,7 @@ impl<F: Real> ContactLaws<F> {
                 weight,
             );
             out.f_t = s.value;
+            out.friction_cap = tan.mu * f_n;
             out.sliding = s.at_cap;
             out.torque_i = -a_i * s.value;
             out.torque_j = -a_j * s.value;
@@ -383,6 +388,7 @@ impl<F: Real> ContactLaws<F> {
                 weight,
             );
             out.rolling_moment = s.value;
+            out.rolling_cap = mu_r * f_el;
             out.rolling_at_cap = s.at_cap;
             out.torque_i = out.torque_i + s.value;
             out.torque_j = out.torque_j - s.value;

@@ -1,0 +1,160 @@
+//! The engines: one interface, two implementations, the same contact kernel.
+//!
+//! Every step reads top to bottom as the same stages (see [`crate::integrate`]):
+//! `half_kick → drift → predict → detect → forces → half_kick`. The engines differ only in *detect*:
+//! - [`rapier::RapierEngine`]: rapier2d's broad and narrow phase find the pairs and its body/collider sets hold
+//!   the grains; its solver never acts on them;
+//! - [`native::NativeEngine`]: hand-rolled cell list and Verlet list over the same arrays.
+//!
+//! *forces* is [`pair::interact`] over the pairs in canonical order (ascending slot pairs), so that the two
+//! engines, and one engine before and after a checkpoint, add the same numbers in the same order.
+
+pub mod native;
+pub mod pair;
+pub mod rapier;
+
+use serde::{Deserialize, Serialize};
+use std::fmt;
+use std::time::Duration;
+
+use granpile_hooks::ContactLaws;
+
+use crate::state::{GrainId, GrainSpec, Grains};
+
+/// Which engine steps a scene.
+#[derive(
+    Clone, Copy, Debug, Default, PartialEq, Eq, Hash, Serialize, Deserialize, clap::ValueEnum,
+)]
+#[serde(rename_all = "snake_case")]
+pub enum EngineKind {
+    /// rapier2d detection and bookkeeping, granpile contact laws.
+    #[default]
+    Rapier,
+    /// Hand-rolled cell and Verlet lists: the speed reference and cross-check.
+    Native,
+}
+
+impl fmt::Display for EngineKind {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(match self {
+            EngineKind::Rapier => "rapier",
+            EngineKind::Native => "native",
+        })
+    }
+}
+
+/// Float type of the native engine's contact kernel and history (state stays f64).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "snake_case")]
+pub enum Precision {
+    /// f64 everywhere.
+    #[default]
+    F64,
+    /// f32 kernel on f64 state (separations are formed in f64, then rounded).
+    F32,
+}
+
+/// Everything an engine needs to start: the initial grains and the physics.
+#[derive(Clone, Debug)]
+pub struct Setup {
+    /// Initial grains (forces are computed by the engine at start).
+    pub grains: Grains,
+    /// Compiled contact laws.
+    pub laws: ContactLaws<f64>,
+    /// Time step.
+    pub dt: f64,
+    /// Gravity vector.
+    pub gravity: [f64; 2],
+    /// Verlet skin: pairs closer than their contact distance plus `skin` are kept between re-detections, and
+    /// detection runs again once any grain has moved more than `skin / 2` since the last one.
+    pub skin: f64,
+}
+
+/// Statistics of the touching contacts at the last force evaluation.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct ContactStats {
+    /// Touching contacts.
+    pub contacts: usize,
+    /// Largest overlap δ.
+    pub max_overlap: f64,
+    /// Contacts at or within 1e-6 of the Coulomb cap (SPEC §5.3).
+    pub sliding: usize,
+    /// Contacts at or within 1e-6 of the rolling cap.
+    pub rolling_at_cap: usize,
+    /// Sum of the contact forces exerted on fixed grains by free ones (the substrate reaction is its opposite).
+    pub force_on_fixed: [f64; 2],
+}
+
+/// Margin under which a contact counts as at its cap (SPEC §5.3: |f_t| < (1 − 1e-6) μ f_n).
+pub const CAP_MARGIN: f64 = 1e-6;
+
+/// A touching contact and its history, identified by grain ids with `i < j`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ContactRecord {
+    /// Lower grain id.
+    pub i: GrainId,
+    /// Higher grain id.
+    pub j: GrainId,
+    /// History values in the law set's layout.
+    pub history: Vec<f64>,
+}
+
+/// Wall time spent in each stage since the engine was created.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
+pub struct StageTimes {
+    /// Neighbour search / Rapier broad and narrow phase.
+    pub detection: Duration,
+    /// Contact kernel over all pairs.
+    pub forces: Duration,
+    /// Kicks, drift and prediction.
+    pub integration: Duration,
+}
+
+/// The interface both engines implement.
+pub trait Engine: Send {
+    /// Which engine this is.
+    fn kind(&self) -> EngineKind;
+    /// The grain state (slots as the engine holds them).
+    fn grains(&self) -> &Grains;
+    /// The time step.
+    fn dt(&self) -> f64;
+    /// Simulated time.
+    fn time(&self) -> f64;
+    /// Steps taken.
+    fn steps(&self) -> u64;
+    /// Sets the clock (checkpoint restore).
+    fn set_clock(&mut self, time: f64, steps: u64);
+    /// One velocity-Verlet step.
+    fn step(&mut self);
+    /// Adds grains (at run time too) and returns their ids.
+    fn add_grains(&mut self, specs: &[GrainSpec]) -> Vec<GrainId>;
+    /// Removes grains (free or fixed) and every contact history that involves them.
+    fn remove_grains(&mut self, ids: &[GrainId]);
+    /// Contact statistics of the last force evaluation.
+    fn stats(&self) -> &ContactStats;
+    /// Touching contacts with their history, sorted by (i, j).
+    fn contacts(&self) -> Vec<ContactRecord>;
+    /// Replaces the contact history (checkpoint restore): the given pairs count as existing contacts.
+    fn restore_contacts(&mut self, records: &[ContactRecord]);
+    /// Replaces the grain state wholesale (checkpoint restore), keeping laws, dt and gravity.
+    fn restore_grains(&mut self, grains: Grains);
+    /// Wall time per stage.
+    fn stage_times(&self) -> StageTimes;
+    /// How many times detection has run.
+    fn detections(&self) -> u64;
+    /// Advances `n` steps.
+    fn run(&mut self, n: u64) {
+        for _ in 0..n {
+            self.step();
+        }
+    }
+}
+
+/// Builds an engine of the given kind.
+pub fn build(kind: EngineKind, precision: Precision, setup: Setup) -> Box<dyn Engine> {
+    match (kind, precision) {
+        (EngineKind::Rapier, _) => Box::new(rapier::RapierEngine::new(setup)),
+        (EngineKind::Native, Precision::F64) => Box::new(native::NativeEngine::<f64>::new(setup)),
+        (EngineKind::Native, Precision::F32) => Box::new(native::NativeEngine::<f32>::new(setup)),
+    }
+}

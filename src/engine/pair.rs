@@ -1,0 +1,75 @@
+//! One pair, evaluated the same way in both engines: geometry at the current positions in f64, relative
+//! motion from the half-step and predicted velocities, the hooks kernel, force accumulation and statistics.
+
+use granpile_hooks::{Advance, ContactGeometry, ContactLaws, Kinematics, Real, RelativeMotion};
+
+use super::{ContactStats, CAP_MARGIN};
+use crate::integrate::Predicted;
+use crate::state::Grains;
+
+/// Evaluates the pair of slots `i < j` if it touches, adds its forces and torques to both grains and
+/// updates `stats`. Returns whether it touches; a pair that does not touch leaves `history` alone
+/// (the caller drops it). `fresh` says the history was just created (zero).
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+pub fn interact<F: Real>(
+    g: &mut Grains,
+    pred: &Predicted,
+    laws: &ContactLaws<F>,
+    i: usize,
+    j: usize,
+    history: &mut [F],
+    fresh: bool,
+    dt: F,
+    stats: &mut ContactStats,
+) -> bool {
+    let dx = [F::of(g.x[j] - g.x[i]), F::of(g.y[j] - g.y[i])];
+    let Some(geom) = ContactGeometry::from_separation(dx, F::of(g.radius[i]), F::of(g.radius[j]))
+    else {
+        return false;
+    };
+    let m_eff = F::of(g.effective_mass(i, j));
+    let kin = Kinematics {
+        half: RelativeMotion {
+            dv: [F::of(g.vx[j] - g.vx[i]), F::of(g.vy[j] - g.vy[i])],
+            w_i: F::of(g.omega[i]),
+            w_j: F::of(g.omega[j]),
+        },
+        now: RelativeMotion {
+            dv: [
+                F::of(pred.vx[j] - pred.vx[i]),
+                F::of(pred.vy[j] - pred.vy[i]),
+            ],
+            w_i: F::of(pred.omega[i]),
+            w_j: F::of(pred.omega[j]),
+        },
+    };
+    let r = laws.evaluate(&geom, m_eff, &kin, history, Advance { dt, fresh });
+    let (fx, fy) = (r.force_on_j[0].to_f64(), r.force_on_j[1].to_f64());
+    g.fx[i] -= fx;
+    g.fy[i] -= fy;
+    g.fx[j] += fx;
+    g.fy[j] += fy;
+    g.torque[i] += r.torque_i.to_f64();
+    g.torque[j] += r.torque_j.to_f64();
+
+    stats.contacts += 1;
+    stats.max_overlap = stats.max_overlap.max(geom.overlap.to_f64());
+    let near = |value: F, cap: F| {
+        cap > F::zero() && value.abs().to_f64() >= (1.0 - CAP_MARGIN) * cap.to_f64()
+    };
+    if near(r.f_t, r.friction_cap) {
+        stats.sliding += 1;
+    }
+    if near(r.rolling_moment, r.rolling_cap) {
+        stats.rolling_at_cap += 1;
+    }
+    if !g.is_free(j) {
+        stats.force_on_fixed[0] += fx;
+        stats.force_on_fixed[1] += fy;
+    } else if !g.is_free(i) {
+        stats.force_on_fixed[0] -= fx;
+        stats.force_on_fixed[1] -= fy;
+    }
+    true
+}

@@ -1,0 +1,75 @@
+//! Velocity Verlet for translation and rotation (SPEC §4), as the stages every engine's step calls:
+//!
+//! ```text
+//! half_kick   v(t + dt/2) = v(t) + (dt/2) a(t)
+//! drift       x(t + dt)   = x(t) + dt v(t + dt/2)
+//! predict     v*(t + dt)  = v(t + dt/2) + (dt/2) a(t)      (for the dashpots, see granpile_hooks::law)
+//! (detect, forces: engine-specific)  a(t + dt)
+//! half_kick   v(t + dt)   = v(t + dt/2) + (dt/2) a(t + dt)
+//! ```
+//! a = F/m + g for free grains; fixed grains are never touched (they occupy the slots after `n_free`).
+
+use crate::state::Grains;
+
+/// Predicted full-step velocities of the free grains (v*, ω*), refreshed each step before the forces.
+#[derive(Clone, Debug, Default)]
+pub struct Predicted {
+    /// v*_x.
+    pub vx: Vec<f64>,
+    /// v*_y.
+    pub vy: Vec<f64>,
+    /// ω*.
+    pub omega: Vec<f64>,
+}
+
+/// v += (dt/2) (F/m + g), ω += (dt/2) τ/I for the free grains.
+pub fn half_kick(g: &mut Grains, dt: f64, gravity: [f64; 2]) {
+    let h = 0.5 * dt;
+    let n = g.n_free;
+    for i in 0..n {
+        g.vx[i] += h * (g.fx[i] * g.inv_mass[i] + gravity[0]);
+        g.vy[i] += h * (g.fy[i] * g.inv_mass[i] + gravity[1]);
+        g.omega[i] += h * g.torque[i] * g.inv_inertia[i];
+    }
+}
+
+/// x += dt v, θ += dt ω for the free grains. Returns the largest squared displacement (for skin checks).
+pub fn drift(g: &mut Grains, dt: f64) -> f64 {
+    let n = g.n_free;
+    let mut max2: f64 = 0.0;
+    for i in 0..n {
+        let dx = dt * g.vx[i];
+        let dy = dt * g.vy[i];
+        g.x[i] += dx;
+        g.y[i] += dy;
+        g.angle[i] += dt * g.omega[i];
+        max2 = max2.max(dx * dx + dy * dy);
+    }
+    max2
+}
+
+/// v* = v + (dt/2)(F/m + g) with the forces of the previous step, for every slot (zero for fixed grains).
+pub fn predict(g: &Grains, dt: f64, gravity: [f64; 2], out: &mut Predicted) {
+    let h = 0.5 * dt;
+    let n = g.len();
+    out.vx.resize(n, 0.0);
+    out.vy.resize(n, 0.0);
+    out.omega.resize(n, 0.0);
+    for i in 0..g.n_free {
+        out.vx[i] = g.vx[i] + h * (g.fx[i] * g.inv_mass[i] + gravity[0]);
+        out.vy[i] = g.vy[i] + h * (g.fy[i] * g.inv_mass[i] + gravity[1]);
+        out.omega[i] = g.omega[i] + h * g.torque[i] * g.inv_inertia[i];
+    }
+    for i in g.n_free..n {
+        out.vx[i] = 0.0;
+        out.vy[i] = 0.0;
+        out.omega[i] = 0.0;
+    }
+}
+
+/// Zeroes the contact forces and torques of every slot.
+pub fn clear_forces(g: &mut Grains) {
+    g.fx.iter_mut().for_each(|f| *f = 0.0);
+    g.fy.iter_mut().for_each(|f| *f = 0.0);
+    g.torque.iter_mut().for_each(|f| *f = 0.0);
+}

@@ -1,0 +1,327 @@
+//! Grain state as structure of arrays, in f64.
+//!
+//! Hot data (positions, velocities, forces, radii, inverse masses) live in parallel arrays indexed by *slot*.
+//! Free grains occupy slots `0..n_free`, fixed grains (the substrate) the slots after them, so the integrator
+//! walks one contiguous range and never tests a flag. Every grain also has a stable [`GrainId`] that survives
+//! insertions and removals; contact history and outputs refer to grains by id, engines by slot.
+//!
+//! Masses follow SPEC §2: m_i = d_i² / d_max² (equal density, heaviest grain of mass 1) and I_i = m_i d_i² / 8.
+
+use serde::{Deserialize, Serialize};
+
+/// Stable identity of a grain for its whole life.
+pub type GrainId = u32;
+
+/// Marker for "no slot" in the id → slot map.
+const NO_SLOT: u32 = u32::MAX;
+
+/// Everything needed to create one grain.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct GrainSpec {
+    /// Centre.
+    pub position: [f64; 2],
+    /// Velocity.
+    pub velocity: [f64; 2],
+    /// Angular velocity (counter-clockwise positive).
+    pub omega: f64,
+    /// Radius.
+    pub radius: f64,
+    /// Mass (ignored for fixed grains).
+    pub mass: f64,
+    /// Fixed grains never move and never pair with each other.
+    pub fixed: bool,
+}
+
+impl GrainSpec {
+    /// A grain at rest.
+    pub fn at_rest(position: [f64; 2], radius: f64, mass: f64, fixed: bool) -> Self {
+        Self {
+            position,
+            velocity: [0.0; 2],
+            omega: 0.0,
+            radius,
+            mass,
+            fixed,
+        }
+    }
+
+    /// Moment of inertia of a disk, I = m d² / 8.
+    pub fn inertia(&self) -> f64 {
+        self.mass * (2.0 * self.radius).powi(2) / 8.0
+    }
+}
+
+/// Mass of a free grain of diameter `d` in units of the heaviest grain (diameter `d_max`): (d/d_max)².
+pub fn mass_for_diameter(d: f64, d_max: f64) -> f64 {
+    (d / d_max).powi(2)
+}
+
+/// Structure-of-arrays grain state. Forces and torques are the contact sums only; gravity is added by the
+/// integrator, so `fx, fy, torque` are also what the substrate and neighbours exert.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Grains {
+    /// Stable id of each slot.
+    pub id: Vec<GrainId>,
+    /// Centre x.
+    pub x: Vec<f64>,
+    /// Centre y.
+    pub y: Vec<f64>,
+    /// Velocity x. Between the two half kicks of a step this is the half-step velocity.
+    pub vx: Vec<f64>,
+    /// Velocity y.
+    pub vy: Vec<f64>,
+    /// Orientation (integrated ω, for pictures).
+    pub angle: Vec<f64>,
+    /// Angular velocity.
+    pub omega: Vec<f64>,
+    /// Radius.
+    pub radius: Vec<f64>,
+    /// 1/m (0 for fixed grains).
+    pub inv_mass: Vec<f64>,
+    /// 1/I (0 for fixed grains).
+    pub inv_inertia: Vec<f64>,
+    /// Contact force x.
+    pub fx: Vec<f64>,
+    /// Contact force y.
+    pub fy: Vec<f64>,
+    /// Contact torque.
+    pub torque: Vec<f64>,
+    /// Number of free grains; they occupy slots `0..n_free`.
+    pub n_free: usize,
+    /// Slot of each id ever issued (`u32::MAX` once removed).
+    slot_of: Vec<u32>,
+}
+
+impl Grains {
+    /// An empty state.
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// Number of grains, free and fixed.
+    pub fn len(&self) -> usize {
+        self.id.len()
+    }
+
+    /// Whether there are no grains.
+    pub fn is_empty(&self) -> bool {
+        self.id.is_empty()
+    }
+
+    /// Whether `slot` holds a free grain.
+    #[inline(always)]
+    pub fn is_free(&self, slot: usize) -> bool {
+        slot < self.n_free
+    }
+
+    /// Slot of a live grain.
+    pub fn slot(&self, id: GrainId) -> Option<usize> {
+        match self.slot_of.get(id as usize) {
+            Some(&s) if s != NO_SLOT => Some(s as usize),
+            _ => None,
+        }
+    }
+
+    /// Mass of the grain in `slot` (infinite for fixed grains).
+    pub fn mass(&self, slot: usize) -> f64 {
+        1.0 / self.inv_mass[slot]
+    }
+
+    /// Effective mass of a pair, m_i m_j/(m_i + m_j), or the free grain's mass against a fixed one (SPEC §3).
+    #[inline(always)]
+    pub fn effective_mass(&self, i: usize, j: usize) -> f64 {
+        1.0 / (self.inv_mass[i] + self.inv_mass[j])
+    }
+
+    /// Adds a grain and returns its new id. A free grain goes to slot `n_free` (the first fixed grain, if any,
+    /// moves to the end), a fixed grain to the end.
+    pub fn push(&mut self, g: &GrainSpec) -> GrainId {
+        let id = self.slot_of.len() as GrainId;
+        let (inv_m, inv_i) = if g.fixed {
+            (0.0, 0.0)
+        } else {
+            (1.0 / g.mass, 1.0 / g.inertia())
+        };
+        let (v, w) = if g.fixed {
+            ([0.0; 2], 0.0)
+        } else {
+            (g.velocity, g.omega)
+        };
+        let slot = self.len();
+        self.id.push(id);
+        self.x.push(g.position[0]);
+        self.y.push(g.position[1]);
+        self.vx.push(v[0]);
+        self.vy.push(v[1]);
+        self.angle.push(0.0);
+        self.omega.push(w);
+        self.radius.push(g.radius);
+        self.inv_mass.push(inv_m);
+        self.inv_inertia.push(inv_i);
+        self.fx.push(0.0);
+        self.fy.push(0.0);
+        self.torque.push(0.0);
+        self.slot_of.push(slot as u32);
+        if !g.fixed {
+            if slot != self.n_free {
+                self.swap_slots(slot, self.n_free);
+            }
+            self.n_free += 1;
+        }
+        id
+    }
+
+    /// Removes a live grain. The last grain of the same kind takes its slot, and the last grain overall
+    /// fills any hole left in the fixed range; callers that index by slot must rebuild.
+    pub fn remove(&mut self, id: GrainId) -> bool {
+        let Some(slot) = self.slot(id) else {
+            return false;
+        };
+        let last = self.len() - 1;
+        if slot < self.n_free {
+            let last_free = self.n_free - 1;
+            self.swap_slots(slot, last_free);
+            self.swap_slots(last_free, last);
+            self.n_free -= 1;
+        } else {
+            self.swap_slots(slot, last);
+        }
+        self.slot_of[id as usize] = NO_SLOT;
+        macro_rules! pop { ($($f:ident),*) => { $( self.$f.pop(); )* } }
+        pop!(
+            id,
+            x,
+            y,
+            vx,
+            vy,
+            angle,
+            omega,
+            radius,
+            inv_mass,
+            inv_inertia,
+            fx,
+            fy,
+            torque
+        );
+        true
+    }
+
+    fn swap_slots(&mut self, a: usize, b: usize) {
+        if a == b {
+            return;
+        }
+        macro_rules! swap { ($($f:ident),*) => { $( self.$f.swap(a, b); )* } }
+        swap!(
+            id,
+            x,
+            y,
+            vx,
+            vy,
+            angle,
+            omega,
+            radius,
+            inv_mass,
+            inv_inertia,
+            fx,
+            fy,
+            torque
+        );
+        self.slot_of[self.id[a] as usize] = a as u32;
+        self.slot_of[self.id[b] as usize] = b as u32;
+    }
+
+    /// The spec of the grain in `slot` (velocities as stored).
+    pub fn spec(&self, slot: usize) -> GrainSpec {
+        GrainSpec {
+            position: [self.x[slot], self.y[slot]],
+            velocity: [self.vx[slot], self.vy[slot]],
+            omega: self.omega[slot],
+            radius: self.radius[slot],
+            mass: if self.is_free(slot) {
+                self.mass(slot)
+            } else {
+                0.0
+            },
+            fixed: !self.is_free(slot),
+        }
+    }
+
+    /// Total kinetic energy of the free grains, translational and rotational.
+    pub fn kinetic_energy(&self) -> f64 {
+        (0..self.n_free)
+            .map(|i| {
+                0.5 * ((self.vx[i] * self.vx[i] + self.vy[i] * self.vy[i]) / self.inv_mass[i]
+                    + self.omega[i] * self.omega[i] / self.inv_inertia[i])
+            })
+            .sum()
+    }
+
+    /// Ids of the free grains whose centre is below `y`.
+    pub fn free_below(&self, y: f64) -> Vec<GrainId> {
+        (0..self.n_free)
+            .filter(|&i| self.y[i] < y)
+            .map(|i| self.id[i])
+            .collect()
+    }
+
+    /// Number of ids ever issued (the next id).
+    pub fn ids_issued(&self) -> usize {
+        self.slot_of.len()
+    }
+
+    /// Rebuilds the id → slot map from `id` (after deserialising a state), reserving ids up to `ids_issued`.
+    pub fn reindex(&mut self, ids_issued: usize) {
+        self.slot_of = vec![
+            NO_SLOT;
+            ids_issued
+                .max(self.id.iter().map(|&i| i as usize + 1).max().unwrap_or(0))
+        ];
+        for (s, &id) in self.id.iter().enumerate() {
+            self.slot_of[id as usize] = s as u32;
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn free(x: f64) -> GrainSpec {
+        GrainSpec::at_rest([x, 0.0], 0.5, 1.0, false)
+    }
+    fn fixed(x: f64) -> GrainSpec {
+        GrainSpec::at_rest([x, 0.0], 0.05, 0.0, true)
+    }
+
+    #[test]
+    fn free_grains_stay_in_front_of_fixed_ones() {
+        let mut g = Grains::new();
+        let s0 = g.push(&fixed(0.0));
+        let a = g.push(&free(1.0));
+        let s1 = g.push(&fixed(2.0));
+        let b = g.push(&free(3.0));
+        assert_eq!(g.n_free, 2);
+        for id in [a, b] {
+            assert!(g.is_free(g.slot(id).unwrap()));
+        }
+        for id in [s0, s1] {
+            assert!(!g.is_free(g.slot(id).unwrap()));
+        }
+        assert_eq!(g.x[g.slot(b).unwrap()], 3.0);
+        assert!(g.remove(a));
+        assert!(g.remove(s0));
+        assert_eq!(g.len(), 2);
+        assert_eq!(g.n_free, 1);
+        assert_eq!(g.slot(a), None);
+        assert_eq!(g.x[g.slot(b).unwrap()], 3.0);
+        assert_eq!(g.x[g.slot(s1).unwrap()], 2.0);
+        assert!(!g.remove(a));
+    }
+
+    #[test]
+    fn disk_inertia() {
+        let g = GrainSpec::at_rest([0.0; 2], 0.5, 2.0, false);
+        assert!((g.inertia() - 2.0 * 1.0 / 8.0).abs() < 1e-15);
+        assert_eq!(mass_for_diameter(0.95, 1.05), (0.95f64 / 1.05).powi(2));
+    }
+}
