@@ -6,9 +6,12 @@
 //! - contact laws and their kernel: the `granpile-hooks` crate (`hooks/`);
 //! - [`state`]: grains as structure of arrays;
 //! - [`integrate`]: velocity Verlet stages;
-//! - [`engine`]: the engine interface, the Rapier and the native engine, the shared pair evaluation.
+//! - [`engine`]: the engine interface, the Rapier and the native engine, the shared pair evaluation;
+//! - [`error`]: errors and exit codes; [`fsio`]: atomic writes.
 
 pub mod engine;
+pub mod error;
+pub mod fsio;
 pub mod integrate;
 pub mod state;
 

@@ -1,0 +1,71 @@
+//! The error type of granpile. Bad input (scenario, command line, checkpoint) exits with code 2 and names the
+//! field at fault and the fix; I/O failures exit with code 1.
+
+use std::path::PathBuf;
+
+/// A granpile error.
+#[derive(Debug, thiserror::Error)]
+pub enum Error {
+    /// Bad user input: a scenario field, a command-line value.
+    #[error("{field}: {message}")]
+    Input {
+        /// Dotted path of the field, e.g. `laws.tangential.mu` or `--width`.
+        field: String,
+        /// What is wrong and what is allowed.
+        message: String,
+    },
+    /// A checkpoint that cannot be read: corrupted, truncated, wrong version.
+    #[error("checkpoint {path}: {message}")]
+    Checkpoint {
+        /// The file.
+        path: PathBuf,
+        /// What is wrong.
+        message: String,
+    },
+    /// A file could not be read or written.
+    #[error("{path}: {source}")]
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// The cause.
+        source: std::io::Error,
+    },
+}
+
+impl Error {
+    /// A bad-input error about `field`.
+    pub fn input(field: impl Into<String>, message: impl Into<String>) -> Self {
+        Error::Input {
+            field: field.into(),
+            message: message.into(),
+        }
+    }
+
+    /// An I/O error on `path`.
+    pub fn io(path: impl Into<PathBuf>, source: std::io::Error) -> Self {
+        Error::Io {
+            path: path.into(),
+            source,
+        }
+    }
+
+    /// Process exit code: 2 for bad input (including unreadable checkpoints), 1 for I/O failures.
+    pub fn exit_code(&self) -> i32 {
+        match self {
+            Error::Input { .. } | Error::Checkpoint { .. } => 2,
+            Error::Io { .. } => 1,
+        }
+    }
+}
+
+impl From<granpile_hooks::LawError> for Error {
+    fn from(e: granpile_hooks::LawError) -> Self {
+        Error::Input {
+            field: e.field,
+            message: e.message,
+        }
+    }
+}
+
+/// Result with a granpile [`Error`].
+pub type Result<T> = std::result::Result<T, Error>;
