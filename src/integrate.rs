@@ -22,14 +22,25 @@ pub struct Predicted {
     pub omega: Vec<f64>,
 }
 
-/// v += (dt/2) (F/m + g), ω += (dt/2) τ/I for the free grains.
+/// v += (dt/2) (F/m + g), ω += (dt/2) τ/I for the free grains (F, τ: contact sums plus external loads).
 pub fn half_kick(g: &mut Grains, dt: f64, gravity: [f64; 2]) {
     let h = 0.5 * dt;
     let n = g.n_free;
-    for i in 0..n {
-        g.vx[i] += h * (g.fx[i] * g.inv_mass[i] + gravity[0]);
-        g.vy[i] += h * (g.fy[i] * g.inv_mass[i] + gravity[1]);
-        g.omega[i] += h * g.torque[i] * g.inv_inertia[i];
+    match &g.loads {
+        None => {
+            for i in 0..n {
+                g.vx[i] += h * (g.fx[i] * g.inv_mass[i] + gravity[0]);
+                g.vy[i] += h * (g.fy[i] * g.inv_mass[i] + gravity[1]);
+                g.omega[i] += h * g.torque[i] * g.inv_inertia[i];
+            }
+        }
+        Some(l) => {
+            for i in 0..n {
+                g.vx[i] += h * ((g.fx[i] + l.fx[i]) * g.inv_mass[i] + gravity[0]);
+                g.vy[i] += h * ((g.fy[i] + l.fy[i]) * g.inv_mass[i] + gravity[1]);
+                g.omega[i] += h * (g.torque[i] + l.torque[i]) * g.inv_inertia[i];
+            }
+        }
     }
 }
 
@@ -55,10 +66,21 @@ pub fn predict(g: &Grains, dt: f64, gravity: [f64; 2], out: &mut Predicted) {
     out.vx.resize(n, 0.0);
     out.vy.resize(n, 0.0);
     out.omega.resize(n, 0.0);
-    for i in 0..g.n_free {
-        out.vx[i] = g.vx[i] + h * (g.fx[i] * g.inv_mass[i] + gravity[0]);
-        out.vy[i] = g.vy[i] + h * (g.fy[i] * g.inv_mass[i] + gravity[1]);
-        out.omega[i] = g.omega[i] + h * g.torque[i] * g.inv_inertia[i];
+    match &g.loads {
+        None => {
+            for i in 0..g.n_free {
+                out.vx[i] = g.vx[i] + h * (g.fx[i] * g.inv_mass[i] + gravity[0]);
+                out.vy[i] = g.vy[i] + h * (g.fy[i] * g.inv_mass[i] + gravity[1]);
+                out.omega[i] = g.omega[i] + h * g.torque[i] * g.inv_inertia[i];
+            }
+        }
+        Some(l) => {
+            for i in 0..g.n_free {
+                out.vx[i] = g.vx[i] + h * ((g.fx[i] + l.fx[i]) * g.inv_mass[i] + gravity[0]);
+                out.vy[i] = g.vy[i] + h * ((g.fy[i] + l.fy[i]) * g.inv_mass[i] + gravity[1]);
+                out.omega[i] = g.omega[i] + h * (g.torque[i] + l.torque[i]) * g.inv_inertia[i];
+            }
+        }
     }
     for i in g.n_free..n {
         out.vx[i] = 0.0;

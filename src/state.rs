@@ -88,8 +88,23 @@ pub struct Grains {
     pub torque: Vec<f64>,
     /// Number of free grains; they occupy slots `0..n_free`.
     pub n_free: usize,
+    /// Constant external loads per slot (like LAMMPS `fix addforce`), allocated only when a scene has any,
+    /// so that a scene without them pays nothing.
+    #[serde(default)]
+    pub loads: Option<Loads>,
     /// Slot of each id ever issued (`u32::MAX` once removed).
     slot_of: Vec<u32>,
+}
+
+/// Constant external force and torque on each slot, added to the contact forces by the integrator.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Loads {
+    /// External force x.
+    pub fx: Vec<f64>,
+    /// External force y.
+    pub fy: Vec<f64>,
+    /// External torque.
+    pub torque: Vec<f64>,
 }
 
 impl Grains {
@@ -162,6 +177,11 @@ impl Grains {
         self.fy.push(0.0);
         self.torque.push(0.0);
         self.slot_of.push(slot as u32);
+        if let Some(l) = &mut self.loads {
+            l.fx.push(0.0);
+            l.fy.push(0.0);
+            l.torque.push(0.0);
+        }
         if !g.fixed {
             if slot != self.n_free {
                 self.swap_slots(slot, self.n_free);
@@ -230,6 +250,23 @@ impl Grains {
         self.slot_of[self.id[b] as usize] = b as u32;
     }
 
+    /// Sets a constant external force and torque on a live grain (allocating the load arrays on first use).
+    pub fn set_load(&mut self, id: GrainId, force: [f64; 2], torque: f64) -> bool {
+        let Some(slot) = self.slot(id) else {
+            return false;
+        };
+        let n = self.len();
+        let l = self.loads.get_or_insert_with(|| Loads {
+            fx: vec![0.0; n],
+            fy: vec![0.0; n],
+            torque: vec![0.0; n],
+        });
+        l.fx[slot] = force[0];
+        l.fy[slot] = force[1];
+        l.torque[slot] = torque;
+        true
+    }
+
     /// The spec of the grain in `slot` (velocities as stored).
     pub fn spec(&self, slot: usize) -> GrainSpec {
         GrainSpec {
@@ -250,8 +287,13 @@ impl Grains {
     pub fn kinetic_energy(&self) -> f64 {
         (0..self.n_free)
             .map(|i| {
-                0.5 * ((self.vx[i] * self.vx[i] + self.vy[i] * self.vy[i]) / self.inv_mass[i]
-                    + self.omega[i] * self.omega[i] / self.inv_inertia[i])
+                // A zero inverse inertia is a grain whose rotation is locked: it has no rotational energy.
+                let rot = if self.inv_inertia[i] > 0.0 {
+                    self.omega[i] * self.omega[i] / self.inv_inertia[i]
+                } else {
+                    0.0
+                };
+                0.5 * ((self.vx[i] * self.vx[i] + self.vy[i] * self.vy[i]) / self.inv_mass[i] + rot)
             })
             .sum()
     }
