@@ -1,0 +1,160 @@
+//! Uniform cell grid over the grains' bounding box, rebuilt at every detection, and the Verlet pair search
+//! over it.
+//!
+//! Cells are at least as wide as the largest reach `r_i + r_j + skin` of any pair, so every candidate of a
+//! grain lies in its own or one of the 8 neighbouring cells. Grains are binned by a counting sort (no hashing);
+//! each cell's grains stay in ascending slot order.
+//!
+//! A stray grain far from the pile would blow up the bounding box and with it the number of cells; the cell
+//! count is therefore capped relative to the number of grains, growing the cell size instead (the search stays
+//! correct, only the candidates per cell grow).
+
+use crate::state::Grains;
+
+/// Relative inflation of the cell size, so that rounding in the cell index never puts two grains closer than
+/// their reach two cells apart.
+const CELL_SLACK: f64 = 1e-6;
+
+/// Smallest cell-count cap, so small scenes keep a fine grid.
+pub(super) const MIN_CELL_CAP: usize = 4096;
+
+/// Cells allowed per grain before the cell size grows.
+pub(super) const CELLS_PER_GRAIN: usize = 8;
+
+/// A binned snapshot of the grain positions. All buffers are retained between detections.
+#[derive(Clone, Debug, Default)]
+pub(super) struct CellGrid {
+    /// `start[c]..start[c + 1]` is the range of cell `c` in `items`.
+    start: Vec<u32>,
+    /// Slots sorted by cell, ascending within a cell.
+    items: Vec<u32>,
+    /// Cell of each slot.
+    cell: Vec<u32>,
+    nx: usize,
+    ny: usize,
+    x0: f64,
+    y0: f64,
+    inv_cell: f64,
+    /// Candidates of one grain, before sorting.
+    row: Vec<u32>,
+}
+
+impl CellGrid {
+    /// Number of cells of the last binning.
+    #[cfg(test)]
+    pub(super) fn cells(&self) -> usize {
+        self.nx * self.ny
+    }
+
+    /// Bins every grain into a grid of cells at least `min_cell` wide over their bounding box.
+    pub(super) fn bin(&mut self, g: &Grains, min_cell: f64) {
+        let n = g.len();
+        let (mut xmin, mut xmax, mut ymin, mut ymax) = (f64::MAX, f64::MIN, f64::MAX, f64::MIN);
+        for s in 0..n {
+            let (x, y) = (g.x[s], g.y[s]);
+            // Non-finite positions (a blown-up grain) are left out of the box; they land in a border cell
+            // and their distances compare false, so they never pair.
+            if x.is_finite() && y.is_finite() {
+                xmin = xmin.min(x);
+                xmax = xmax.max(x);
+                ymin = ymin.min(y);
+                ymax = ymax.max(y);
+            }
+        }
+        let (w, h) = (xmax - xmin, ymax - ymin);
+        let mut cell = if min_cell.is_finite() && min_cell > 0.0 {
+            min_cell * (1.0 + CELL_SLACK)
+        } else {
+            1.0
+        };
+        if xmin > xmax || !(w.is_finite() && h.is_finite()) {
+            // No finite grain, or a box too large for f64: one cell (brute force, still correct).
+            self.set_shape(0.0, 0.0, 0.0, 1, 1);
+        } else {
+            let cap = (CELLS_PER_GRAIN * n).max(MIN_CELL_CAP) as f64;
+            let count = |c: f64| ((w / c).floor() + 1.0, (h / c).floor() + 1.0);
+            let (mut fx, mut fy) = count(cell);
+            while fx * fy > cap {
+                cell *= 2.0;
+                (fx, fy) = count(cell);
+            }
+            self.set_shape(xmin, ymin, 1.0 / cell, fx as usize, fy as usize);
+        }
+
+        let cells = self.nx * self.ny;
+        self.start.clear();
+        self.start.resize(cells + 1, 0);
+        self.cell.resize(n, 0);
+        for s in 0..n {
+            let c = self.cell_of(g.x[s], g.y[s]);
+            self.cell[s] = c as u32;
+            self.start[c] += 1;
+        }
+        // Inclusive prefix sums give each cell's end; filling from the last slot down leaves `start[c]` at the
+        // cell's beginning and each cell in ascending slot order.
+        for c in 1..cells {
+            self.start[c] += self.start[c - 1];
+        }
+        self.start[cells] = n as u32;
+        self.items.resize(n, 0);
+        for s in (0..n).rev() {
+            let c = self.cell[s] as usize;
+            self.start[c] -= 1;
+            self.items[self.start[c] as usize] = s as u32;
+        }
+    }
+
+    fn set_shape(&mut self, x0: f64, y0: f64, inv_cell: f64, nx: usize, ny: usize) {
+        self.x0 = x0;
+        self.y0 = y0;
+        self.inv_cell = inv_cell;
+        self.nx = nx.max(1);
+        self.ny = ny.max(1);
+    }
+
+    /// Cell index of a point; points outside the box (or NaN) clamp to the border cells.
+    #[inline(always)]
+    fn cell_of(&self, x: f64, y: f64) -> usize {
+        // `as usize` saturates: negative and NaN give 0.
+        let cx = (((x - self.x0) * self.inv_cell) as usize).min(self.nx - 1);
+        let cy = (((y - self.y0) * self.inv_cell) as usize).min(self.ny - 1);
+        cx + cy * self.nx
+    }
+
+    /// Writes the Verlet list of the binned grains into `pi`, `pj` (cleared first): every slot pair `i < j`
+    /// with `i` free (so never fixed–fixed, since fixed slots follow the free ones) and centre distance
+    /// `< r_i + r_j + skin`, in ascending `(i, j)` order.
+    pub(super) fn pairs(&mut self, g: &Grains, skin: f64, pi: &mut Vec<u32>, pj: &mut Vec<u32>) {
+        pi.clear();
+        pj.clear();
+        let nx = self.nx;
+        let mut row = std::mem::take(&mut self.row);
+        for i in 0..g.n_free {
+            let c = self.cell[i] as usize;
+            let (cx, cy) = (c % nx, c / nx);
+            let (xa, xb) = (cx.saturating_sub(1), (cx + 1).min(nx - 1));
+            let (xi, yi, ri) = (g.x[i], g.y[i], g.radius[i]);
+            row.clear();
+            for yy in cy.saturating_sub(1)..=(cy + 1).min(self.ny - 1) {
+                // The three cells of a grid row are contiguous in `items`.
+                let a = self.start[yy * nx + xa] as usize;
+                let b = self.start[yy * nx + xb + 1] as usize;
+                for &j in &self.items[a..b] {
+                    let js = j as usize;
+                    if js <= i {
+                        continue;
+                    }
+                    let (dx, dy) = (g.x[js] - xi, g.y[js] - yi);
+                    let reach = ri + g.radius[js] + skin;
+                    if dx * dx + dy * dy < reach * reach {
+                        row.push(j);
+                    }
+                }
+            }
+            row.sort_unstable();
+            pi.extend(std::iter::repeat_n(i as u32, row.len()));
+            pj.extend_from_slice(&row);
+        }
+        self.row = row;
+    }
+}
