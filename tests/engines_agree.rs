@@ -21,7 +21,7 @@ fn two_grains() -> Scene {
     s
 }
 
-/// About twenty grains in a loose column over a short row of fixed grains, falling and colliding.
+/// Twenty grains stacked on a short row of fixed grains, pushing apart and settling.
 fn twenty_grains() -> Scene {
     let mut laws = LawConfig::default();
     laws.rolling = RollingConfig::ContactLength {
@@ -29,11 +29,12 @@ fn twenty_grains() -> Scene {
         gamma_r: 0.0,
     };
     let mut grains = Vec::new();
+    // A 4 × 5 stack at unit spacing on the substrate: polydisperse neighbours overlap from the start.
     for k in 0..20 {
         let (col, row) = (k % 4, k / 4);
         let d = 0.95 + 0.1 * ((k * 7 % 11) as f64 / 10.0);
-        let x = -1.65 + 1.1 * col as f64 + 0.05 * (row % 2) as f64;
-        grains.push(free(x, 0.6 + 1.05 * row as f64, d));
+        let x = -1.5 + col as f64 + 0.05 * (row % 2) as f64;
+        grains.push(free(x, 0.52 + row as f64, d));
     }
     for k in 0..60 {
         grains.push(fixed(-2.95 + 0.1 * k as f64, 0.0, 0.1));

@@ -23,49 +23,65 @@ fn bouncing() -> Scene {
 
 #[test]
 fn a_second_bounce_starts_with_fresh_history() {
+    // Between the bounces the grain is in free flight. An engine built from the grains alone at that moment
+    // knows no history; if the original engine carried anything from the first contact into the second, the
+    // two would part. They must agree to the last bit.
     for kind in ENGINES {
         let s = bouncing();
-        let dt = s.dt();
         let slot = s.compiled_laws().layout().tangential.unwrap();
         let mut e = s.build(kind);
         assert!(
             e.contacts().is_empty(),
             "{kind}: no contact before the fall"
         );
-        let (mut contacts_seen, mut was_touching, mut last_xi) = (0, false, 0.0_f64);
-        while contacts_seen < 2 {
+        let mut loaded = 0.0_f64;
+        while e.contacts().is_empty() {
             e.step();
-            assert!(e.time() < 20.0, "{kind}: fewer than two bounces");
-            let c = e.contacts();
-            assert!(c.len() <= 1);
-            match (was_touching, c.first()) {
-                (false, Some(rec)) => {
-                    contacts_seen += 1;
-                    assert_eq!(
-                        (rec.i, rec.j),
-                        (0, 1),
-                        "{kind}: contact keyed by (lower id, higher id)"
-                    );
-                    // Fresh: ξ has grown over at most one step, |ξ| ≤ |v_t| dt with |v_t| ≤ |v| + R|ω|.
-                    let bound = (0.05 + 0.5 * 0.3 + 1.0) * dt;
-                    assert!(
-                        rec.history[slot].abs() <= bound,
-                        "{kind}: history not fresh: {:?}",
-                        rec.history
-                    );
-                    if contacts_seen == 2 {
-                        // The first contact ended loaded: a carried-over spring would be far larger.
-                        assert!(
-                            last_xi.abs() > 10.0 * bound,
-                            "{kind}: first contact left ξ = {last_xi:.2e}"
-                        );
-                    }
-                }
-                (true, Some(rec)) => last_xi = rec.history[slot],
-                (true, None) => {}
-                (false, None) => {}
+            assert!(e.time() < 20.0, "{kind}: no first bounce");
+        }
+        let first = e.contacts();
+        assert_eq!(
+            (first[0].i, first[0].j),
+            (0, 1),
+            "{kind}: contact keyed by (lower id, higher id)"
+        );
+        while let Some(c) = e.contacts().first() {
+            loaded = loaded.max(c.history[slot].abs());
+            e.step();
+        }
+        assert!(
+            loaded > 1e-3,
+            "{kind}: friction never loaded the spring ({loaded:.2e})"
+        );
+        let mut setup = s.setup();
+        setup.grains = e.grains().clone();
+        let mut fresh = granpile::engine::build(kind, granpile::engine::Precision::F64, setup);
+        let mut bounces = 0;
+        let mut touching = false;
+        while bounces < 2 {
+            e.step();
+            fresh.step();
+            assert!(e.time() < 40.0, "{kind}: no second bounce");
+            let now = !e.contacts().is_empty();
+            if now && !touching {
+                bounces += 1;
             }
-            was_touching = !c.is_empty();
+            touching = now;
+            let (a, b) = (e.grains(), fresh.grains());
+            for (p, q) in [
+                (&a.x, &b.x),
+                (&a.y, &b.y),
+                (&a.vx, &b.vx),
+                (&a.vy, &b.vy),
+                (&a.omega, &b.omega),
+            ] {
+                assert_eq!(
+                    p[0].to_bits(),
+                    q[0].to_bits(),
+                    "{kind}: history leaked into the next bounce"
+                );
+            }
+            assert_eq!(e.contacts(), fresh.contacts());
         }
     }
 }

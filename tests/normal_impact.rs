@@ -6,6 +6,13 @@
 //! (positions are exact in free flight, so linear interpolation is exact) to the zero of the unclipped force
 //! k_n δ − γ_n v_n (interpolated linearly: O(dt²)). Each error is the worst over six phases of the first
 //! contact within a step, since the dashpot's jump at first contact makes the error depend on that phase.
+//!
+//! Order: the phase of the contact's *end* within a step (where the clipped force has a kink) cannot be held
+//! fixed as dt halves, so a second-order error carries a coefficient that wanders by a factor of up to ~3
+//! between resolutions, and a least-squares slope over three halvings wanders with it (1.6–2.0 measured for
+//! ζ = 0.05). The tests therefore assert the fall over three halvings, n = 100 → 800 steps per t_c:
+//! second order falls 64× (more than 20× with that spread), first order 8× (between 5× and 13×). The slope
+//! is printed in the failure message.
 
 mod common;
 
@@ -20,7 +27,8 @@ use granpile::hooks::LawConfig;
 
 const K_N: f64 = 1000.0;
 const M_EFF: f64 = 0.5;
-const PHASES: [f64; 6] = [0.0, 0.13, 0.37, 0.5, 0.71, 0.9];
+/// Phases of first contact within a step: sixteen, evenly spaced.
+const PHASES: usize = 16;
 
 fn laws(zeta: f64, onset_correction: bool) -> LawConfig {
     LawConfig {
@@ -83,8 +91,10 @@ fn worst_errors(kind: EngineKind, zeta: f64, onset: bool, n: f64) -> (f64, f64) 
         clipped_restitution(zeta),
         clipped_contact_duration(zeta, K_N, M_EFF),
     );
-    PHASES.iter().fold((0.0_f64, 0.0_f64), |(we, wt), ph| {
-        let (e, t) = impact(kind, zeta, onset, dt, 0.01 + ph * dt);
+    (0..PHASES).fold((0.0_f64, 0.0_f64), |(we, wt), k| {
+        // The same phases of first contact within a step at every dt: gap = (k + phase) dt, k dt ≈ 0.01.
+        let phase = k as f64 / PHASES as f64;
+        let (e, t) = impact(kind, zeta, onset, dt, ((0.01 / dt).round() + phase) * dt);
         (
             we.max((e / e_ref - 1.0).abs()),
             wt.max((t / t_ref - 1.0).abs()),
@@ -103,22 +113,26 @@ fn restitution_and_duration_match_the_clipped_law_at_a_hundredth_of_tc() {
     }
 }
 
-fn order(kind: EngineKind, zeta: f64, onset: bool) -> (f64, Vec<f64>) {
+/// (fall of the worst restitution error from n = 100 to 800, least-squares order, errors).
+fn convergence(kind: EngineKind, zeta: f64, onset: bool) -> (f64, f64, Vec<f64>) {
     let ns = [100.0, 200.0, 400.0, 800.0];
     let errs: Vec<f64> = ns
         .iter()
         .map(|&n| worst_errors(kind, zeta, onset, n).0)
         .collect();
     let dts: Vec<f64> = ns.iter().map(|n| 1.0 / n).collect();
-    (observed_order(&dts, &errs), errs)
+    (errs[0] / errs[3], observed_order(&dts, &errs), errs)
 }
 
 #[test]
 fn error_falls_at_second_order_with_the_onset_correction() {
     for kind in ENGINES {
         for zeta in [0.0, 0.05, 0.2, 0.5] {
-            let (p, errs) = order(kind, zeta, true);
-            assert!(p > 1.8, "{kind}: ζ = {zeta}: order {p:.2}, errors {errs:?}");
+            let (fall, p, errs) = convergence(kind, zeta, true);
+            assert!(
+                fall > 20.0,
+                "{kind}: ζ = {zeta}: fell {fall:.1}× (order {p:.2}), errors {errs:?}"
+            );
         }
     }
 }
@@ -127,13 +141,16 @@ fn error_falls_at_second_order_with_the_onset_correction() {
 fn without_the_onset_correction_the_dashpot_jump_makes_it_first_order() {
     for kind in ENGINES {
         // Undamped: the force is continuous at first contact, second order (or better) remains.
-        let (p, errs) = order(kind, 0.0, false);
-        assert!(p > 1.8, "{kind}: undamped order {p:.2}, errors {errs:?}");
-        for zeta in [0.2, 0.5] {
-            let (p, errs) = order(kind, zeta, false);
+        let (fall, p, errs) = convergence(kind, 0.0, false);
+        assert!(
+            fall > 20.0,
+            "{kind}: undamped fell {fall:.1}× (order {p:.2}), errors {errs:?}"
+        );
+        for zeta in [0.05, 0.2, 0.5] {
+            let (fall, p, errs) = convergence(kind, zeta, false);
             assert!(
-                (0.7..1.4).contains(&p),
-                "{kind}: ζ = {zeta}: order {p:.2}, errors {errs:?}"
+                (5.0..13.0).contains(&fall),
+                "{kind}: ζ = {zeta}: fell {fall:.1}× (order {p:.2}), errors {errs:?}"
             );
             // And the correction is what buys the accuracy: at dt = t_c/100 the plain scheme misses 1e-3.
             assert!(

@@ -97,9 +97,16 @@ impl<F: Real> NativeEngine<F> {
             moved: 0.0,
         };
         e.rebuild();
-        predict(&e.grains, 0.0, e.gravity, &mut e.pred);
-        e.compute_forces(F::zero());
+        e.refresh_forces();
         e
+    }
+
+    /// Forces at the current state without advancing any history (`Advance { dt: 0 }`, dashpots on the
+    /// current velocities): at construction, and after grains are added or removed so that a removed grain
+    /// stops pushing and a new one starts at once, not half a step later.
+    fn refresh_forces(&mut self) {
+        predict(&self.grains, 0.0, self.gravity, &mut self.pred);
+        self.compute_forces(F::zero());
     }
 
     /// Number of pairs in the Verlet list (touching or not).
@@ -322,7 +329,7 @@ impl<F: Real> Engine for NativeEngine<F> {
         self.steps += 1;
     }
 
-    /// New grains start with zero contact force; their contacts are found at the next step's detection.
+    /// New grains feel their contacts at once (forces are re-evaluated without advancing history).
     fn add_grains(&mut self, specs: &[GrainSpec]) -> Vec<GrainId> {
         if specs.is_empty() {
             return Vec::new();
@@ -330,10 +337,11 @@ impl<F: Real> Engine for NativeEngine<F> {
         let saved = self.id_contacts();
         let ids = specs.iter().map(|s| self.grains.push(s)).collect();
         self.load_id_contacts(&saved);
+        self.refresh_forces();
         ids
     }
 
-    /// Forces on the remaining grains keep the removed grains' contributions until the next step.
+    /// The removed grains' contacts vanish at once: forces are re-evaluated without advancing history.
     fn remove_grains(&mut self, ids: &[GrainId]) {
         if ids.is_empty() {
             return;
@@ -343,6 +351,7 @@ impl<F: Real> Engine for NativeEngine<F> {
             self.grains.remove(id);
         }
         self.load_id_contacts(&saved);
+        self.refresh_forces();
     }
 
     fn stats(&self) -> &ContactStats {
