@@ -7,12 +7,16 @@
 //! - [`state`]: grains as structure of arrays;
 //! - [`integrate`]: velocity Verlet stages;
 //! - [`engine`]: the engine interface, the Rapier and the native engine, the shared pair evaluation;
-//! - [`error`]: errors and exit codes; [`fsio`]: atomic writes.
+//! - [`error`]: errors and exit codes; [`fsio`]: atomic writes;
+//! - [`render`]: pictures of piles (PNG, SVG); [`export`]: VTK, LAMMPS and CSV files; [`plot`]: time-series plots.
 
 pub mod engine;
 pub mod error;
+pub mod export;
 pub mod fsio;
 pub mod integrate;
+pub mod plot;
+pub mod render;
 pub mod state;
 
 pub use granpile_hooks as hooks;
