@@ -197,7 +197,10 @@ pub(crate) fn extension(path: &Path) -> Option<String> {
 /// (every reader here parses both forms).
 fn num(v: f64) -> String {
     let a = v.abs();
-    if a == 0.0 || (1e-5..1e16).contains(&a) {
+    if a == 0.0 {
+        // No "-0": the sign of a zero carries nothing here.
+        "0".into()
+    } else if (1e-5..1e16).contains(&a) {
         format!("{v}")
     } else {
         format!("{v:e}")

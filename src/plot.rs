@@ -154,6 +154,7 @@ where
     chart
         .configure_mesh()
         .x_desc(x_label)
+        .y_label_formatter(&|v: &f64| tick_label(*v))
         .label_style(("sans-serif", 15))
         .axis_desc_style(("sans-serif", 18))
         .light_line_style(RGBColor(235, 235, 235))
@@ -190,6 +191,27 @@ where
     Ok(())
 }
 
+/// A short tick label: plain digits from 1e-3 to 1e4, else mantissa and exponent (`1e-5`, `2.5e7`).
+fn tick_label(v: f64) -> String {
+    let a = v.abs();
+    let trim = |s: String| {
+        if s.contains('.') {
+            s.trim_end_matches('0').trim_end_matches('.').to_string()
+        } else {
+            s
+        }
+    };
+    if a < 1e-12 {
+        "0".into()
+    } else if (1e-3..1e4).contains(&a) {
+        trim(format!("{v:.4}"))
+    } else {
+        let s = format!("{v:.2e}");
+        let (m, e) = s.split_once('e').expect("exponent form");
+        format!("{}e{e}", trim(m.to_string()))
+    }
+}
+
 /// Encodes an RGB buffer as PNG (through tiny-skia, which the pile pictures already use).
 fn encode_png(rgb: &[u8], (w, h): (u32, u32)) -> std::result::Result<Vec<u8>, String> {
     let rgba: Vec<u8> = rgb
@@ -199,4 +221,20 @@ fn encode_png(rgb: &[u8], (w, h): (u32, u32)) -> std::result::Result<Vec<u8>, St
     let size = tiny_skia::IntSize::from_wh(w, h).ok_or("empty picture")?;
     let pixmap = tiny_skia::Pixmap::from_vec(rgba, size).ok_or("buffer size mismatch")?;
     pixmap.encode_png().map_err(|e| e.to_string())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn tick_labels_are_short() {
+        assert_eq!(tick_label(9.999999999e-5), "1e-4");
+        assert_eq!(tick_label(2.5e-6), "2.5e-6");
+        assert_eq!(tick_label(0.001), "0.001");
+        assert_eq!(tick_label(0.1), "0.1");
+        assert_eq!(tick_label(1e-17), "0");
+        assert_eq!(tick_label(250.0), "250");
+        assert_eq!(tick_label(3.0e7), "3e7");
+    }
 }

@@ -221,7 +221,6 @@ fn viridis(t: f64) -> Rgb {
 enum Anchor {
     Start,
     Middle,
-    End,
 }
 
 /// Drawing primitives in pixel coordinates (y down).
@@ -317,7 +316,6 @@ impl Canvas for PngCanvas {
         let mut caret = match anchor {
             Anchor::Start => x,
             Anchor::Middle => x - width / 2.0,
-            Anchor::End => x - width,
         } as f32;
         let (w, h) = (self.pixmap.width() as i32, self.pixmap.height() as i32);
         let data = self.pixmap.data_mut();
@@ -438,7 +436,6 @@ impl Canvas for SvgCanvas {
         let anchor = match anchor {
             Anchor::Start => "start",
             Anchor::Middle => "middle",
-            Anchor::End => "end",
         };
         self.add(
             svg::node::element::Text::new(s)
@@ -693,12 +690,20 @@ impl Scene {
             }
         }
         if let Some((lo, hi)) = self.range {
-            self.legend(opts, lo, hi, c);
+            let has_orifice = panels.iter().any(|p| p.orifice.is_some());
+            self.legend(opts, lo, hi, has_orifice, c);
         }
     }
 
     /// Colour bar with caption and tick labels, bottom left.
-    fn legend(&self, opts: &RenderOptions, lo: f64, hi: f64, c: &mut dyn Canvas) {
+    fn legend(
+        &self,
+        opts: &RenderOptions,
+        lo: f64,
+        hi: f64,
+        has_orifice: bool,
+        c: &mut dyn Canvas,
+    ) {
         let (x, top) = (PAD, self.legend_top);
         let bar_w = (self.width as f64 - 2.0 * PAD).min(420.0);
         let bar_h = 14.0;
@@ -739,23 +744,17 @@ impl Scene {
                 // Overlap by half a pixel so no white seams show.
                 c.rect(x + k as f64 * w, bar_y, w + 0.5, bar_h, viridis(t));
             }
-            for k in 0..=4 {
-                let t = k as f64 / 4.0;
-                let tx = x + t * bar_w;
+            // Ticks at round values within the range (the bar still spans [lo, hi]).
+            let ticks = nice_ticks(hi);
+            for (k, &v) in ticks.iter().enumerate() {
+                let tx = x + (v - lo) / (hi - lo) * bar_w;
                 c.line(tx, bar_y + bar_h, tx, bar_y + bar_h + 4.0, TEXT, 1.0);
-                let anchor = match k {
-                    0 => Anchor::Start,
-                    4 => Anchor::End,
-                    _ => Anchor::Middle,
+                let anchor = if k == 0 {
+                    Anchor::Start
+                } else {
+                    Anchor::Middle
                 };
-                c.text(
-                    tx,
-                    bar_y + bar_h + 16.0,
-                    12.0,
-                    TEXT,
-                    anchor,
-                    &tick_label(lo + t * (hi - lo)),
-                );
+                c.text(tx, bar_y + bar_h + 16.0, 12.0, TEXT, anchor, &tick_label(v));
             }
         }
         // Key for the fixed colours.
@@ -770,17 +769,35 @@ impl Scene {
                 Anchor::Start,
                 "substrate",
             );
-            c.rect(kx, bar_y + bar_h + 6.0, 12.0, 5.0, ORIFICE);
-            c.text(
-                kx + 18.0,
-                bar_y + bar_h + 14.0,
-                12.0,
-                TEXT,
-                Anchor::Start,
-                "orifice",
-            );
+            if has_orifice {
+                c.rect(kx, bar_y + bar_h + 6.0, 12.0, 5.0, ORIFICE);
+                c.text(
+                    kx + 18.0,
+                    bar_y + bar_h + 14.0,
+                    12.0,
+                    TEXT,
+                    Anchor::Start,
+                    "orifice",
+                );
+            }
         }
     }
+}
+
+/// Round tick values 0, s, 2s, … ≤ `hi`, with the step s one of 1, 2, 2.5, 5 × 10^k giving three to six ticks.
+fn nice_ticks(hi: f64) -> Vec<f64> {
+    let raw = hi / 4.0;
+    let mag = 10f64.powf(raw.log10().floor());
+    let step = [1.0, 2.0, 2.5, 5.0, 10.0]
+        .iter()
+        .map(|m| m * mag)
+        .find(|&s| s >= raw)
+        .unwrap_or(10.0 * mag);
+    // Within a hair of hi counts as ≤ hi (rounding of k·step).
+    (0..)
+        .map(|k| k as f64 * step)
+        .take_while(|&v| v <= hi * (1.0 + 1e-9))
+        .collect()
 }
 
 /// A short label for a tick value.
@@ -807,6 +824,13 @@ mod tests {
         assert_eq!(viridis(2.0), VIRIDIS[8]);
         assert_eq!(viridis(f64::NAN), VIRIDIS[0]);
         assert_eq!(viridis(0.5), VIRIDIS[4]);
+    }
+
+    #[test]
+    fn ticks_are_round() {
+        assert_eq!(nice_ticks(23.378), vec![0.0, 10.0, 20.0]);
+        assert_eq!(nice_ticks(1.0), vec![0.0, 0.25, 0.5, 0.75, 1.0]);
+        assert_eq!(nice_ticks(7.0), vec![0.0, 2.0, 4.0, 6.0]);
     }
 
     #[test]

@@ -1,6 +1,6 @@
 //! Pictures of piles: the layout is read back from the SVG (circles, bars, lines, text) and checked against the
 //! state; the PNG is checked to draw the same layout pixel for pixel at grain centres and on the orifice bar.
-//! Set GRANPILE_KEEP_PICTURES=DIR to keep the pictures for a look.
+//! Set GRANPILE_KEEP_OUTPUTS=DIR to keep the pictures for a look.
 
 #[path = "common/outputs_pile.rs"]
 mod pile;
@@ -148,14 +148,6 @@ fn out(dir: &Path, name: &str) -> PathBuf {
     dir.join(name)
 }
 
-/// Copies a picture to GRANPILE_KEEP_PICTURES when set.
-fn keep(path: &Path) {
-    if let Ok(dir) = std::env::var("GRANPILE_KEEP_PICTURES") {
-        std::fs::create_dir_all(&dir).unwrap();
-        std::fs::copy(path, Path::new(&dir).join(path.file_name().unwrap())).unwrap();
-    }
-}
-
 fn hex(c: [u8; 3]) -> String {
     format!("#{:02x}{:02x}{:02x}", c[0], c[1], c[2])
 }
@@ -221,8 +213,8 @@ fn svg_and_png_draw_the_pile_to_scale_with_the_orifice_marked() {
     let (svg_path, png_path) = (out(dir.path(), "pile.svg"), out(dir.path(), "pile.png"));
     render(&g, &opts, &svg_path).unwrap();
     render(&g, &opts, &png_path).unwrap();
-    keep(&svg_path);
-    keep(&png_path);
+    pile::keep(&svg_path);
+    pile::keep(&png_path);
 
     let svg = Svg::read(&svg_path);
     let circles = svg.of("circle");
@@ -311,7 +303,8 @@ fn colour_by_contacts_follows_the_geometric_counts() {
     );
     render(&g, &opts, &svg_path).unwrap();
     render(&g, &opts, &png_path).unwrap();
-    keep(&png_path);
+    pile::keep(&png_path);
+    pile::keep(&svg_path);
     let svg = Svg::read(&svg_path);
     let circles = svg.of("circle");
     let m = fit_map(&g, &circles);
@@ -376,7 +369,7 @@ fn colour_by_force_follows_the_elastic_forces() {
     render(&g, &opts, &p).unwrap();
     let png = out(dir.path(), "force.png");
     render(&g, &opts, &png).unwrap();
-    keep(&png);
+    pile::keep(&png);
     let svg = Svg::read(&p);
     let circles = svg.of("circle");
     fit_map(&g, &circles);
@@ -406,7 +399,7 @@ fn orientation_ticks_point_along_the_angle() {
     let (svg_path, png_path) = (out(dir.path(), "ticks.svg"), out(dir.path(), "ticks.png"));
     render(&g, &opts, &svg_path).unwrap();
     render(&g, &opts, &png_path).unwrap();
-    keep(&png_path);
+    pile::keep(&png_path);
     let svg = Svg::read(&svg_path);
     let m = fit_map(&g, &svg.of("circle"));
     let lines = svg.of("line");
@@ -454,7 +447,8 @@ fn several_piles_share_scale_and_x_axis() {
     let png_path = out(dir.path(), "many.png");
     render_many(&piles, &opts, &svg_path).unwrap();
     render_many(&piles, &opts, &png_path).unwrap();
-    keep(&png_path);
+    pile::keep(&svg_path);
+    pile::keep(&png_path);
     let svg = Svg::read(&svg_path);
     for label in ["sample 1", "sample 2", "sample 3", "three piles"] {
         assert!(svg.texts.iter().any(|t| t == label), "{label}");
@@ -529,4 +523,115 @@ fn bad_inputs_name_the_field_and_write_nothing() {
     );
     assert_eq!(input_field(render_many(&[], &o, &p).unwrap_err()), "state");
     assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 0);
+}
+
+// Time-series plots (plot.rs) share this file: they are pictures too.
+
+/// Mean pixel row of each column holding pixels of `colour`.
+fn trace(p: &Pixmap, colour: [u8; 3]) -> Vec<(f64, f64)> {
+    (0..p.width())
+        .filter_map(|x| {
+            let rows: Vec<f64> = (0..p.height())
+                .filter(|&y| pixel(p, x as f64, y as f64) == colour)
+                .map(|y| y as f64)
+                .collect();
+            (!rows.is_empty()).then(|| (x as f64, rows.iter().sum::<f64>() / rows.len() as f64))
+        })
+        .collect()
+}
+
+/// Largest distance of the points from their least-squares line, in pixels.
+fn straightness(pts: &[(f64, f64)]) -> f64 {
+    let n = pts.len() as f64;
+    let (mx, my) = (
+        pts.iter().map(|p| p.0).sum::<f64>() / n,
+        pts.iter().map(|p| p.1).sum::<f64>() / n,
+    );
+    let sxy: f64 = pts.iter().map(|p| (p.0 - mx) * (p.1 - my)).sum();
+    let sxx: f64 = pts.iter().map(|p| (p.0 - mx).powi(2)).sum();
+    let b = sxy / sxx;
+    pts.iter()
+        .map(|p| (p.1 - my - b * (p.0 - mx)).abs())
+        .fold(0.0, f64::max)
+}
+
+#[test]
+fn time_series_plot_draws_exponential_decay_straight_on_a_log_axis() {
+    let dir = tempfile::tempdir().unwrap();
+    // E(t) = e^{-2t} on [0, 8]: eight decades; a leading exact zero must be skipped on the log axis.
+    let decay: Vec<(f64, f64)> = std::iter::once((0.0, 0.0))
+        .chain((1..=400).map(|k| {
+            let t = k as f64 * 0.02;
+            (t, (-2.0 * t).exp())
+        }))
+        .collect();
+    let other: Vec<(f64, f64)> = decay.iter().map(|&(t, e)| (t, 0.5 * e + 1e-6)).collect();
+    let series: [(&str, &[(f64, f64)]); 2] = [("kinetic energy", &decay), ("other", &other)];
+    let log = dir.path().join("ke_log.png");
+    let lin = dir.path().join("ke_lin.png");
+    granpile::plot::time_series(&log, "Kinetic energy", "t / sqrt(d/g)", &series, true).unwrap();
+    granpile::plot::time_series(&lin, "Kinetic energy", "t / sqrt(d/g)", &series, false).unwrap();
+    pile::keep(&log);
+    pile::keep(&lin);
+    let blue = [31, 119, 180]; // the first series' colour
+    let red = [214, 39, 40]; // the second's
+    let log = Pixmap::decode_png(&std::fs::read(&log).unwrap()).unwrap();
+    let lin = Pixmap::decode_png(&std::fs::read(&lin).unwrap()).unwrap();
+    assert_eq!((log.width(), log.height()), (1000, 600));
+    assert_eq!(pixel(&log, 2.0, 2.0), [255, 255, 255]);
+    // Both series drawn; the legend swatch adds a few columns of each colour at the upper right, so keep the
+    // plot's left part for the shape test.
+    let t_log = trace(&log, blue);
+    assert!(!trace(&log, red).is_empty());
+    let body: Vec<(f64, f64)> = t_log.iter().copied().filter(|p| p.0 < 600.0).collect();
+    assert!(body.len() > 300, "{} columns", body.len());
+    assert!(
+        straightness(&body) < 3.0,
+        "log axis: e^-2t is a straight line"
+    );
+    let body_lin: Vec<(f64, f64)> = trace(&lin, blue)
+        .into_iter()
+        .filter(|p| p.0 < 600.0)
+        .collect();
+    assert!(
+        straightness(&body_lin) > 50.0,
+        "linear axis: e^-2t is a curve"
+    );
+    // Text (caption, tick labels) is drawn: dark grey-to-black pixels above the plot area.
+    let dark = (0..1000)
+        .filter(|&x| (0..40).any(|y| pixel(&log, x as f64, y as f64)[0] < 100))
+        .count();
+    assert!(dark > 50, "caption drawn ({dark} dark columns)");
+}
+
+#[test]
+fn time_series_plot_refuses_what_it_cannot_draw() {
+    let dir = tempfile::tempdir().unwrap();
+    let field = |e: Error| match e {
+        Error::Input { field, .. } => field,
+        other => panic!("expected an input error, got {other}"),
+    };
+    let pts = [(0.0, 1.0), (1.0, 2.0)];
+    let ok: [(&str, &[(f64, f64)]); 1] = [("a", &pts)];
+    let p = dir.path().join("x.svg");
+    assert_eq!(
+        field(granpile::plot::time_series(&p, "t", "x", &ok, false).unwrap_err()),
+        "--out"
+    );
+    let p = dir.path().join("x.png");
+    let zeros = [(0.0, 0.0), (1.0, -1.0), (2.0, f64::NAN)];
+    let bad: [(&str, &[(f64, f64)]); 1] = [("a", &zeros)];
+    assert_eq!(
+        field(granpile::plot::time_series(&p, "t", "x", &bad, true).unwrap_err()),
+        "series"
+    );
+    assert_eq!(
+        field(granpile::plot::time_series(&p, "t", "x", &[], false).unwrap_err()),
+        "series"
+    );
+    assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 0);
+    // One point, or one x value: still a picture.
+    let one = [(3.0, 2.0)];
+    granpile::plot::time_series(&p, "t", "x", &[("one", &one)], true).unwrap();
+    assert!(p.exists());
 }

@@ -45,3 +45,13 @@ pub fn pile(gap: bool) -> Grains {
 pub fn readers_required() -> bool {
     std::env::var("GRANPILE_REQUIRE_READERS").is_ok_and(|v| v == "1")
 }
+
+/// Copies an output file to the folder GRANPILE_KEEP_OUTPUTS when set, to look at it.
+#[allow(dead_code)]
+pub fn keep(path: &std::path::Path) {
+    if let Ok(dir) = std::env::var("GRANPILE_KEEP_OUTPUTS") {
+        let dir = std::path::Path::new(&dir);
+        std::fs::create_dir_all(dir).unwrap();
+        std::fs::copy(path, dir.join(path.file_name().unwrap())).unwrap();
+    }
+}
