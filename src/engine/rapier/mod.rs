@@ -22,14 +22,22 @@
 //! Keyed by `(lower id, higher id)` in a map, oriented from the lower to the higher id (the rolling
 //! displacement δ_r = Σ(ω_i − ω_j) dt changes sign with the pair's orientation; ξ does not), created at first
 //! overlap, dropped when the pair separates, purged with removed grains. With [`HistoryMode::Inline`] (the
-//! default) the history is cached in the pair list between detections, oriented by slot, and written back to
-//! the map at every detection, addition, removal and restore; [`HistoryMode::Map`] looks the map up every
-//! step. Both give bit-identical trajectories.
+//! default) the history is cached in the pair list, oriented by slot: a detection carries it over by merging
+//! the old and new sorted lists (the slots did not change), and it is written back to the map before every
+//! addition, removal and restore (the slots change) and read from it at the next detection.
+//! [`HistoryMode::Map`] looks the map up for every pair every step. Both give bit-identical trajectories.
 //!
-//! ## Measured (2000 falling grains on 700 substrate disks, see the `heap_benchmark` test)
-//! The direct broad phase is the cheapest detection, ahead of `CollisionPipeline::step` with a manifold-
-//! skipping filter hook and of the plain pipeline; the inline history cache beats a map lookup per contact
-//! per step. Numbers are in the crate's report of this engine (they depend on the machine).
+//! ## Measured (`heap_benchmark` test: 2000 grains in a 50 × 40 lattice, spacing 1.2, falling on 641 fixed
+//! d = 0.1 disks, 4000 steps of dt = 1.04e-3, skin 0.1, 168 detections; shared 2-core machine, ±20%)
+//! | detection / history | µs per detection (Rapier part) | µs per step: forces | whole step |
+//! |---|---|---|---|
+//! | direct broad phase / inline (default) | 670–830 (570–640) | 20 | 70 µs, 2.8e7 particle-steps/s |
+//! | `CollisionPipeline` + skip-manifold hook / inline | 1100 (1020) | 15 | 76–82 µs |
+//! | `CollisionPipeline` / inline | 1390–1600 (1300–1500) | 19 | 95–103 µs |
+//! | direct broad phase / map | 690–960 | 49 | 91–108 µs |
+//!
+//! Integration is ~17 µs per step. The inline history beats a map look-up per contact per step by ~30 µs per
+//! step (2.5× on the force stage); the direct broad phase is about twice as cheap as the pipeline.
 
 mod world;
 
@@ -52,7 +60,7 @@ use world::World;
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum HistoryMode {
-    /// In the pair list, written back to the map at each detection (fastest).
+    /// In the pair list, merged across detections, written back to the map when slots change (fastest).
     #[default]
     Inline,
     /// In the map, looked up for every pair every step (reference for the inline cache).

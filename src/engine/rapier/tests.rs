@@ -139,11 +139,15 @@ fn check_pairs_and(e: &RapierEngine, what: &str, with_stats: bool) {
     }
 }
 
-/// Random free grains (overlaps below 0.15 d) above and on a substrate, with random velocities.
-fn random_scene(seed: u64, n: usize) -> Grains {
+/// Random free grains (overlaps below 0.15 d) above and on a substrate, with random velocities, shifted
+/// by `offset` along x (far from the origin f32 positions are coarse).
+fn random_scene(seed: u64, n: usize, offset: f64) -> Grains {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let mut g = Grains::new();
     substrate(&mut g, -8.0, 8.0);
+    for s in g.n_free..g.len() {
+        g.x[s] += offset;
+    }
     let mut placed: Vec<(f64, f64, f64)> = Vec::new();
     while placed.len() < n {
         let d = rng.random_range(0.95..1.05);
@@ -155,7 +159,7 @@ fn random_scene(seed: u64, n: usize) -> Grains {
             continue;
         }
         placed.push((x, y, d));
-        let mut s = free(x, y, d);
+        let mut s = free(x + offset, y, d);
         s.velocity = [rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0)];
         s.omega = rng.random_range(-2.0..2.0);
         g.push(&s);
@@ -165,11 +169,11 @@ fn random_scene(seed: u64, n: usize) -> Grains {
 
 #[test]
 fn pairs_match_brute_force() {
-    for seed in 0..3 {
+    for (seed, offset) in [(0, 0.0), (1, 0.0), (2, 0.0), (3, 2000.0)] {
         for options in ALL_OPTIONS {
-            let what = |t: &str| format!("seed {seed} {options:?} {t}");
+            let what = |t: &str| format!("seed {seed} at x + {offset} {options:?} {t}");
             let mut e = RapierEngine::with_options(
-                setup(random_scene(seed, 120), laws(true), 1.0, 0.2),
+                setup(random_scene(seed, 120, offset), laws(true), 1.0, 0.2),
                 options,
             );
             check_pairs(&e, &what("start"));
@@ -206,6 +210,56 @@ fn pairs_match_brute_force() {
                 "{}",
                 what("rapier sets")
             );
+        }
+    }
+}
+
+#[test]
+fn rapier_only_mirrors_our_positions() {
+    for detection in [
+        Detection::BroadPhase,
+        Detection::Pipeline,
+        Detection::PipelineFiltered,
+    ] {
+        let options = RapierOptions {
+            detection,
+            history: HistoryMode::Inline,
+        };
+        // Through the engine interface, as the simulator builds it.
+        let mut e: Box<dyn Engine> = if options == RapierOptions::default() {
+            crate::engine::build(
+                EngineKind::Rapier,
+                crate::engine::Precision::F64,
+                setup(small_heap(), laws(true), 1.0, 0.1),
+            )
+        } else {
+            Box::new(RapierEngine::with_options(
+                setup(small_heap(), laws(true), 1.0, 0.1),
+                options,
+            ))
+        };
+        assert_eq!(e.kind(), EngineKind::Rapier);
+        e.run(1_000);
+        assert!(e.stats().contacts > 10, "{}", e.stats().contacts);
+        // The internals of the same run, on a concrete engine.
+        let mut r = RapierEngine::with_options(setup(small_heap(), laws(true), 1.0, 0.1), options);
+        r.run(1_000);
+        assert_eq!(r.grains().x, e.grains().x);
+        let anchors = at_last_detection(&r);
+        for s in 0..anchors.len() {
+            let (body, collider, no_solver) = r.world.inspect(anchors.id[s]).unwrap();
+            let at = (anchors.x[s] as f32, anchors.y[s] as f32);
+            assert!(no_solver, "{detection:?}: Rapier's solver is off");
+            if anchors.is_free(s) {
+                let (t, v) = body.unwrap();
+                assert_eq!(
+                    (t.x, t.y),
+                    at,
+                    "{detection:?}: body at our last detected position"
+                );
+                assert_eq!((v.x, v.y), (0.0, 0.0), "{detection:?}: never integrated");
+            }
+            assert_eq!((collider.x, collider.y), at, "{detection:?}: collider too");
         }
     }
 }

@@ -6,8 +6,9 @@
 //! Rapier solver could ever act on a pair; nothing here integrates anything either: bodies are teleported to
 //! granpile's positions right before each detection.
 //!
-//! Detection returns a superset of the pairs whose enlarged AABBs (radius + prediction / 2) overlap; the
-//! engine filters it in f64. Three ways to get it (see [`Detection`]).
+//! Detection returns at least every pair whose AABBs enlarged by prediction / 2 overlap (more: Rapier also
+//! fattens its tree leaves by 0.04 length units); the engine filters them in f64. Three ways to get them (see
+//! [`Detection`]).
 
 use std::collections::HashSet;
 
@@ -56,6 +57,10 @@ struct GrainHandles {
     /// [`Detection::BroadPhase`]: the collider has its leaf in the broad phase.
     placed: bool,
 }
+
+/// Test view of one grain in Rapier: body (translation, linear velocity), collider translation, solver off.
+#[cfg(test)]
+pub(super) type Inspection = (Option<(Vector, Vector)>, Vector, bool);
 
 /// Collider pair keyed by arena index order.
 type HandlePair = (ColliderHandle, ColliderHandle);
@@ -134,6 +139,23 @@ impl World {
     /// Number of Rapier bodies (one per live free grain).
     pub(super) fn body_count(&self) -> usize {
         self.bodies.len()
+    }
+
+    /// Test access: a grain's body translation and linear velocity (free grains), its collider translation and
+    /// whether the collider's solver groups let no pair through.
+    #[cfg(test)]
+    pub(super) fn inspect(&self, id: GrainId) -> Option<Inspection> {
+        let h = self.handles.get(id as usize).copied().flatten()?;
+        let body = h
+            .body
+            .and_then(|b| self.bodies.get(b))
+            .map(|b| (b.translation(), b.linvel()));
+        let c = self.colliders.get(h.collider)?;
+        Some((
+            body,
+            c.translation(),
+            c.solver_groups() == InteractionGroups::none(),
+        ))
     }
 
     /// Adds the grain in `slot` of `g`.
