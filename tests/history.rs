@@ -106,6 +106,9 @@ fn removing_a_grain_drops_its_contacts() {
             e.contacts().is_empty(),
             "{kind}: history survived the removal"
         );
+        // The first half kick after the removal still carries the last contact force (the removal acts at
+        // t + dt/2, see `Engine::remove_grains`); from the next force evaluation on the grain falls freely.
+        e.step();
         let v0 = common::vel(e.as_ref(), 0)[1];
         let t0 = e.time();
         for _ in 0..200 {

@@ -126,9 +126,12 @@ pub trait Engine: Send {
     fn set_clock(&mut self, time: f64, steps: u64);
     /// One velocity-Verlet step.
     fn step(&mut self);
-    /// Adds grains (at run time too) and returns their ids.
+    /// Adds grains (at run time too) and returns their ids. They feel contacts from the next force
+    /// evaluation on (the next step's first half kick still uses the forces of the last one).
     fn add_grains(&mut self, specs: &[GrainSpec]) -> Vec<GrainId>;
-    /// Removes grains (free or fixed) and every contact history that involves them.
+    /// Removes grains (free or fixed) and every contact history that involves them. Forces are not
+    /// re-evaluated: the next step's first half kick still carries the removed grains' pushes, so a removal
+    /// between steps acts at t + dt/2, and every other contact is left exactly as it was.
     fn remove_grains(&mut self, ids: &[GrainId]);
     /// Contact statistics of the last force evaluation.
     fn stats(&self) -> &ContactStats;

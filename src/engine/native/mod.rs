@@ -97,16 +97,9 @@ impl<F: Real> NativeEngine<F> {
             moved: 0.0,
         };
         e.rebuild();
-        e.refresh_forces();
+        predict(&e.grains, 0.0, e.gravity, &mut e.pred);
+        e.compute_forces(F::zero());
         e
-    }
-
-    /// Forces at the current state without advancing any history (`Advance { dt: 0 }`, dashpots on the
-    /// current velocities): at construction, and after grains are added or removed so that a removed grain
-    /// stops pushing and a new one starts at once, not half a step later.
-    fn refresh_forces(&mut self) {
-        predict(&self.grains, 0.0, self.gravity, &mut self.pred);
-        self.compute_forces(F::zero());
     }
 
     /// Number of pairs in the Verlet list (touching or not).
@@ -329,7 +322,7 @@ impl<F: Real> Engine for NativeEngine<F> {
         self.steps += 1;
     }
 
-    /// New grains feel their contacts at once (forces are re-evaluated without advancing history).
+    /// New grains start with zero contact force; their contacts are found at the next step's detection.
     fn add_grains(&mut self, specs: &[GrainSpec]) -> Vec<GrainId> {
         if specs.is_empty() {
             return Vec::new();
@@ -337,11 +330,10 @@ impl<F: Real> Engine for NativeEngine<F> {
         let saved = self.id_contacts();
         let ids = specs.iter().map(|s| self.grains.push(s)).collect();
         self.load_id_contacts(&saved);
-        self.refresh_forces();
         ids
     }
 
-    /// The removed grains' contacts vanish at once: forces are re-evaluated without advancing history.
+    /// Forces on the remaining grains keep the removed grains' contributions until the next step.
     fn remove_grains(&mut self, ids: &[GrainId]) {
         if ids.is_empty() {
             return;
@@ -351,7 +343,6 @@ impl<F: Real> Engine for NativeEngine<F> {
             self.grains.remove(id);
         }
         self.load_id_contacts(&saved);
-        self.refresh_forces();
     }
 
     fn stats(&self) -> &ContactStats {
