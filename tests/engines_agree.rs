@@ -9,10 +9,12 @@ use granpile::hooks::rolling::RollingConfig;
 use granpile::hooks::LawConfig;
 
 fn two_grains() -> Scene {
-    let mut laws = LawConfig::default();
-    laws.rolling = RollingConfig::Fixed {
-        l_c: 0.05,
-        gamma_r: 0.0,
+    let laws = LawConfig {
+        rolling: RollingConfig::Fixed {
+            l_c: 0.05,
+            gamma_r: 0.0,
+        },
+        ..Default::default()
     };
     let mut s = Scene::new(vec![free(-0.6, 0.0, 1.0), free(0.6, 0.3, 0.96)], laws);
     s.grains[0].velocity = [0.8, 0.1];
@@ -23,10 +25,12 @@ fn two_grains() -> Scene {
 
 /// Twenty grains stacked on a short row of fixed grains, pushing apart and settling.
 fn twenty_grains() -> Scene {
-    let mut laws = LawConfig::default();
-    laws.rolling = RollingConfig::ContactLength {
-        rule: Default::default(),
-        gamma_r: 0.0,
+    let laws = LawConfig {
+        rolling: RollingConfig::ContactLength {
+            rule: Default::default(),
+            gamma_r: 0.0,
+        },
+        ..Default::default()
     };
     let mut grains = Vec::new();
     // A 4 × 5 stack at unit spacing on the substrate: polydisperse neighbours overlap from the start.

@@ -9,9 +9,11 @@ use granpile::hooks::LawConfig;
 
 /// A grain dropped with a sideways speed onto a fixed grain: friction loads the tangential spring.
 fn bouncing() -> Scene {
-    let mut laws = LawConfig::default();
-    laws.normal = NormalConfig {
-        e_n: Some(0.9),
+    let laws = LawConfig {
+        normal: NormalConfig {
+            e_n: Some(0.9),
+            ..Default::default()
+        },
         ..Default::default()
     };
     let mut s = Scene::new(vec![free(0.0, 1.2, 1.0), fixed(0.0, 0.0, 1.0)], laws);

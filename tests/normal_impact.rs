@@ -75,9 +75,9 @@ fn impact(kind: EngineKind, zeta: f64, onset: bool, dt: f64, gap: f64) -> (f64, 
         if start.is_some() && end.is_none() && cur.2 <= 0.0 && prev.2 > 0.0 {
             end = Some(prev.0 + prev.2 / (prev.2 - cur.2) * dt);
         }
-        if end.is_some() && cur.1 < 0.0 {
+        if let (Some(end), Some(start), true) = (end, start, cur.1 < 0.0) {
             // Approach at v_n = −1: e = −v_n(after)/v_n(before) = v_n(after).
-            return (cur.3, end.unwrap() - start.unwrap());
+            return (cur.3, end - start);
         }
         prev = cur;
     }

@@ -4,6 +4,7 @@
 //! - undamped, each grain oscillates about it at ω_r = sqrt(2 k_r / I);
 //! - above the cap (τ > μ_r f_el) the grains spin up at (τ − μ_r f_el)/I;
 //! - co-rotating grains (ω_i = ω_j) feel no rolling moment.
+//!
 //! With ω_i = −ω_j and equal radii the tangential slip v_t = −(ω_i a_i + ω_j a_j) vanishes, so friction stays out.
 
 mod common;
@@ -47,8 +48,10 @@ fn expected(model: &RollingConfig) -> (f64, f64) {
 
 fn scene(model: &RollingConfig, tau: f64, spin: f64) -> Scene {
     let overlap = P / K_N;
-    let mut laws = LawConfig::default();
-    laws.rolling = model.clone();
+    let laws = LawConfig {
+        rolling: model.clone(),
+        ..Default::default()
+    };
     let mut s = Scene::new(
         vec![
             free(-0.5 + overlap / 2.0, 0.0, 1.0),

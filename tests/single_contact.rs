@@ -31,8 +31,10 @@ const R: f64 = 0.5;
 fn scene(model: &RollingConfig, theta: f64) -> Scene {
     let overlap = theta.cos() / K_N;
     let dist = 2.0 * R - overlap;
-    let mut laws = LawConfig::default();
-    laws.rolling = model.clone();
+    let laws = LawConfig {
+        rolling: model.clone(),
+        ..Default::default()
+    };
     let mut s = Scene::new(
         vec![
             free(dist * theta.sin(), dist * theta.cos(), 1.0),
