@@ -7,12 +7,18 @@
 //! - [`state`]: grains as structure of arrays;
 //! - [`integrate`]: velocity Verlet stages;
 //! - [`engine`]: the engine interface, the Rapier and the native engine, the shared pair evaluation;
-//! - [`error`]: errors and exit codes; [`fsio`]: atomic writes.
+//! - [`error`]: errors and exit codes; [`fsio`]: atomic writes;
+//! - [`scenario`]: the scenario format, validation and set-up;
+//! - [`run`]: the run loop and its outputs; [`bench`]: the engine benchmark; [`cli`]: the command line.
 
+pub mod bench;
+pub mod cli;
 pub mod engine;
 pub mod error;
 pub mod fsio;
 pub mod integrate;
+pub mod run;
+pub mod scenario;
 pub mod state;
 
 pub use granpile_hooks as hooks;

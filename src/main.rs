@@ -1,1 +1,11 @@
-fn main() {}
+//! The `granpile` binary: parses the command line and reports errors as `error: <field>: <message>`.
+
+use clap::Parser;
+
+fn main() {
+    let cli = granpile::cli::Cli::parse();
+    if let Err(e) = granpile::cli::execute(cli) {
+        eprintln!("error: {e}");
+        std::process::exit(e.exit_code());
+    }
+}

@@ -1,0 +1,270 @@
+//! `granpile bench`: particle-steps per second of each engine on the benchmark heap.
+//!
+//! The heap is scenarios/bench-heap.json (50 × 40 grains on a lattice of spacing 1.2 above a substrate of
+//! length 60), rescaled for another grain count: ≈ sqrt(5N/4) columns, as many rows as needed, the substrate as
+//! wide as the lattice. Per engine: build, let the lattice fall for the warm-up steps (so that contacts exist
+//! and the neighbour lists are in their running regime), then time `repeats` consecutive blocks of `steps`
+//! steps. The rate is (free + fixed grains) × steps / wall time of a block; the reported rate is the median
+//! over blocks, with the stage split of that median block.
+
+use std::time::Instant;
+
+use serde::Serialize;
+
+use crate::engine::{self, EngineKind, Precision};
+use crate::error::{Error, Result};
+use crate::run::StageSeconds;
+use crate::scenario::{GrainSet, Scenario, BENCH_SCENARIO, MAX_GRAINS};
+
+/// What to benchmark.
+#[derive(Clone, Debug, PartialEq)]
+pub struct BenchOptions {
+    /// Engines, in order.
+    pub engines: Vec<EngineKind>,
+    /// Approximate number of free grains (the lattice is rounded up to whole rows).
+    pub grains: usize,
+    /// Timed steps per block.
+    pub steps: u64,
+    /// Timed blocks; the median is reported.
+    pub repeats: usize,
+    /// Untimed steps before the first block.
+    pub warmup: u64,
+    /// Kernel precision of the native engine (the rapier engine is always f64).
+    pub native_precision: Precision,
+}
+
+impl Default for BenchOptions {
+    fn default() -> Self {
+        Self {
+            engines: vec![EngineKind::Native, EngineKind::Rapier],
+            grains: 2000,
+            steps: 1000,
+            repeats: 3,
+            warmup: 1000,
+            native_precision: Precision::F64,
+        }
+    }
+}
+
+/// One engine's result.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct EngineBench {
+    /// The engine.
+    pub engine: EngineKind,
+    /// Its kernel precision.
+    pub precision: Precision,
+    /// Median over blocks of (free + fixed grains) × steps / wall time.
+    pub particle_steps_per_s: f64,
+    /// Grains stepped, free and fixed.
+    pub grains: usize,
+    /// Free grains.
+    pub free_grains: usize,
+    /// Timed steps per block.
+    pub steps: u64,
+    /// Timed blocks.
+    pub repeats: usize,
+    /// Untimed warm-up steps.
+    pub warmup_steps: u64,
+    /// Time step.
+    pub dt: f64,
+    /// Rate of every block, in order.
+    pub samples: Vec<f64>,
+    /// Stage split of the median block, seconds.
+    pub stages_s: StageSeconds,
+    /// Contacts at the end.
+    pub contacts: usize,
+}
+
+/// `bench --json` output.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct BenchReport {
+    /// One entry per engine.
+    pub engines: Vec<EngineBench>,
+}
+
+/// The benchmark heap with about `grains` free grains.
+pub fn bench_scenario(grains: usize) -> Result<Scenario> {
+    if grains == 0 || grains > MAX_GRAINS {
+        return Err(Error::input(
+            "--grains",
+            format!("must be in 1..={MAX_GRAINS}, got {grains}"),
+        ));
+    }
+    let mut s = Scenario::from_json_str(BENCH_SCENARIO)?;
+    let GrainSet::Lattice(lattice) = &mut s.grains else {
+        unreachable!("bench-heap.json is a lattice");
+    };
+    if grains != lattice.columns * lattice.rows {
+        let columns = ((grains as f64 * 1.25).sqrt().round() as usize).clamp(1, grains);
+        lattice.columns = columns;
+        lattice.rows = grains.div_ceil(columns);
+        lattice.origin[0] = -0.5 * (columns - 1) as f64 * lattice.spacing;
+        let width = columns as f64 * lattice.spacing;
+        if let Some(sub) = &mut s.substrate {
+            // A whole number of substrate disks at least as wide as the lattice.
+            let disks = (width / sub.diameter - 1e-9).ceil().max(1.0);
+            sub.length = disks * sub.diameter;
+        }
+    }
+    s.validate()?;
+    Ok(s)
+}
+
+fn median(xs: &[f64]) -> f64 {
+    let mut v = xs.to_vec();
+    v.sort_by(f64::total_cmp);
+    let n = v.len();
+    if n % 2 == 1 {
+        v[n / 2]
+    } else {
+        0.5 * (v[n / 2 - 1] + v[n / 2])
+    }
+}
+
+/// Benchmarks one engine on `scenario`.
+pub fn bench_engine(
+    scenario: &Scenario,
+    kind: EngineKind,
+    precision: Precision,
+    opts: &BenchOptions,
+) -> Result<EngineBench> {
+    let mut s = scenario.clone();
+    s.engine = kind;
+    s.precision = precision;
+    let prepared = s.prepare()?;
+    let mut e = engine::build(kind, precision, prepared.setup);
+    e.run(opts.warmup);
+    let mut samples = Vec::with_capacity(opts.repeats);
+    let mut stages = Vec::with_capacity(opts.repeats);
+    for _ in 0..opts.repeats {
+        let before = StageSeconds::of(&e.stage_times());
+        let start = Instant::now();
+        e.run(opts.steps);
+        let wall = start.elapsed().as_secs_f64();
+        let n = e.grains().len() as f64;
+        samples.push(if wall > 0.0 {
+            n * opts.steps as f64 / wall
+        } else {
+            f64::INFINITY
+        });
+        stages.push(StageSeconds::of(&e.stage_times()).since(&before));
+    }
+    let rate = median(&samples);
+    let at = samples.iter().position(|&x| x == rate).unwrap_or_else(|| {
+        // Even count: the block nearest the median.
+        let mut best = 0;
+        for (k, x) in samples.iter().enumerate() {
+            if (x - rate).abs() < (samples[best] - rate).abs() {
+                best = k;
+            }
+        }
+        best
+    });
+    let g = e.grains();
+    Ok(EngineBench {
+        engine: kind,
+        precision,
+        particle_steps_per_s: rate,
+        grains: g.len(),
+        free_grains: g.n_free,
+        steps: opts.steps,
+        repeats: opts.repeats,
+        warmup_steps: opts.warmup,
+        dt: e.dt(),
+        samples,
+        stages_s: stages[at],
+        contacts: e.stats().contacts,
+    })
+}
+
+/// Runs the benchmark for every engine asked for.
+pub fn bench(opts: &BenchOptions) -> Result<BenchReport> {
+    if opts.steps == 0 {
+        return Err(Error::input("--steps", "must be at least 1"));
+    }
+    if opts.repeats == 0 {
+        return Err(Error::input("--repeats", "must be at least 1"));
+    }
+    let scenario = bench_scenario(opts.grains)?;
+    let mut engines = Vec::new();
+    for &kind in &opts.engines {
+        let precision = match kind {
+            EngineKind::Native => opts.native_precision,
+            EngineKind::Rapier => Precision::F64,
+        };
+        engines.push(bench_engine(&scenario, kind, precision, opts)?);
+    }
+    Ok(BenchReport { engines })
+}
+
+/// A human-readable table of a report.
+pub fn table(report: &BenchReport) -> String {
+    let mut out = String::new();
+    out.push_str(&format!(
+        "{:<8} {:<9} {:>7} {:>7} {:>18} {:>10} {:>10} {:>12}\n",
+        "engine",
+        "precision",
+        "grains",
+        "steps",
+        "particle-steps/s",
+        "detection",
+        "forces",
+        "integration"
+    ));
+    for e in &report.engines {
+        let s = e.stages_s;
+        let total = (s.detection + s.forces + s.integration).max(f64::MIN_POSITIVE);
+        let pct = |x: f64| format!("{:.0}%", 100.0 * x / total);
+        out.push_str(&format!(
+            "{:<8} {:<9} {:>7} {:>7} {:>18.4e} {:>10} {:>10} {:>12}\n",
+            e.engine.to_string(),
+            match e.precision {
+                Precision::F64 => "f64",
+                Precision::F32 => "f32",
+            },
+            e.grains,
+            e.steps,
+            e.particle_steps_per_s,
+            pct(s.detection),
+            pct(s.forces),
+            pct(s.integration)
+        ));
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn default_heap_is_the_scenario_file() {
+        let s = bench_scenario(2000).unwrap();
+        assert_eq!(s, Scenario::from_json_str(BENCH_SCENARIO).unwrap());
+        let g = s.build_grains().unwrap();
+        assert_eq!(g.n_free, 2000);
+        assert_eq!(g.len(), 2600);
+    }
+
+    #[test]
+    fn rescaled_heap_covers_the_count_and_sits_on_the_substrate() {
+        for n in [1, 7, 50, 333, 5000] {
+            let s = bench_scenario(n).unwrap();
+            let g = s.build_grains().unwrap();
+            let GrainSet::Lattice(l) = &s.grains else {
+                unreachable!()
+            };
+            assert!(g.n_free >= n && g.n_free < n + l.columns, "{n}");
+            let half = 0.5 * s.substrate.unwrap().length;
+            let xmax = (0..g.n_free).map(|i| g.x[i].abs()).fold(0.0, f64::max);
+            assert!(xmax <= half, "{n}: {xmax} > {half}");
+        }
+        assert!(bench_scenario(0).is_err());
+    }
+
+    #[test]
+    fn median_of_odd_and_even() {
+        assert_eq!(median(&[3.0, 1.0, 2.0]), 2.0);
+        assert_eq!(median(&[4.0, 1.0, 2.0, 3.0]), 2.5);
+    }
+}

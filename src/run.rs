@@ -1,0 +1,314 @@
+//! `granpile run`: step a scenario for its duration and record what happened.
+//!
+//! [`run`] is the library entry point (the CLI, the tests and the benches call it). It records a time series
+//! every `outputs.series_every` steps (and at the first and the last step), then writes, each atomically
+//! through [`crate::fsio`]:
+//! - `series.csv`: `step,t,kinetic_energy,contacts,max_overlap`;
+//! - `summary.json`: [`Summary`];
+//! - `final_state.json`: [`FinalState`] (unless `outputs.final_state` is false).
+
+use std::io::IsTerminal;
+use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant};
+
+use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
+use serde::{Deserialize, Serialize};
+
+use granpile_hooks::law::LawSummary;
+use granpile_hooks::ModeBound;
+
+use crate::engine::{self, ContactRecord, Engine, EngineKind, Precision, StageTimes};
+use crate::error::Result;
+use crate::fsio;
+use crate::scenario::Scenario;
+use crate::state::GrainId;
+
+/// File names inside the output folder.
+pub const SERIES_FILE: &str = "series.csv";
+/// See [`SERIES_FILE`].
+pub const SUMMARY_FILE: &str = "summary.json";
+/// See [`SERIES_FILE`].
+pub const FINAL_STATE_FILE: &str = "final_state.json";
+
+/// Header of `series.csv`.
+pub const SERIES_HEADER: &str = "step,t,kinetic_energy,contacts,max_overlap";
+
+/// How to run.
+#[derive(Clone, Debug, Default)]
+pub struct RunOptions {
+    /// Folder for the outputs; `None` keeps everything in memory.
+    pub out_dir: Option<PathBuf>,
+    /// Show a progress bar on stderr (never drawn when stderr is not a terminal).
+    pub progress: bool,
+}
+
+/// Wall time per stage, in seconds.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct StageSeconds {
+    /// Neighbour search / Rapier broad and narrow phase.
+    pub detection: f64,
+    /// Contact kernel over all pairs.
+    pub forces: f64,
+    /// Kicks, drift and prediction.
+    pub integration: f64,
+}
+
+impl StageSeconds {
+    /// Converts engine stage times.
+    pub fn of(t: &StageTimes) -> Self {
+        Self {
+            detection: t.detection.as_secs_f64(),
+            forces: t.forces.as_secs_f64(),
+            integration: t.integration.as_secs_f64(),
+        }
+    }
+
+    /// `self − earlier`, stage by stage.
+    pub fn since(&self, earlier: &StageSeconds) -> Self {
+        Self {
+            detection: self.detection - earlier.detection,
+            forces: self.forces - earlier.forces,
+            integration: self.integration - earlier.integration,
+        }
+    }
+}
+
+/// One row of `series.csv`.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct SeriesRow {
+    /// Steps taken.
+    pub step: u64,
+    /// Simulated time.
+    pub t: f64,
+    /// Kinetic energy of the free grains, translational and rotational.
+    pub kinetic_energy: f64,
+    /// Touching contacts.
+    pub contacts: usize,
+    /// Largest overlap.
+    pub max_overlap: f64,
+}
+
+/// `summary.json`.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct Summary {
+    /// Scenario name.
+    pub scenario: String,
+    /// Engine that ran it.
+    pub engine: EngineKind,
+    /// Kernel precision.
+    pub precision: Precision,
+    /// Grains at the end, free and fixed.
+    pub grains: usize,
+    /// Free grains at the end.
+    pub free_grains: usize,
+    /// Steps taken.
+    pub steps: u64,
+    /// Time step.
+    pub dt: f64,
+    /// Simulated time, steps × dt.
+    pub simulated_time: f64,
+    /// Wall time of the stepping loop, seconds.
+    pub wall_time_s: f64,
+    /// grains × steps / wall time.
+    pub particle_steps_per_s: f64,
+    /// Kinetic energy at the end.
+    pub final_kinetic_energy: f64,
+    /// Touching contacts at the end.
+    pub contacts: usize,
+    /// Largest overlap at the end.
+    pub max_overlap: f64,
+    /// Sliding contacts at the end.
+    pub sliding: usize,
+    /// Contacts at the rolling cap at the end.
+    pub rolling_at_cap: usize,
+    /// How many times detection ran.
+    pub detections: u64,
+    /// Wall time per stage.
+    pub stages_s: StageSeconds,
+    /// The resolved contact laws.
+    pub laws: LawSummary,
+    /// The stability bound of every active mode.
+    pub stability: Vec<ModeBound>,
+}
+
+/// One grain of `final_state.json`.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct GrainRecord {
+    /// Stable id.
+    pub id: GrainId,
+    /// Centre x.
+    pub x: f64,
+    /// Centre y.
+    pub y: f64,
+    /// Velocity x.
+    pub vx: f64,
+    /// Velocity y.
+    pub vy: f64,
+    /// Angular velocity.
+    pub omega: f64,
+    /// Radius.
+    pub radius: f64,
+    /// Fixed grain.
+    pub fixed: bool,
+}
+
+/// `final_state.json`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct FinalState {
+    /// Simulated time.
+    pub time: f64,
+    /// Steps taken.
+    pub steps: u64,
+    /// Grains, sorted by id.
+    pub grains: Vec<GrainRecord>,
+    /// Touching contacts with their history, sorted by (i, j).
+    pub contacts: Vec<ContactRecord>,
+}
+
+/// Everything a run produced.
+#[derive(Clone, Debug)]
+pub struct RunReport {
+    /// The summary.
+    pub summary: Summary,
+    /// The time series.
+    pub series: Vec<SeriesRow>,
+    /// The final state.
+    pub final_state: FinalState,
+}
+
+fn row(e: &dyn Engine) -> SeriesRow {
+    let s = e.stats();
+    SeriesRow {
+        step: e.steps(),
+        t: e.time(),
+        kinetic_energy: e.grains().kinetic_energy(),
+        contacts: s.contacts,
+        max_overlap: s.max_overlap,
+    }
+}
+
+/// The final state of an engine, grains sorted by id.
+pub fn final_state(e: &dyn Engine) -> FinalState {
+    let g = e.grains();
+    let mut grains: Vec<GrainRecord> = (0..g.len())
+        .map(|s| GrainRecord {
+            id: g.id[s],
+            x: g.x[s],
+            y: g.y[s],
+            vx: g.vx[s],
+            vy: g.vy[s],
+            omega: g.omega[s],
+            radius: g.radius[s],
+            fixed: !g.is_free(s),
+        })
+        .collect();
+    grains.sort_by_key(|r| r.id);
+    FinalState {
+        time: e.time(),
+        steps: e.steps(),
+        grains,
+        contacts: e.contacts(),
+    }
+}
+
+/// Renders the time series as CSV (full precision, `{}` of f64 round-trips).
+pub fn series_csv(rows: &[SeriesRow]) -> String {
+    let mut out = String::with_capacity(64 * (rows.len() + 1));
+    out.push_str(SERIES_HEADER);
+    out.push('\n');
+    for r in rows {
+        out.push_str(&format!(
+            "{},{},{},{},{}\n",
+            r.step, r.t, r.kinetic_energy, r.contacts, r.max_overlap
+        ));
+    }
+    out
+}
+
+fn progress_bar(steps: u64, show: bool) -> ProgressBar {
+    if !(show && std::io::stderr().is_terminal()) {
+        return ProgressBar::hidden();
+    }
+    let bar = ProgressBar::with_draw_target(Some(steps), ProgressDrawTarget::stderr());
+    if let Ok(style) = ProgressStyle::with_template(
+        "{spinner} [{elapsed_precise}] {wide_bar} {pos}/{len} steps ({per_sec}, eta {eta})",
+    ) {
+        bar.set_style(style);
+    }
+    bar
+}
+
+/// Runs `scenario` for its duration with its engine and precision, recording the series and, with an
+/// output folder, writing the three files.
+pub fn run(scenario: &Scenario, opts: &RunOptions) -> Result<RunReport> {
+    let prepared = scenario.prepare()?;
+    let total = prepared.steps;
+    let every = scenario.outputs.series_every;
+    let laws = prepared.setup.laws.summary().clone();
+    let mut engine = engine::build(scenario.engine, scenario.precision, prepared.setup);
+
+    let bar = progress_bar(total, opts.progress);
+    let mut series = vec![row(engine.as_ref())];
+    let mut wall = Duration::ZERO;
+    let mut done = 0;
+    while done < total {
+        let n = every.min(total - done);
+        let start = Instant::now();
+        engine.run(n);
+        wall += start.elapsed();
+        done += n;
+        series.push(row(engine.as_ref()));
+        bar.set_position(done);
+    }
+    bar.finish_and_clear();
+
+    let g = engine.grains();
+    let stats = engine.stats().clone();
+    let wall_s = wall.as_secs_f64();
+    let summary = Summary {
+        scenario: scenario.name.clone(),
+        engine: engine.kind(),
+        precision: scenario.precision,
+        grains: g.len(),
+        free_grains: g.n_free,
+        steps: engine.steps(),
+        dt: engine.dt(),
+        simulated_time: engine.time(),
+        wall_time_s: wall_s,
+        particle_steps_per_s: if wall_s > 0.0 {
+            g.len() as f64 * total as f64 / wall_s
+        } else {
+            0.0
+        },
+        final_kinetic_energy: g.kinetic_energy(),
+        contacts: stats.contacts,
+        max_overlap: stats.max_overlap,
+        sliding: stats.sliding,
+        rolling_at_cap: stats.rolling_at_cap,
+        detections: engine.detections(),
+        stages_s: StageSeconds::of(&engine.stage_times()),
+        laws,
+        stability: prepared.bounds,
+    };
+    let report = RunReport {
+        summary,
+        series,
+        final_state: final_state(engine.as_ref()),
+    };
+    if let Some(dir) = &opts.out_dir {
+        write_outputs(dir, scenario, &report)?;
+    }
+    Ok(report)
+}
+
+/// Writes series.csv, summary.json and (if asked for) final_state.json into `dir`.
+pub fn write_outputs(dir: &Path, scenario: &Scenario, report: &RunReport) -> Result<()> {
+    fsio::atomic_write(
+        &dir.join(SERIES_FILE),
+        series_csv(&report.series).as_bytes(),
+    )?;
+    if scenario.outputs.final_state {
+        fsio::write_json(&dir.join(FINAL_STATE_FILE), &report.final_state)?;
+    }
+    fsio::write_json(&dir.join(SUMMARY_FILE), &report.summary)
+}

@@ -1,0 +1,495 @@
+//! The `grains` and `substrate` sections of a scenario: what they say, how they are checked, how they become
+//! [`Grains`].
+//!
+//! Masses follow SPEC §2: m_i = (d_i/d_max)², with d_max the largest free diameter of a `list`, or the upper
+//! bound of the diameter range of `random` and `lattice` (so that a sample's masses do not depend on which
+//! diameters it happened to draw); I = m d²/8 ([`GrainSpec::inertia`]).
+
+use std::collections::HashMap;
+
+use rand::{RngExt, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+
+use crate::error::{Error, Result};
+use crate::state::{mass_for_diameter, GrainSpec, Grains};
+
+/// Largest number of grains (free and fixed) a scenario may ask for: far beyond what fits in memory-bound
+/// runs on one node, low enough that a typo (an extra zero or three) is refused instead of exhausting memory.
+pub const MAX_GRAINS: usize = 20_000_000;
+
+/// Attempts per grain before random placement gives up.
+pub const PLACEMENT_ATTEMPTS: usize = 10_000;
+
+/// Scenario section `grains`: exactly one of `list`, `random`, `lattice`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case", deny_unknown_fields)]
+pub enum GrainSet {
+    /// Explicit grains. Overlaps are allowed (a valid initial compression).
+    List(Vec<GrainEntry>),
+    /// `count` non-overlapping grains placed at random in a box.
+    Random(RandomGrains),
+    /// A rectangular lattice of grains with random diameters.
+    Lattice(LatticeGrains),
+}
+
+/// One explicit grain of `grains.list`.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GrainEntry {
+    /// Centre x.
+    pub x: f64,
+    /// Centre y.
+    pub y: f64,
+    /// Diameter (> 0).
+    pub d: f64,
+    /// Initial velocity x (default 0).
+    #[serde(default)]
+    pub vx: f64,
+    /// Initial velocity y (default 0).
+    #[serde(default)]
+    pub vy: f64,
+    /// Initial angular velocity, counter-clockwise positive (default 0).
+    #[serde(default)]
+    pub omega: f64,
+    /// A fixed grain never moves (default false).
+    #[serde(default)]
+    pub fixed: bool,
+}
+
+/// `grains.random`: random sequential placement without overlap, seeded by the scenario's `seed`.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RandomGrains {
+    /// Number of grains.
+    pub count: usize,
+    /// Range of the centres' x, `[lo, hi]`.
+    pub x: [f64; 2],
+    /// Range of the centres' y, `[lo, hi]`.
+    pub y: [f64; 2],
+    /// Diameters are uniform in `[lo, hi]`.
+    pub d: [f64; 2],
+}
+
+/// `grains.lattice`: centres at `origin + (c, r) · spacing`, columns along x, rows along +y.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LatticeGrains {
+    /// Grains per row.
+    pub columns: usize,
+    /// Number of rows.
+    pub rows: usize,
+    /// Centre-to-centre distance (≥ the largest diameter).
+    pub spacing: f64,
+    /// Centre of the first grain (lowest row, leftmost column).
+    pub origin: [f64; 2],
+    /// Diameters are uniform in `[lo, hi]`, seeded by the scenario's `seed`.
+    pub d: [f64; 2],
+}
+
+/// Scenario section `substrate` (SPEC §2): fixed disks of diameter `diameter`, touching (pitch = diameter),
+/// centres on y = `y`, spanning x ∈ [−length/2, length/2].
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Substrate {
+    /// Length L; must be a whole number of diameters.
+    pub length: f64,
+    /// Disk diameter d_s (default 0.1).
+    #[serde(default = "default_substrate_diameter")]
+    pub diameter: f64,
+    /// Height of the centres (default 0).
+    #[serde(default)]
+    pub y: f64,
+}
+
+fn default_substrate_diameter() -> f64 {
+    0.1
+}
+
+fn finite(field: &str, v: f64) -> Result<()> {
+    if v.is_finite() {
+        Ok(())
+    } else {
+        Err(Error::input(
+            field,
+            format!("must be a finite number, got {v}"),
+        ))
+    }
+}
+
+fn positive(field: &str, v: f64) -> Result<()> {
+    if v.is_finite() && v > 0.0 {
+        Ok(())
+    } else {
+        Err(Error::input(
+            field,
+            format!("must be a finite number > 0, got {v}"),
+        ))
+    }
+}
+
+fn range(field: &str, r: [f64; 2]) -> Result<()> {
+    finite(&format!("{field}[0]"), r[0])?;
+    finite(&format!("{field}[1]"), r[1])?;
+    if r[0] > r[1] {
+        return Err(Error::input(
+            field,
+            format!(
+                "range [{}, {}] is reversed: write it as [lo, hi] with lo ≤ hi",
+                r[0], r[1]
+            ),
+        ));
+    }
+    Ok(())
+}
+
+fn diameter_range(field: &str, r: [f64; 2]) -> Result<()> {
+    range(field, r)?;
+    if r[0] <= 0.0 {
+        return Err(Error::input(
+            format!("{field}[0]"),
+            format!("diameters must be > 0, got a lower bound of {}", r[0]),
+        ));
+    }
+    Ok(())
+}
+
+fn count_cap(field: &str, n: Option<usize>) -> Result<usize> {
+    match n {
+        Some(n) if n <= MAX_GRAINS => Ok(n),
+        _ => Err(Error::input(
+            field,
+            format!("asks for more than {MAX_GRAINS} grains; use fewer"),
+        )),
+    }
+}
+
+impl GrainSet {
+    /// Checks the section without building it.
+    pub fn validate(&self) -> Result<()> {
+        match self {
+            GrainSet::List(list) => {
+                count_cap("grains.list", Some(list.len()))?;
+                for (k, g) in list.iter().enumerate() {
+                    let f = |name: &str| format!("grains.list[{k}].{name}");
+                    finite(&f("x"), g.x)?;
+                    finite(&f("y"), g.y)?;
+                    positive(&f("d"), g.d)?;
+                    finite(&f("vx"), g.vx)?;
+                    finite(&f("vy"), g.vy)?;
+                    finite(&f("omega"), g.omega)?;
+                }
+                if !list.iter().any(|g| !g.fixed) {
+                    return Err(Error::input(
+                        "grains.list",
+                        "no free grain: the list is empty or every grain is fixed; add at least one grain \
+                         without \"fixed\": true",
+                    ));
+                }
+            }
+            GrainSet::Random(r) => {
+                if r.count == 0 {
+                    return Err(Error::input(
+                        "grains.random.count",
+                        "must be at least 1 (a scene needs a free grain)",
+                    ));
+                }
+                count_cap("grains.random.count", Some(r.count))?;
+                range("grains.random.x", r.x)?;
+                range("grains.random.y", r.y)?;
+                diameter_range("grains.random.d", r.d)?;
+            }
+            GrainSet::Lattice(l) => {
+                if l.columns == 0 {
+                    return Err(Error::input("grains.lattice.columns", "must be at least 1"));
+                }
+                if l.rows == 0 {
+                    return Err(Error::input("grains.lattice.rows", "must be at least 1"));
+                }
+                count_cap("grains.lattice", l.columns.checked_mul(l.rows))?;
+                diameter_range("grains.lattice.d", l.d)?;
+                positive("grains.lattice.spacing", l.spacing)?;
+                if l.spacing < l.d[1] {
+                    return Err(Error::input(
+                        "grains.lattice.spacing",
+                        format!(
+                            "{} is below the largest diameter {}: lattice neighbours would overlap; use a \
+                             spacing ≥ grains.lattice.d[1]",
+                            l.spacing, l.d[1]
+                        ),
+                    ));
+                }
+                finite("grains.lattice.origin[0]", l.origin[0])?;
+                finite("grains.lattice.origin[1]", l.origin[1])?;
+            }
+        }
+        Ok(())
+    }
+
+    /// d_max of SPEC §2: the largest free diameter of a list, or the upper bound of a range.
+    pub fn d_max(&self) -> f64 {
+        match self {
+            GrainSet::List(list) => list
+                .iter()
+                .filter(|g| !g.fixed)
+                .map(|g| g.d)
+                .fold(0.0, f64::max),
+            GrainSet::Random(r) => r.d[1],
+            GrainSet::Lattice(l) => l.d[1],
+        }
+    }
+
+    /// The grains of this section, in order (random draws from `rng`). Random placement avoids `obstacles`
+    /// (the substrate).
+    fn specs(&self, rng: &mut ChaCha8Rng, obstacles: &[GrainSpec]) -> Result<Vec<GrainSpec>> {
+        let d_max = self.d_max();
+        let free = |position: [f64; 2], d: f64| {
+            GrainSpec::at_rest(position, 0.5 * d, mass_for_diameter(d, d_max), false)
+        };
+        Ok(match self {
+            GrainSet::List(list) => list
+                .iter()
+                .map(|g| GrainSpec {
+                    position: [g.x, g.y],
+                    velocity: [g.vx, g.vy],
+                    omega: g.omega,
+                    radius: 0.5 * g.d,
+                    mass: if g.fixed {
+                        0.0
+                    } else {
+                        mass_for_diameter(g.d, d_max)
+                    },
+                    fixed: g.fixed,
+                })
+                .collect(),
+            GrainSet::Lattice(l) => {
+                let mut out = Vec::with_capacity(l.columns * l.rows);
+                for r in 0..l.rows {
+                    for c in 0..l.columns {
+                        let d = rng.random_range(l.d[0]..=l.d[1]);
+                        let p = [
+                            l.origin[0] + c as f64 * l.spacing,
+                            l.origin[1] + r as f64 * l.spacing,
+                        ];
+                        out.push(free(p, d));
+                    }
+                }
+                out
+            }
+            GrainSet::Random(r) => place_random(r, rng, obstacles)?
+                .into_iter()
+                .map(|(p, d)| free(p, d))
+                .collect(),
+        })
+    }
+}
+
+/// Random sequential addition: each grain draws its diameter, then up to [`PLACEMENT_ATTEMPTS`] centres until
+/// one overlaps neither an earlier grain nor an obstacle. A uniform grid of cell size ≥ every diameter makes
+/// each test look at 9 cells only.
+fn place_random(
+    r: &RandomGrains,
+    rng: &mut ChaCha8Rng,
+    obstacles: &[GrainSpec],
+) -> Result<Vec<([f64; 2], f64)>> {
+    let cell = obstacles
+        .iter()
+        .map(|o| 2.0 * o.radius)
+        .fold(r.d[1], f64::max);
+    let key = |p: [f64; 2]| ((p[0] / cell).floor() as i64, (p[1] / cell).floor() as i64);
+    let mut grid: HashMap<(i64, i64), Vec<([f64; 2], f64)>> = HashMap::new();
+    for o in obstacles {
+        grid.entry(key(o.position))
+            .or_default()
+            .push((o.position, o.radius));
+    }
+    let mut placed = Vec::with_capacity(r.count);
+    for k in 0..r.count {
+        let d = rng.random_range(r.d[0]..=r.d[1]);
+        let rad = 0.5 * d;
+        let mut spot = None;
+        for _ in 0..PLACEMENT_ATTEMPTS {
+            let p = [
+                rng.random_range(r.x[0]..=r.x[1]),
+                rng.random_range(r.y[0]..=r.y[1]),
+            ];
+            let (cx, cy) = key(p);
+            let clear = (cx - 1..=cx + 1).all(|i| {
+                (cy - 1..=cy + 1).all(|j| {
+                    grid.get(&(i, j)).is_none_or(|v| {
+                        v.iter().all(|&(q, rq)| {
+                            let (dx, dy) = (p[0] - q[0], p[1] - q[1]);
+                            dx * dx + dy * dy >= (rad + rq) * (rad + rq)
+                        })
+                    })
+                })
+            });
+            if clear {
+                spot = Some(p);
+                break;
+            }
+        }
+        let Some(p) = spot else {
+            return Err(Error::input(
+                "grains.random.count",
+                format!(
+                    "placed only {k} of {} grains without overlap ({PLACEMENT_ATTEMPTS} attempts for the \
+                     next one); enlarge grains.random.x / grains.random.y or lower the count",
+                    r.count
+                ),
+            ));
+        };
+        grid.entry(key(p)).or_default().push((p, rad));
+        placed.push((p, d));
+    }
+    Ok(placed)
+}
+
+impl Substrate {
+    /// Number of disks, L / d_s, after checking the section.
+    pub fn disk_count(&self) -> Result<usize> {
+        positive("substrate.length", self.length)?;
+        positive("substrate.diameter", self.diameter)?;
+        finite("substrate.y", self.y)?;
+        let n = self.length / self.diameter;
+        let whole = n.round();
+        if whole < 1.0 || (n - whole).abs() > 1e-6 * n.max(1.0) {
+            return Err(Error::input(
+                "substrate.length",
+                format!(
+                    "{} is not a whole number of substrate diameters ({}): the disks touch with pitch d_s, so \
+                     use a length that is a multiple of substrate.diameter",
+                    self.length, self.diameter
+                ),
+            ));
+        }
+        count_cap("substrate.length", Some(whole as usize))
+    }
+
+    /// The fixed disks, centres at −L/2 + d_s/2 + k d_s.
+    pub fn specs(&self) -> Result<Vec<GrainSpec>> {
+        let n = self.disk_count()?;
+        let start = -0.5 * self.length + 0.5 * self.diameter;
+        Ok((0..n)
+            .map(|k| {
+                GrainSpec::at_rest(
+                    [start + k as f64 * self.diameter, self.y],
+                    0.5 * self.diameter,
+                    0.0,
+                    true,
+                )
+            })
+            .collect())
+    }
+}
+
+/// Builds the grains of a scene: the `grains` section first (ids 0, 1, …), then the substrate.
+pub fn build(set: &GrainSet, substrate: Option<&Substrate>, seed: u64) -> Result<Grains> {
+    set.validate()?;
+    let fixed = match substrate {
+        Some(s) => s.specs()?,
+        None => Vec::new(),
+    };
+    let total = match set {
+        GrainSet::List(l) => l.len(),
+        GrainSet::Random(r) => r.count,
+        GrainSet::Lattice(l) => l.columns * l.rows,
+    } + fixed.len();
+    count_cap("grains", Some(total))?;
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let specs = set.specs(&mut rng, &fixed)?;
+    let mut grains = Grains::new();
+    for s in specs.iter().chain(fixed.iter()) {
+        grains.push(s);
+    }
+    Ok(grains)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn substrate_spans_its_length_with_touching_disks() {
+        let s = Substrate {
+            length: 20.0,
+            diameter: 0.1,
+            y: 0.0,
+        };
+        let d = s.specs().unwrap();
+        assert_eq!(d.len(), 200);
+        assert!((d[0].position[0] - (-10.0 + 0.05)).abs() < 1e-12);
+        assert!((d[199].position[0] - (10.0 - 0.05)).abs() < 1e-9);
+        assert!(d.iter().all(|g| g.fixed && g.radius == 0.05));
+        let bad = Substrate { length: 20.05, ..s };
+        assert!(bad.disk_count().is_err());
+    }
+
+    #[test]
+    fn random_placement_has_no_overlap_and_is_seeded() {
+        let set = GrainSet::Random(RandomGrains {
+            count: 150,
+            x: [-8.0, 8.0],
+            y: [1.0, 15.0],
+            d: [0.95, 1.05],
+        });
+        let sub = Substrate {
+            length: 20.0,
+            diameter: 0.1,
+            y: 0.0,
+        };
+        let a = build(&set, Some(&sub), 7).unwrap();
+        let b = build(&set, Some(&sub), 7).unwrap();
+        let c = build(&set, Some(&sub), 8).unwrap();
+        assert_eq!(a, b);
+        assert_ne!(a.x, c.x);
+        assert_eq!(a.n_free, 150);
+        assert_eq!(a.len(), 350);
+        // Substrate disks touch each other; every other pair must be clear.
+        for i in 0..a.n_free {
+            for j in (i + 1)..a.len() {
+                let (dx, dy) = (a.x[j] - a.x[i], a.y[j] - a.y[i]);
+                assert!(
+                    (dx * dx + dy * dy).sqrt() >= a.radius[i] + a.radius[j],
+                    "{i} {j}"
+                );
+            }
+        }
+        // Masses against the upper diameter bound (SPEC §2).
+        for i in 0..a.n_free {
+            let d = 2.0 * a.radius[i];
+            assert!((a.mass(i) - (d / 1.05).powi(2)).abs() < 1e-12);
+        }
+    }
+
+    #[test]
+    fn impossible_random_placement_is_refused() {
+        let set = GrainSet::Random(RandomGrains {
+            count: 50,
+            x: [0.0, 2.0],
+            y: [0.0, 2.0],
+            d: [1.0, 1.0],
+        });
+        let e = build(&set, None, 0).unwrap_err();
+        assert!(matches!(e, Error::Input { ref field, .. } if field == "grains.random.count"));
+    }
+
+    #[test]
+    fn list_masses_use_the_largest_free_diameter() {
+        let g = |d: f64, fixed: bool| GrainEntry {
+            x: 0.0,
+            y: 0.0,
+            d,
+            vx: 0.0,
+            vy: 0.0,
+            omega: 0.0,
+            fixed,
+        };
+        let set = GrainSet::List(vec![g(0.5, false), g(1.0, false), g(3.0, true)]);
+        let grains = build(&set, None, 0).unwrap();
+        assert_eq!(grains.n_free, 2);
+        assert_eq!(grains.mass(0), 0.25);
+        assert_eq!(grains.mass(1), 1.0);
+        assert!((grains.inv_inertia[1] - 8.0).abs() < 1e-12);
+    }
+}

@@ -1,0 +1,469 @@
+//! Scenarios: a JSON description of one scene, checked field by field, turned into an engine [`Setup`].
+//!
+//! Every section refuses unknown fields. A parse or type error names the field path
+//! (`grains.list[3].d: invalid type: …`, see [`parse`]), and every value is checked before anything runs
+//! ([`Scenario::validate`], then [`Scenario::setup`] for what needs the grains: placement and the stability
+//! bounds of SPEC §4). The format with every default is documented in the README; the sections are
+//! [`Scenario`], [`GrainSet`], [`Substrate`], [`Outputs`] and the hooks' [`LawConfig`].
+
+mod grains;
+pub mod parse;
+
+use std::path::Path;
+
+use serde::{Deserialize, Serialize};
+
+use granpile_hooks::{ContactLaws, GrainExtremes, LawConfig, ModeBound};
+
+pub use grains::{
+    GrainEntry, GrainSet, LatticeGrains, RandomGrains, Substrate, MAX_GRAINS, PLACEMENT_ATTEMPTS,
+};
+
+use crate::engine::{EngineKind, Precision, Setup};
+use crate::error::{Error, Result};
+use crate::state::Grains;
+
+/// The scenario `granpile run` uses when given none (scenarios/small-heap.json).
+pub const DEFAULT_SCENARIO: &str = include_str!("../../scenarios/small-heap.json");
+
+/// The benchmark heap `granpile bench` starts from (scenarios/bench-heap.json).
+pub const BENCH_SCENARIO: &str = include_str!("../../scenarios/bench-heap.json");
+
+/// Largest number of steps a run may take (duration / dt); beyond it the scenario is surely a typo.
+pub const MAX_STEPS: f64 = 1e12;
+
+/// One scene: grains, laws, time stepping and outputs.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Scenario {
+    /// Name (letters, digits, `-`, `_`, `.`); the default output folder is `out/<name>`.
+    pub name: String,
+    /// Free text.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub description: Option<String>,
+    /// Engine (default rapier).
+    #[serde(default)]
+    pub engine: EngineKind,
+    /// Kernel precision (default f64; f32 only with the native engine).
+    #[serde(default)]
+    pub precision: Precision,
+    /// Seed of every random draw of the scene (ChaCha8).
+    #[serde(default)]
+    pub seed: u64,
+    /// Contact laws (default: the paper's, SPEC §3, without rolling resistance).
+    #[serde(default = "default_laws")]
+    pub laws: LawConfig,
+    /// Gravity vector (default [0, −1]).
+    #[serde(default = "default_gravity")]
+    pub gravity: [f64; 2],
+    /// Time step; default: the laws' default (SPEC §4, t_c(min)/50 or the fastest mode's equivalent).
+    #[serde(default)]
+    pub dt: Option<f64>,
+    /// Simulated time to run (> 0).
+    pub duration: f64,
+    /// Verlet skin (0 < skin < 1 d; default 0.1).
+    #[serde(default = "default_skin")]
+    pub skin: f64,
+    /// Overlap (in d) at which the contact-length rolling stiffness is bounded for the stability check
+    /// (default 0.05).
+    #[serde(default = "default_stability_overlap")]
+    pub stability_overlap: f64,
+    /// The grains.
+    pub grains: GrainSet,
+    /// Optional substrate of fixed disks.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub substrate: Option<Substrate>,
+    /// What to record.
+    #[serde(default)]
+    pub outputs: Outputs,
+}
+
+/// Scenario section `outputs`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Outputs {
+    /// Steps between two rows of the time series (default 100; the first and last step are always recorded).
+    #[serde(default = "default_series_every")]
+    pub series_every: u64,
+    /// Write final_state.json (default true).
+    #[serde(default = "default_true")]
+    pub final_state: bool,
+}
+
+impl Default for Outputs {
+    fn default() -> Self {
+        Self {
+            series_every: default_series_every(),
+            final_state: true,
+        }
+    }
+}
+
+/// The laws an empty `laws` section means. Taken from the hooks' own serde defaults so the two never drift
+/// apart (`LawConfig::default()` differs: its `onset_correction` is false).
+pub fn default_laws() -> LawConfig {
+    serde_json::from_str("{}").expect("an empty laws section is valid")
+}
+fn default_gravity() -> [f64; 2] {
+    [0.0, -1.0]
+}
+fn default_skin() -> f64 {
+    0.1
+}
+fn default_stability_overlap() -> f64 {
+    0.05
+}
+fn default_series_every() -> u64 {
+    100
+}
+fn default_true() -> bool {
+    true
+}
+
+fn finite_positive(field: &str, v: f64) -> Result<()> {
+    if v.is_finite() && v > 0.0 {
+        Ok(())
+    } else {
+        Err(Error::input(
+            field,
+            format!("must be a finite number > 0, got {v}"),
+        ))
+    }
+}
+
+/// Significant-figure rounding *down*, so that a suggested "use dt < X" is itself below the bound.
+fn round_down(x: f64, digits: i32) -> f64 {
+    if x <= 0.0 || !x.is_finite() {
+        return x;
+    }
+    let scale = 10f64.powi(digits - 1 - x.log10().floor() as i32);
+    (x * scale).floor() / scale
+}
+
+/// Formats a number with 4 significant figures.
+fn sig(x: f64) -> String {
+    format!("{}", round_down(x, 4))
+}
+
+impl Scenario {
+    /// Parses a scenario from JSON text and validates every field (errors name the field path).
+    pub fn from_json_str(text: &str) -> Result<Self> {
+        let s: Scenario = parse::from_json(text)?;
+        s.validate()?;
+        Ok(s)
+    }
+
+    /// Reads and parses a scenario file.
+    pub fn load(path: &Path) -> Result<Self> {
+        let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+        Self::from_json_str(&text)
+    }
+
+    /// The embedded default scenario (scenarios/small-heap.json).
+    pub fn default_scenario() -> Self {
+        Self::from_json_str(DEFAULT_SCENARIO).expect("the embedded default scenario is valid")
+    }
+
+    /// Checks every field that can be checked without building the grains.
+    pub fn validate(&self) -> Result<()> {
+        if self.name.is_empty()
+            || self.name.starts_with('.')
+            || !self
+                .name
+                .chars()
+                .all(|c| c.is_ascii_alphanumeric() || matches!(c, '-' | '_' | '.'))
+        {
+            return Err(Error::input(
+                "name",
+                format!(
+                    "{:?} is not a usable name: it names the output folder out/<name>, so use letters, digits, \
+                     '-', '_' and '.' (not first)",
+                    self.name
+                ),
+            ));
+        }
+        if self.engine == EngineKind::Rapier && self.precision == Precision::F32 {
+            return Err(Error::input(
+                "precision",
+                "f32 is available with the native engine only; use \"engine\": \"native\" (or --engine native) \
+                 or \"precision\": \"f64\"",
+            ));
+        }
+        ContactLaws::compile(&self.laws)?;
+        for (k, g) in self.gravity.iter().enumerate() {
+            if !g.is_finite() {
+                return Err(Error::input(
+                    format!("gravity[{k}]"),
+                    format!("must be a finite number, got {g}"),
+                ));
+            }
+        }
+        if let Some(dt) = self.dt {
+            finite_positive("dt", dt)?;
+        }
+        finite_positive("duration", self.duration)?;
+        if !(self.skin.is_finite() && self.skin > 0.0 && self.skin < 1.0) {
+            return Err(Error::input(
+                "skin",
+                format!(
+                    "must be in (0, 1) d, got {} (default 0.1: a pair list is kept for pairs closer than \
+                     contact + skin)",
+                    self.skin
+                ),
+            ));
+        }
+        if !(self.stability_overlap.is_finite()
+            && self.stability_overlap > 0.0
+            && self.stability_overlap < 1.0)
+        {
+            return Err(Error::input(
+                "stability_overlap",
+                format!("must be in (0, 1) d, got {}", self.stability_overlap),
+            ));
+        }
+        if self.outputs.series_every == 0 {
+            return Err(Error::input(
+                "outputs.series_every",
+                "must be at least 1 step",
+            ));
+        }
+        self.grains.validate()?;
+        if let Some(s) = &self.substrate {
+            s.disk_count()?;
+        }
+        Ok(())
+    }
+
+    /// Builds the grains: the `grains` section (ids 0, 1, …), then the substrate.
+    pub fn build_grains(&self) -> Result<Grains> {
+        grains::build(&self.grains, self.substrate.as_ref(), self.seed)
+    }
+
+    /// The compiled contact laws.
+    pub fn compile_laws(&self) -> Result<ContactLaws<f64>> {
+        Ok(ContactLaws::compile(&self.laws)?)
+    }
+
+    /// What the stability bounds need to know about these grains.
+    pub fn extremes(&self, grains: &Grains) -> GrainExtremes {
+        let free = 0..grains.n_free;
+        GrainExtremes {
+            m_min: free
+                .clone()
+                .map(|i| grains.mass(i))
+                .fold(f64::INFINITY, f64::min),
+            i_min: free
+                .clone()
+                .map(|i| 1.0 / grains.inv_inertia[i])
+                .fold(f64::INFINITY, f64::min),
+            r_max: free.map(|i| grains.radius[i]).fold(0.0, f64::max),
+            free_pairs: grains.n_free >= 2,
+            overlap_for_bound: self.stability_overlap,
+        }
+    }
+
+    /// Builds the grains, compiles the laws, resolves dt and checks it against every mode's stability bound.
+    pub fn setup(&self) -> Result<Setup> {
+        Ok(self.prepare()?.setup)
+    }
+
+    /// [`Self::setup`] together with the stability bounds it checked.
+    pub fn prepare(&self) -> Result<Prepared> {
+        self.validate()?;
+        let grains = self.build_grains()?;
+        let laws = self.compile_laws()?;
+        let ext = self.extremes(&grains);
+        if laws.has_rolling() && self.stability_overlap >= 2.0 * ext.r_max {
+            return Err(Error::input(
+                "stability_overlap",
+                format!(
+                    "{} is not below the largest free diameter {}; use a small overlap such as 0.05",
+                    self.stability_overlap,
+                    2.0 * ext.r_max
+                ),
+            ));
+        }
+        let bounds = laws.stability_bounds(&ext);
+        let dt = match self.dt {
+            Some(dt) => {
+                if let Err(b) = laws.check_dt(dt, &ext) {
+                    let suffix = match b.mode {
+                        "normal" => "0",
+                        "tangential" => "t",
+                        _ => "r",
+                    };
+                    return Err(Error::input(
+                        "dt",
+                        format!(
+                            "{dt} exceeds the {} stability bound {} (ω_{suffix} = {} for the worst pair); use \
+                             dt < {}, or omit dt for the default {}",
+                            b.mode,
+                            sig(b.dt_max),
+                            sig(b.omega),
+                            sig(round_down(b.dt_max, 2)),
+                            sig(laws.default_dt(&ext)),
+                        ),
+                    ));
+                }
+                dt
+            }
+            None => laws.default_dt(&ext),
+        };
+        let steps = (self.duration / dt - 1e-9).ceil().max(1.0);
+        if steps > MAX_STEPS {
+            return Err(Error::input(
+                "duration",
+                format!(
+                    "duration / dt = {steps:e} steps is more than {MAX_STEPS:e}; shorten the duration or \
+                     raise dt"
+                ),
+            ));
+        }
+        Ok(Prepared {
+            setup: Setup {
+                grains,
+                laws,
+                dt,
+                gravity: self.gravity,
+                skin: self.skin,
+            },
+            bounds,
+            steps: steps as u64,
+        })
+    }
+}
+
+/// A scenario ready to run.
+#[derive(Clone, Debug)]
+pub struct Prepared {
+    /// The engine input.
+    pub setup: Setup,
+    /// The stability bound of every active mode (SPEC §4).
+    pub bounds: Vec<ModeBound>,
+    /// Steps that cover the scenario's duration: ceil(duration / dt).
+    pub steps: u64,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn field_of(e: Error) -> String {
+        match e {
+            Error::Input { field, .. } => field,
+            e => panic!("unexpected {e:?}"),
+        }
+    }
+
+    const TWO: &str = r#"{"name": "t", "duration": 1, "gravity": [0, 0],
+        "grains": {"list": [{"x": -0.5, "y": 0, "d": 1}, {"x": 0.5, "y": 0, "d": 1}]}}"#;
+
+    #[test]
+    fn defaults_are_the_documented_ones() {
+        let s = Scenario::from_json_str(TWO).unwrap();
+        assert_eq!(s.engine, EngineKind::Rapier);
+        assert_eq!(s.precision, Precision::F64);
+        assert_eq!(s.seed, 0);
+        assert_eq!(s.skin, 0.1);
+        assert_eq!(s.stability_overlap, 0.05);
+        assert_eq!(s.outputs, Outputs::default());
+        assert_eq!(s.laws, default_laws());
+        assert!(s.laws.onset_correction);
+        let laws = s.compile_laws().unwrap();
+        assert_eq!(laws.summary().k_n, 1000.0);
+        assert_eq!(laws.summary().mu, Some(0.5));
+        assert_eq!(laws.summary().rolling, "none");
+        let p = s.prepare().unwrap();
+        let g = s.extremes(&p.setup.grains);
+        assert_eq!(p.setup.dt, laws.default_dt(&g));
+        assert_eq!(p.steps, (1.0 / p.setup.dt).ceil() as u64);
+    }
+
+    #[test]
+    fn a_dt_beyond_a_bound_names_the_mode_and_the_fix() {
+        let text = TWO.replace(
+            r#""duration": 1"#,
+            r#""duration": 1, "dt": 0.05, "laws": {"rolling": {"model": "fixed"}}"#,
+        );
+        let s = Scenario::from_json_str(&text).unwrap();
+        let e = s.setup().unwrap_err();
+        let msg = e.to_string();
+        assert!(msg.starts_with("dt: 0.05 exceeds the"), "{msg}");
+        assert!(msg.contains("use dt <"), "{msg}");
+        // The bound quoted is the one the hooks compute.
+        let laws = s.compile_laws().unwrap();
+        let grains = s.build_grains().unwrap();
+        let b = laws.check_dt(0.05, &s.extremes(&grains)).unwrap_err();
+        assert!(
+            msg.contains(&format!("the {} stability bound", b.mode)),
+            "{msg}"
+        );
+        assert!(msg.contains(&sig(b.dt_max)), "{msg}");
+    }
+
+    #[test]
+    fn round_down_stays_below() {
+        for x in [0.0063254, 1.99999, 123.456, 7e-5] {
+            let r = round_down(x, 2);
+            assert!(r <= x && r > 0.85 * x, "{x} {r}");
+        }
+    }
+
+    #[test]
+    fn static_checks_name_their_fields() {
+        let cases = [
+            (r#""duration": 1"#, r#""duration": 0"#, "duration"),
+            (r#""duration": 1"#, r#""duration": 1, "skin": 1.5"#, "skin"),
+            (
+                r#""duration": 1"#,
+                r#""duration": 1, "engine": "rapier", "precision": "f32""#,
+                "precision",
+            ),
+            (r#""name": "t""#, r#""name": "../x""#, "name"),
+            (
+                r#""duration": 1"#,
+                r#""duration": 1, "outputs": {"series_every": 0}"#,
+                "outputs.series_every",
+            ),
+            (r#""d": 1}, {"#, r#""d": -1}, {"#, "grains.list[0].d"),
+        ];
+        for (from, to, field) in cases {
+            let text = TWO.replacen(from, to, 1);
+            assert_eq!(
+                field_of(Scenario::from_json_str(&text).unwrap_err()),
+                field,
+                "{text}"
+            );
+        }
+    }
+
+    #[test]
+    fn every_shipped_scenario_parses_and_sets_up() {
+        let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios");
+        let mut seen = 0;
+        for entry in std::fs::read_dir(&dir).unwrap() {
+            let path = entry.unwrap().path();
+            if path.extension().and_then(|e| e.to_str()) != Some("json") {
+                continue;
+            }
+            let s = Scenario::load(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+            let p = s
+                .prepare()
+                .unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+            assert!(p.setup.grains.n_free >= 1);
+            assert!(p.steps >= 1);
+            assert_eq!(
+                format!("{}.json", s.name),
+                path.file_name().unwrap().to_string_lossy(),
+                "a scenario's name is its file name"
+            );
+            seen += 1;
+        }
+        assert!(seen >= 5, "only {seen} scenarios found");
+        assert_eq!(Scenario::default_scenario().name, "small-heap");
+        assert_eq!(
+            Scenario::from_json_str(BENCH_SCENARIO).unwrap().name,
+            "bench-heap"
+        );
+    }
+}
