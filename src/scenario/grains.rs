@@ -284,6 +284,9 @@ impl GrainSet {
     }
 }
 
+/// Disks (centre, radius) by grid cell.
+type CellGrid = HashMap<(i64, i64), Vec<([f64; 2], f64)>>;
+
 /// Random sequential addition: each grain draws its diameter, then up to [`PLACEMENT_ATTEMPTS`] centres until
 /// one overlaps neither an earlier grain nor an obstacle. A uniform grid of cell size ≥ every diameter makes
 /// each test look at 9 cells only.
@@ -297,7 +300,7 @@ fn place_random(
         .map(|o| 2.0 * o.radius)
         .fold(r.d[1], f64::max);
     let key = |p: [f64; 2]| ((p[0] / cell).floor() as i64, (p[1] / cell).floor() as i64);
-    let mut grid: HashMap<(i64, i64), Vec<([f64; 2], f64)>> = HashMap::new();
+    let mut grid: CellGrid = HashMap::new();
     for o in obstacles {
         grid.entry(key(o.position))
             .or_default()

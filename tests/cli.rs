@@ -1,0 +1,283 @@
+//! The `granpile` binary end to end: `run` writes its three files with the documented fields, `bench --json`
+//! prints one parseable object, usage errors exit 2.
+
+use std::path::Path;
+use std::process::{Command, Output};
+
+use serde_json::Value;
+
+const BIN: &str = env!("CARGO_BIN_EXE_granpile");
+
+/// Two equal grains (d = 1, m = 1) head-on at relative speed 1 without gravity: contact at t = 0.2, over by
+/// t ≈ 0.3 (t_c ≈ π sqrt(m_eff/k_n) = 0.07), so at t = 0.5 they have separated.
+const IMPACT: &str = r#"{
+  "name": "impact",
+  "engine": "native",
+  "gravity": [0, 0],
+  "duration": 0.5,
+  "laws": { "normal": { "k_n": 1000, "e_n": 0.5 } },
+  "grains": { "list": [ { "x": -0.6, "y": 0, "d": 1, "vx": 0.5 }, { "x": 0.6, "y": 0, "d": 1, "vx": -0.5 } ] },
+  "outputs": { "series_every": 7 }
+}"#;
+
+fn granpile(args: &[&str]) -> Output {
+    Command::new(BIN).args(args).output().unwrap()
+}
+
+fn read_json(path: &Path) -> Value {
+    serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap()
+}
+
+fn num(v: &Value, key: &str) -> f64 {
+    v[key]
+        .as_f64()
+        .unwrap_or_else(|| panic!("{key} is not a number in {v}"))
+}
+
+/// Runs IMPACT with `extra` arguments into a temporary folder; returns (summary, series rows, final state).
+fn run_impact(text: &str, extra: &[&str]) -> (Value, Vec<Vec<f64>>, Option<Value>) {
+    let dir = tempfile::tempdir().unwrap();
+    let scenario = dir.path().join("impact.json");
+    std::fs::write(&scenario, text).unwrap();
+    let out = dir.path().join("out");
+    let mut args = vec![
+        "run",
+        scenario.to_str().unwrap(),
+        "--quiet",
+        "--out",
+        out.to_str().unwrap(),
+    ];
+    args.extend_from_slice(extra);
+    let o = granpile(&args);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let summary = read_json(&out.join("summary.json"));
+    let csv = std::fs::read_to_string(out.join("series.csv")).unwrap();
+    let mut lines = csv.lines();
+    assert_eq!(
+        lines.next(),
+        Some("step,t,kinetic_energy,contacts,max_overlap")
+    );
+    let rows = lines
+        .map(|l| l.split(',').map(|x| x.parse::<f64>().unwrap()).collect())
+        .collect();
+    let fin = out
+        .join("final_state.json")
+        .exists()
+        .then(|| read_json(&out.join("final_state.json")));
+    // No temporary files are left beside the outputs.
+    for e in std::fs::read_dir(&out).unwrap() {
+        let name = e.unwrap().file_name().to_string_lossy().into_owned();
+        assert!(!name.starts_with('.'), "left over: {name}");
+    }
+    (summary, rows, fin)
+}
+
+fn check_run(engine: &str, precision: &str) {
+    let (s, rows, fin) = run_impact(IMPACT, &["--engine", engine, "--precision", precision]);
+    assert_eq!(s["scenario"], "impact");
+    assert_eq!(s["engine"], engine);
+    assert_eq!(s["precision"], precision);
+    assert_eq!(s["grains"], 2);
+    assert_eq!(s["free_grains"], 2);
+    let dt = num(&s, "dt");
+    let steps = s["steps"].as_u64().unwrap();
+    // The steps cover the duration: ceil(duration / dt).
+    assert_eq!(steps, (0.5 / dt - 1e-9).ceil() as u64);
+    assert!((num(&s, "simulated_time") - steps as f64 * dt).abs() < 1e-9);
+    assert!(num(&s, "wall_time_s") >= 0.0);
+    assert!(num(&s, "particle_steps_per_s") >= 0.0);
+    assert!(s["detections"].as_u64().unwrap() >= 1);
+    for k in ["detection", "forces", "integration"] {
+        assert!(num(&s["stages_s"], k) >= 0.0, "{k}");
+    }
+    assert_eq!(s["contacts"], 0, "the grains have separated by t = 0.5");
+    assert!(num(&s, "max_overlap") >= 0.0);
+    assert!(s["laws"]["k_n"].as_f64() == Some(1000.0));
+    assert!(s["stability"].as_array().unwrap().len() >= 2);
+
+    // Series: a row at step 0, every 7 steps, and at the last step.
+    let every = 7u64;
+    let expected_rows = steps.div_ceil(every) + 1;
+    assert_eq!(rows.len() as u64, expected_rows);
+    assert_eq!(rows[0][0], 0.0);
+    assert_eq!(*rows.last().unwrap().first().unwrap(), steps as f64);
+    for r in &rows {
+        assert!((r[1] - r[0] * dt).abs() < 1e-9, "t = step dt: {r:?}");
+    }
+    // Initial kinetic energy of the scene: 2 × ½ m v² = 0.25.
+    assert!((rows[0][2] - 0.25).abs() < 1e-12, "{:?}", rows[0]);
+    // Some row sees the contact (contact from t = 0.2 for ≈ 0.07 ≈ 45 steps, rows every 7 steps).
+    assert!(rows.iter().any(|r| r[3] == 1.0 && r[4] > 0.0));
+    // After the impact the kinetic energy is e_n² of the initial one (head-on, no spin: SPEC §3.1).
+    let ke_end = num(&s, "final_kinetic_energy");
+    assert!(
+        (ke_end / 0.25 - 0.25).abs() < 0.01,
+        "restitution² = {}",
+        ke_end / 0.25
+    );
+    assert_eq!(rows.last().unwrap()[2], ke_end);
+
+    let fin = fin.expect("final_state.json is written by default");
+    assert_eq!(fin["steps"].as_u64(), Some(steps));
+    let grains = fin["grains"].as_array().unwrap();
+    assert_eq!(grains.len(), 2);
+    for (k, g) in grains.iter().enumerate() {
+        assert_eq!(g["id"].as_u64(), Some(k as u64));
+        for f in ["x", "y", "vx", "vy", "omega", "radius"] {
+            assert!(g[f].is_number(), "{f} in {g}");
+        }
+        assert_eq!(g["fixed"], false);
+        assert_eq!(g["radius"], 0.5);
+    }
+    // Symmetric impact: the grains leave with opposite velocities, grain 0 to the left.
+    assert!(num(&grains[0], "vx") < 0.0 && num(&grains[1], "vx") > 0.0);
+    assert!(fin["contacts"].as_array().unwrap().is_empty());
+}
+
+#[test]
+fn run_native_f64_writes_the_documented_outputs() {
+    check_run("native", "f64");
+}
+
+#[test]
+fn run_native_f32_writes_the_documented_outputs() {
+    check_run("native", "f32");
+}
+
+#[test]
+fn run_rapier_writes_the_documented_outputs() {
+    check_run("rapier", "f64");
+}
+
+#[test]
+fn final_state_can_be_switched_off() {
+    let text = IMPACT.replace(
+        r#""series_every": 7"#,
+        r#""series_every": 7, "final_state": false"#,
+    );
+    let (s, rows, fin) = run_impact(&text, &[]);
+    assert!(fin.is_none());
+    assert_eq!(s["engine"], "native");
+    assert!(!rows.is_empty());
+}
+
+#[test]
+fn a_contact_survives_into_the_final_state() {
+    // A grain resting on a fixed one under gravity keeps its contact and history.
+    let text = r#"{
+      "name": "rest", "engine": "native", "duration": 0.2,
+      "laws": { "rolling": { "model": "fixed" } },
+      "grains": { "list": [ { "x": 0, "y": 0, "d": 1, "fixed": true }, { "x": 0, "y": 0.999, "d": 1 } ] }
+    }"#;
+    let (s, _, fin) = run_impact(text, &[]);
+    assert_eq!(s["contacts"], 1);
+    let fin = fin.unwrap();
+    let c = &fin["contacts"].as_array().unwrap()[0];
+    assert_eq!((c["i"].as_u64(), c["j"].as_u64()), (Some(0), Some(1)));
+    assert_eq!(c["history"].as_array().unwrap().len(), 2);
+    assert_eq!(fin["grains"][0]["fixed"], true);
+}
+
+fn bench_json(extra: &[&str]) -> Value {
+    let mut args = vec![
+        "bench",
+        "--grains",
+        "30",
+        "--steps",
+        "20",
+        "--repeats",
+        "3",
+        "--warmup",
+        "10",
+        "--json",
+    ];
+    args.extend_from_slice(extra);
+    let o = granpile(&args);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let stdout = String::from_utf8(o.stdout).unwrap();
+    assert_eq!(stdout.trim_end().lines().count(), 1, "one object: {stdout}");
+    serde_json::from_str(&stdout).unwrap()
+}
+
+#[test]
+fn bench_json_is_one_object_with_both_engines() {
+    let v = bench_json(&[]);
+    let engines = v["engines"].as_array().unwrap();
+    let names: Vec<&str> = engines
+        .iter()
+        .map(|e| e["engine"].as_str().unwrap())
+        .collect();
+    assert_eq!(names, ["native", "rapier"]);
+    for e in engines {
+        assert!(num(e, "particle_steps_per_s") > 0.0);
+        assert_eq!(e["steps"], 20);
+        // 30 grains: 6 columns × 5 rows; substrate 6 × 1.2 = 7.2 long, 72 disks.
+        assert_eq!(e["free_grains"], 30);
+        assert_eq!(e["grains"], 30 + 72);
+        assert_eq!(e["samples"].as_array().unwrap().len(), 3);
+        for k in ["detection", "forces", "integration"] {
+            assert!(num(&e["stages_s"], k) >= 0.0, "{k}");
+        }
+    }
+}
+
+#[test]
+fn bench_json_one_engine() {
+    let v = bench_json(&["--engine", "native", "--precision", "f32"]);
+    let engines = v["engines"].as_array().unwrap();
+    assert_eq!(engines.len(), 1);
+    assert_eq!(engines[0]["engine"], "native");
+    assert_eq!(engines[0]["precision"], "f32");
+}
+
+#[test]
+fn usage_errors_exit_2() {
+    for args in [
+        &["bench", "--repeats", "0"][..],
+        &["bench", "--grains", "0"],
+        &["bench", "--engine", "bullet"],
+        &["frobnicate"],
+        &["run", "--precision", "f16"],
+    ] {
+        let o = granpile(args);
+        let stderr = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {stderr}");
+        assert!(stderr.contains("error"), "{args:?}: {stderr}");
+        assert!(!stderr.contains("panicked"), "{stderr}");
+    }
+}
+
+#[test]
+fn bench_refuses_f32_with_rapier() {
+    let o = granpile(&[
+        "bench",
+        "--engine",
+        "rapier",
+        "--precision",
+        "f32",
+        "--json",
+    ]);
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr.starts_with("error: --precision: "), "{stderr}");
+    assert!(o.stdout.is_empty());
+}
+
+#[test]
+fn a_missing_scenario_file_is_an_io_error() {
+    let o = granpile(&["run", "/nonexistent/granpile/scenario.json", "--quiet"]);
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1));
+    assert!(
+        stderr.starts_with("error: /nonexistent/granpile/scenario.json: "),
+        "{stderr}"
+    );
+}
+
+#[test]
+fn help_lists_the_subcommands() {
+    let o = granpile(&["--help"]);
+    assert!(o.status.success());
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert!(text.contains("run") && text.contains("bench"), "{text}");
+}

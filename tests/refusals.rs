@@ -1,0 +1,394 @@
+//! Bad scenarios are refused by the real binary: exit code 2, `error: <field path>: …` on stderr, no panic.
+//!
+//! Every case is refused before an engine is built, so these tests need no engine.
+
+use std::path::Path;
+use std::process::{Command, Output};
+
+const BIN: &str = env!("CARGO_BIN_EXE_granpile");
+
+/// A valid two-grain scene; each case edits one part of it.
+const BASE: &str = r#"{
+  "name": "base",
+  "engine": "native",
+  "gravity": [0, 0],
+  "duration": 0.5,
+  "grains": { "list": [ { "x": -0.6, "y": 0, "d": 1, "vx": 0.5 }, { "x": 0.6, "y": 0, "d": 1, "vx": -0.5 } ] }
+}"#;
+
+fn run_scenario(text: &str, extra: &[&str]) -> Output {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("scenario.json");
+    std::fs::write(&path, text).unwrap();
+    let out = dir.path().join("out");
+    let mut cmd = Command::new(BIN);
+    cmd.arg("run")
+        .arg(&path)
+        .arg("--quiet")
+        .arg("--out")
+        .arg(&out)
+        .args(extra);
+    let output = cmd.output().unwrap();
+    assert!(
+        !Path::new(&out).join("summary.json").exists(),
+        "a refused scenario wrote outputs"
+    );
+    output
+}
+
+/// Runs `text` and checks the refusal: exit code 2, stderr `error: <field>: …` with `needles`, no panic.
+fn refuse(text: &str, extra: &[&str], field: &str, needles: &[&str]) {
+    let out = run_scenario(text, extra);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "stderr: {stderr}");
+    assert!(
+        stderr.starts_with(&format!("error: {field}: ")),
+        "expected field {field:?}, got: {stderr}"
+    );
+    for n in needles {
+        assert!(stderr.contains(n), "expected {n:?} in: {stderr}");
+    }
+    assert!(!stderr.contains("panicked"), "{stderr}");
+    assert!(!stderr.contains("RUST_BACKTRACE"), "{stderr}");
+    assert_eq!(
+        stderr.trim_end().lines().count(),
+        1,
+        "one line of error: {stderr}"
+    );
+}
+
+/// BASE with `from` replaced by `to` (which must occur).
+fn edit(from: &str, to: &str) -> String {
+    assert!(BASE.contains(from), "{from}");
+    BASE.replacen(from, to, 1)
+}
+
+/// BASE with extra top-level fields.
+fn with(fields: &str) -> String {
+    edit(
+        r#""duration": 0.5,"#,
+        &format!(r#""duration": 0.5, {fields},"#),
+    )
+}
+
+#[test]
+fn the_base_scenario_is_valid() {
+    // Guard: every refusal below comes from its one edit, not from the base. Parse and set up in-process
+    // (running it needs an engine).
+    let s = granpile::scenario::Scenario::from_json_str(BASE).unwrap();
+    s.setup().unwrap();
+}
+
+#[test]
+fn type_error_names_the_element() {
+    let text = edit(
+        r#"{ "x": 0.6, "y": 0, "d": 1, "vx": -0.5 }"#,
+        r#"{ "x": 0.6, "y": 0, "d": 1, "vx": -0.5 }, { "x": 3, "y": 0, "d": 1 }, { "x": 5, "y": 0, "d": "a" }"#,
+    );
+    refuse(
+        &text,
+        &[],
+        "grains.list[3].d",
+        &[r#"invalid type: string "a", expected f64"#],
+    );
+}
+
+#[test]
+fn negative_diameter() {
+    refuse(
+        &edit(r#""d": 1, "vx": -0.5"#, r#""d": -1, "vx": -0.5"#),
+        &[],
+        "grains.list[1].d",
+        &["> 0", "-1"],
+    );
+}
+
+#[test]
+fn zero_diameter() {
+    refuse(
+        &edit(r#""d": 1, "vx": 0.5"#, r#""d": 0, "vx": 0.5"#),
+        &[],
+        "grains.list[0].d",
+        &["> 0"],
+    );
+}
+
+#[test]
+fn negative_friction() {
+    refuse(
+        &with(r#""laws": {"tangential": {"model": "cundall_strack", "mu": -0.1}}"#),
+        &[],
+        "laws.tangential.mu",
+        &["≥ 0"],
+    );
+}
+
+#[test]
+fn empty_grain_list() {
+    let text = edit(
+        r#"[ { "x": -0.6, "y": 0, "d": 1, "vx": 0.5 }, { "x": 0.6, "y": 0, "d": 1, "vx": -0.5 } ]"#,
+        "[]",
+    );
+    refuse(&text, &[], "grains.list", &["no free grain"]);
+}
+
+#[test]
+fn only_fixed_grains() {
+    let text = edit(
+        r#"[ { "x": -0.6, "y": 0, "d": 1, "vx": 0.5 }, { "x": 0.6, "y": 0, "d": 1, "vx": -0.5 } ]"#,
+        r#"[ { "x": 0, "y": 0, "d": 1, "fixed": true } ]"#,
+    );
+    refuse(&text, &[], "grains.list", &["no free grain", "fixed"]);
+}
+
+#[test]
+fn infinite_number() {
+    refuse(
+        &edit(r#""x": -0.6"#, r#""x": -1e999"#),
+        &[],
+        "grains.list[0].x",
+        &["out of range"],
+    );
+}
+
+#[test]
+fn f32_with_rapier_in_the_scenario() {
+    refuse(
+        &edit(
+            r#""engine": "native","#,
+            r#""engine": "rapier", "precision": "f32","#,
+        ),
+        &[],
+        "precision",
+        &["native"],
+    );
+}
+
+#[test]
+fn f32_with_rapier_from_the_command_line() {
+    refuse(
+        BASE,
+        &["--engine", "rapier", "--precision", "f32"],
+        "precision",
+        &["native"],
+    );
+}
+
+#[test]
+fn zero_duration() {
+    refuse(
+        &edit(r#""duration": 0.5"#, r#""duration": 0"#),
+        &[],
+        "duration",
+        &["> 0"],
+    );
+}
+
+#[test]
+fn negative_duration() {
+    refuse(
+        &edit(r#""duration": 0.5"#, r#""duration": -3"#),
+        &[],
+        "duration",
+        &["> 0"],
+    );
+}
+
+#[test]
+fn missing_duration() {
+    refuse(
+        &edit(r#""duration": 0.5,"#, ""),
+        &[],
+        "duration",
+        &["missing field"],
+    );
+}
+
+#[test]
+fn unknown_engine() {
+    refuse(
+        &edit(r#""engine": "native""#, r#""engine": "bullet""#),
+        &[],
+        "engine",
+        &["unknown variant `bullet`", "rapier", "native"],
+    );
+}
+
+#[test]
+fn unknown_top_level_field() {
+    refuse(
+        &with(r#""gravty": [0, -1]"#),
+        &[],
+        "gravty",
+        &["unknown field", "gravity"],
+    );
+}
+
+#[test]
+fn unknown_grain_field() {
+    refuse(
+        &edit(r#""vx": 0.5"#, r#""vx": 0.5, "vz": 1"#),
+        &[],
+        "grains.list[0].vz",
+        &["unknown field"],
+    );
+}
+
+#[test]
+fn dt_beyond_the_stability_bound() {
+    refuse(
+        &with(r#""dt": 0.2, "laws": {"rolling": {"model": "fixed"}}"#),
+        &[],
+        "dt",
+        &["exceeds the", "stability bound", "use dt <"],
+    );
+}
+
+#[test]
+fn dt_beyond_the_rolling_bound_names_rolling() {
+    // A stiff fixed rolling spring on light grains: the rolling mode is the binding one.
+    // l_c = 1 gives k_r = k_n, ω_r² = k_n (1/I_i + 1/I_j) = 16 k_n for d = 1, m = 1 — four times ω0².
+    refuse(
+        &with(r#""dt": 0.02, "laws": {"rolling": {"model": "fixed", "l_c": 1.0}}"#),
+        &[],
+        "dt",
+        &["rolling stability bound", "ω_r", "use dt <"],
+    );
+}
+
+#[test]
+fn skin_out_of_range() {
+    refuse(&with(r#""skin": 1.0"#), &[], "skin", &["(0, 1)"]);
+}
+
+#[test]
+fn random_placement_impossible() {
+    let text = edit(
+        r#"{ "list": [ { "x": -0.6, "y": 0, "d": 1, "vx": 0.5 }, { "x": 0.6, "y": 0, "d": 1, "vx": -0.5 } ] }"#,
+        r#"{ "random": { "count": 40, "x": [0, 2], "y": [0, 2], "d": [1, 1] } }"#,
+    );
+    refuse(&text, &[], "grains.random.count", &["placed only"]);
+}
+
+#[test]
+fn random_reversed_range() {
+    let text = edit(
+        r#"{ "list": [ { "x": -0.6, "y": 0, "d": 1, "vx": 0.5 }, { "x": 0.6, "y": 0, "d": 1, "vx": -0.5 } ] }"#,
+        r#"{ "random": { "count": 4, "x": [5, -5], "y": [0, 2], "d": [1, 1] } }"#,
+    );
+    refuse(&text, &[], "grains.random.x", &["reversed"]);
+}
+
+#[test]
+fn negative_random_count() {
+    let text = edit(
+        r#"{ "list": [ { "x": -0.6, "y": 0, "d": 1, "vx": 0.5 }, { "x": 0.6, "y": 0, "d": 1, "vx": -0.5 } ] }"#,
+        r#"{ "random": { "count": -4, "x": [-5, 5], "y": [0, 2], "d": [1, 1] } }"#,
+    );
+    refuse(&text, &[], "grains.random.count", &["invalid value"]);
+}
+
+#[test]
+fn lattice_spacing_below_the_diameter() {
+    let text = edit(
+        r#"{ "list": [ { "x": -0.6, "y": 0, "d": 1, "vx": 0.5 }, { "x": 0.6, "y": 0, "d": 1, "vx": -0.5 } ] }"#,
+        r#"{ "lattice": { "columns": 3, "rows": 2, "spacing": 0.9, "origin": [0, 1], "d": [0.95, 1.05] } }"#,
+    );
+    refuse(&text, &[], "grains.lattice.spacing", &["overlap"]);
+}
+
+#[test]
+fn unknown_grain_set() {
+    let text = edit(r#"{ "list": ["#, r#"{ "hexagonal": ["#);
+    refuse(&text, &[], "grains", &["unknown variant `hexagonal`"]);
+}
+
+#[test]
+fn substrate_not_a_whole_number_of_disks() {
+    refuse(
+        &with(r#""substrate": {"length": 20.05, "diameter": 0.1}"#),
+        &[],
+        "substrate.length",
+        &["multiple"],
+    );
+}
+
+#[test]
+fn restitution_out_of_range() {
+    refuse(
+        &with(r#""laws": {"normal": {"e_n": 1.5}}"#),
+        &[],
+        "laws.normal.e_n",
+        &["1.5"],
+    );
+}
+
+#[test]
+fn restitution_and_damping_ratio_together() {
+    refuse(
+        &with(r#""laws": {"normal": {"e_n": 0.5, "zeta": 0.2}}"#),
+        &[],
+        "laws.normal",
+        &["either"],
+    );
+}
+
+#[test]
+fn rolling_resistance_without_friction() {
+    refuse(
+        &with(r#""laws": {"tangential": {"model": "none"}, "rolling": {"model": "fixed"}}"#),
+        &[],
+        "laws.rolling",
+        &["friction"],
+    );
+}
+
+#[test]
+fn unknown_rolling_model() {
+    refuse(
+        &with(r#""laws": {"rolling": {"model": "jiang"}}"#),
+        &[],
+        "laws.rolling.model",
+        &["unknown variant `jiang`", "contact_length"],
+    );
+}
+
+#[test]
+fn zero_series_interval() {
+    refuse(
+        &with(r#""outputs": {"series_every": 0}"#),
+        &[],
+        "outputs.series_every",
+        &["at least 1"],
+    );
+}
+
+#[test]
+fn unsafe_name() {
+    refuse(
+        &edit(r#""name": "base""#, r#""name": "../../etc""#),
+        &[],
+        "name",
+        &["output folder"],
+    );
+}
+
+#[test]
+fn gravity_with_one_component() {
+    refuse(
+        &edit(r#""gravity": [0, 0]"#, r#""gravity": [0]"#),
+        &[],
+        "gravity",
+        &["invalid length 1"],
+    );
+}
+
+#[test]
+fn malformed_json() {
+    refuse(
+        &edit(r#""duration": 0.5,"#, r#""duration": 0.5"#),
+        &[],
+        "scenario",
+        &["expected", "line"],
+    );
+}
