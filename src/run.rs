@@ -312,3 +312,41 @@ pub fn write_outputs(dir: &Path, scenario: &Scenario, report: &RunReport) -> Res
     }
     fsio::write_json(&dir.join(SUMMARY_FILE), &report.summary)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn series_csv_round_trips_every_value() {
+        let rows = [
+            SeriesRow {
+                step: 0,
+                t: 0.0,
+                kinetic_energy: 0.25,
+                contacts: 0,
+                max_overlap: 0.0,
+            },
+            SeriesRow {
+                step: 7,
+                t: 7.0 * 0.0011472,
+                kinetic_energy: 1.0 / 3.0,
+                contacts: 12,
+                max_overlap: 1.234e-5,
+            },
+        ];
+        let text = series_csv(&rows);
+        let mut lines = text.lines();
+        assert_eq!(lines.next(), Some(SERIES_HEADER));
+        for (line, r) in lines.zip(rows.iter()) {
+            let v: Vec<&str> = line.split(',').collect();
+            assert_eq!(v.len(), 5);
+            assert_eq!(v[0].parse::<u64>().unwrap(), r.step);
+            assert_eq!(v[1].parse::<f64>().unwrap(), r.t);
+            assert_eq!(v[2].parse::<f64>().unwrap(), r.kinetic_energy);
+            assert_eq!(v[3].parse::<usize>().unwrap(), r.contacts);
+            assert_eq!(v[4].parse::<f64>().unwrap(), r.max_overlap);
+        }
+        assert_eq!(text.lines().count(), 3);
+    }
+}
