@@ -128,11 +128,14 @@ fn run_command(a: RunArgs) -> Result<()> {
         files.push(FINAL_STATE_FILE);
     }
     say(&format!(
-        "{}: {} engine ({:?}), {} grains ({} free), {} steps of dt = {:.4e} (t = {:.4}) in {:.2} s \
+        "{}: {} engine ({}), {} grains ({} free), {} steps of dt = {:.4e} (t = {:.4}) in {:.2} s \
          ({:.3e} particle-steps/s)\nfinal: kinetic energy {:.4e}, {} contacts, max overlap {:.3e}\nwrote {} in {}\n",
         s.scenario,
         s.engine,
-        s.precision,
+        match s.precision {
+            Precision::F64 => "f64",
+            Precision::F32 => "f32",
+        },
         s.grains,
         s.free_grains,
         s.steps,

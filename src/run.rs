@@ -1,7 +1,8 @@
 //! `granpile run`: step a scenario for its duration and record what happened.
 //!
 //! [`run`] is the library entry point (the CLI, the tests and the benches call it). It records a time series
-//! every `outputs.series_every` steps (and at the first and the last step), then writes, each atomically
+//! every `outputs.series_every` steps (and at the first and the last step), removes the free grains that fell
+//! below `remove_below` (checked every [`REMOVAL_CHECK_EVERY`] steps at most), then writes, each atomically
 //! through [`crate::fsio`]:
 //! - `series.csv`: `step,t,kinetic_energy,contacts,max_overlap`;
 //! - `summary.json`: [`Summary`];
@@ -29,6 +30,9 @@ pub const SERIES_FILE: &str = "series.csv";
 pub const SUMMARY_FILE: &str = "summary.json";
 /// See [`SERIES_FILE`].
 pub const FINAL_STATE_FILE: &str = "final_state.json";
+
+/// Steps between two checks for grains below `remove_below` (at most; series rows also end a chunk).
+pub const REMOVAL_CHECK_EVERY: u64 = 100;
 
 /// Header of `series.csv`.
 pub const SERIES_HEADER: &str = "step,t,kinetic_energy,contacts,max_overlap";
@@ -101,6 +105,8 @@ pub struct Summary {
     pub grains: usize,
     /// Free grains at the end.
     pub free_grains: usize,
+    /// Free grains removed below `remove_below`.
+    pub removed: usize,
     /// Steps taken.
     pub steps: u64,
     /// Time step.
@@ -109,7 +115,7 @@ pub struct Summary {
     pub simulated_time: f64,
     /// Wall time of the stepping loop, seconds.
     pub wall_time_s: f64,
-    /// grains × steps / wall time.
+    /// Σ grains × steps / wall time (grains counted free and fixed, as they were at each step).
     pub particle_steps_per_s: f64,
     /// Kinetic energy at the end.
     pub final_kinetic_energy: f64,
@@ -250,14 +256,31 @@ pub fn run(scenario: &Scenario, opts: &RunOptions) -> Result<RunReport> {
     let bar = progress_bar(total, opts.progress);
     let mut series = vec![row(engine.as_ref())];
     let mut wall = Duration::ZERO;
+    let mut removed = 0;
+    let mut particle_steps = 0.0;
     let mut done = 0;
     while done < total {
-        let n = every.min(total - done);
+        // Up to the next series row, the next removal check or the end, whichever comes first.
+        let next_row = (done / every + 1) * every;
+        let mut n = next_row.min(total) - done;
+        if scenario.remove_below.is_some() {
+            n = n.min(REMOVAL_CHECK_EVERY);
+        }
         let start = Instant::now();
         engine.run(n);
         wall += start.elapsed();
+        particle_steps += (engine.grains().len() as u64 * n) as f64;
         done += n;
-        series.push(row(engine.as_ref()));
+        if let Some(y) = scenario.remove_below {
+            let gone = engine.grains().free_below(y);
+            if !gone.is_empty() {
+                removed += gone.len();
+                engine.remove_grains(&gone);
+            }
+        }
+        if done % every == 0 || done == total {
+            series.push(row(engine.as_ref()));
+        }
         bar.set_position(done);
     }
     bar.finish_and_clear();
@@ -271,12 +294,13 @@ pub fn run(scenario: &Scenario, opts: &RunOptions) -> Result<RunReport> {
         precision: scenario.precision,
         grains: g.len(),
         free_grains: g.n_free,
+        removed,
         steps: engine.steps(),
         dt: engine.dt(),
         simulated_time: engine.time(),
         wall_time_s: wall_s,
         particle_steps_per_s: if wall_s > 0.0 {
-            g.len() as f64 * total as f64 / wall_s
+            particle_steps / wall_s
         } else {
             0.0
         },

@@ -79,6 +79,7 @@ fn check_run(engine: &str, precision: &str) {
     assert_eq!(s["precision"], precision);
     assert_eq!(s["grains"], 2);
     assert_eq!(s["free_grains"], 2);
+    assert_eq!(s["removed"], 0);
     let dt = num(&s, "dt");
     let steps = s["steps"].as_u64().unwrap();
     // The steps cover the duration: ceil(duration / dt).
@@ -280,4 +281,29 @@ fn help_lists_the_subcommands() {
     assert!(o.status.success());
     let text = String::from_utf8_lossy(&o.stdout);
     assert!(text.contains("run") && text.contains("bench"), "{text}");
+}
+
+#[test]
+fn grains_below_remove_below_leave_the_system() {
+    // Two grains side by side fall freely from rest; only one has a substrate disk beneath it.
+    // Free fall to y = -1 from y = 2 takes sqrt(2 · 3) ≈ 2.45 < duration.
+    let text = r#"{
+      "name": "spill", "engine": "native", "duration": 3.0, "remove_below": -1.0,
+      "grains": { "list": [ { "x": 0, "y": 2, "d": 1 }, { "x": 5, "y": 2, "d": 1 } ] },
+      "substrate": { "length": 1.0, "diameter": 0.1 },
+      "outputs": { "series_every": 50 }
+    }"#;
+    let (s, _, fin) = run_impact(text, &[]);
+    assert_eq!(s["removed"], 1);
+    assert_eq!(s["free_grains"], 1);
+    let fin = fin.unwrap();
+    let free: Vec<&Value> = fin["grains"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|g| g["fixed"] == false)
+        .collect();
+    assert_eq!(free.len(), 1);
+    assert_eq!(free[0]["id"], 0, "the grain above the substrate stays");
+    assert!(num(free[0], "y") > 0.0);
 }

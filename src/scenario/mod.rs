@@ -73,6 +73,10 @@ pub struct Scenario {
     /// Optional substrate of fixed disks.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub substrate: Option<Substrate>,
+    /// Free grains whose centre falls below this height leave the system (SPEC §5.1 uses −d: grains that
+    /// fall past the substrate's ends). Default: none are removed.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub remove_below: Option<f64>,
     /// What to record.
     #[serde(default)]
     pub outputs: Outputs,
@@ -200,6 +204,14 @@ impl Scenario {
         }
         if let Some(dt) = self.dt {
             finite_positive("dt", dt)?;
+        }
+        if let Some(y) = self.remove_below {
+            if !y.is_finite() {
+                return Err(Error::input(
+                    "remove_below",
+                    format!("must be a finite height, got {y}"),
+                ));
+            }
         }
         finite_positive("duration", self.duration)?;
         if !(self.skin.is_finite() && self.skin > 0.0 && self.skin < 1.0) {
