@@ -2,9 +2,10 @@
 //!
 //! The heap is scenarios/bench-heap.json (50 × 40 grains on a lattice of spacing 1.2 above a substrate of
 //! length 60), rescaled for another grain count: ≈ sqrt(5N/4) columns, as many rows as needed, the substrate as
-//! wide as the lattice. Per engine: build, let the lattice fall for the warm-up steps (so that contacts exist
-//! and the neighbour lists are in their running regime), then time `repeats` consecutive blocks of `steps`
-//! steps. The rate is (free + fixed grains) × steps / wall time of a block; the reported rate is the median
+//! wide as the lattice. Per engine: build, let the lattice fall and settle for the warm-up steps (default
+//! 20 000 ≈ 20 time units, the deposition time of the LAMMPS reference in shared/anchors/lammps), removing the
+//! grains that spill past the substrate's ends (`remove_below`), then time `repeats` consecutive blocks of
+//! `steps` steps on the dense pile. The rate is (free + fixed grains) × steps / wall time of a block; the reported rate is the median
 //! over blocks, with the stage split of that median block.
 
 use std::time::Instant;
@@ -13,7 +14,7 @@ use serde::Serialize;
 
 use crate::engine::{self, EngineKind, Precision};
 use crate::error::{Error, Result};
-use crate::run::StageSeconds;
+use crate::run::{StageSeconds, REMOVAL_CHECK_EVERY};
 use crate::scenario::{GrainSet, Scenario, BENCH_SCENARIO, MAX_GRAINS};
 
 /// What to benchmark.
@@ -40,7 +41,7 @@ impl Default for BenchOptions {
             grains: 2000,
             steps: 1000,
             repeats: 3,
-            warmup: 1000,
+            warmup: 20_000,
             native_precision: Precision::F64,
         }
     }
@@ -133,7 +134,20 @@ pub fn bench_engine(
     s.precision = precision;
     let prepared = s.prepare()?;
     let mut e = engine::build(kind, precision, prepared.setup);
-    e.run(opts.warmup);
+    // Warm-up, removing grains that spill past the substrate (the timed blocks remove none, so that every
+    // block steps a fixed set of grains).
+    let mut left = opts.warmup;
+    while left > 0 {
+        let n = left.min(REMOVAL_CHECK_EVERY);
+        e.run(n);
+        left -= n;
+        if let Some(y) = s.remove_below {
+            let gone = e.grains().free_below(y);
+            if !gone.is_empty() {
+                e.remove_grains(&gone);
+            }
+        }
+    }
     let mut samples = Vec::with_capacity(opts.repeats);
     let mut stages = Vec::with_capacity(opts.repeats);
     for _ in 0..opts.repeats {
@@ -201,10 +215,11 @@ pub fn bench(opts: &BenchOptions) -> Result<BenchReport> {
 pub fn table(report: &BenchReport) -> String {
     let mut out = String::new();
     out.push_str(&format!(
-        "{:<8} {:<9} {:>7} {:>7} {:>18} {:>10} {:>10} {:>12}\n",
+        "{:<8} {:<9} {:>7} {:>7} {:>7} {:>18} {:>10} {:>10} {:>12}\n",
         "engine",
         "precision",
         "grains",
+        "free",
         "steps",
         "particle-steps/s",
         "detection",
@@ -216,13 +231,14 @@ pub fn table(report: &BenchReport) -> String {
         let total = (s.detection + s.forces + s.integration).max(f64::MIN_POSITIVE);
         let pct = |x: f64| format!("{:.0}%", 100.0 * x / total);
         out.push_str(&format!(
-            "{:<8} {:<9} {:>7} {:>7} {:>18.4e} {:>10} {:>10} {:>12}\n",
+            "{:<8} {:<9} {:>7} {:>7} {:>7} {:>18.4e} {:>10} {:>10} {:>12}\n",
             e.engine.to_string(),
             match e.precision {
                 Precision::F64 => "f64",
                 Precision::F32 => "f32",
             },
             e.grains,
+            e.free_grains,
             e.steps,
             e.particle_steps_per_s,
             pct(s.detection),

@@ -68,8 +68,9 @@ pub struct BenchArgs {
     /// Timed repeats; the median is reported.
     #[arg(long, default_value_t = 3, value_parser = clap::value_parser!(u64).range(1..=1000))]
     pub repeats: u64,
-    /// Untimed warm-up steps (the lattice falls onto the substrate).
-    #[arg(long, default_value_t = 1000)]
+    /// Untimed warm-up steps: the lattice falls and settles into a dense pile (20 000 steps ≈ 20 time units,
+    /// as the LAMMPS reference deposition); grains spilling past the substrate are removed meanwhile.
+    #[arg(long, default_value_t = 20_000)]
     pub warmup: u64,
     /// Kernel precision of the native engine (the rapier engine is always f64).
     #[arg(long, value_enum, default_value_t = Precision::F64)]

@@ -11,10 +11,11 @@ use crate::geometry::ContactGeometry;
 use crate::real::Real;
 
 /// Scenario section `laws.rolling`.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "model", rename_all = "snake_case", deny_unknown_fields)]
 pub enum RollingConfig {
     /// No rolling resistance (the earlier study's model): no history, no work.
+    #[default]
     None,
     /// The same contact length for every contact at every time.
     Fixed {
@@ -38,12 +39,6 @@ pub enum RollingConfig {
 
 fn default_l_c() -> f64 {
     0.05
-}
-
-impl Default for RollingConfig {
-    fn default() -> Self {
-        RollingConfig::None
-    }
 }
 
 /// How a contact-length dependent rolling law measures l_c.
