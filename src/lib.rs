@@ -8,8 +8,12 @@
 //! - [`integrate`]: velocity Verlet stages;
 //! - [`engine`]: the engine interface, the Rapier and the native engine, the shared pair evaluation;
 //! - [`error`]: errors and exit codes; [`fsio`]: atomic writes;
+//! - [`scenario`]: the scenario format, validation and set-up;
+//! - [`run`]: the run loop and its outputs; [`bench`]: the engine benchmark; [`cli`]: the command line;
 //! - [`render`]: pictures of piles (PNG, SVG); [`export`]: VTK, LAMMPS and CSV files; [`plot`]: time-series plots.
 
+pub mod bench;
+pub mod cli;
 pub mod engine;
 pub mod error;
 pub mod export;
@@ -17,6 +21,8 @@ pub mod fsio;
 pub mod integrate;
 pub mod plot;
 pub mod render;
+pub mod run;
+pub mod scenario;
 pub mod state;
 
 pub use granpile_hooks as hooks;
