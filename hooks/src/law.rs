@@ -34,8 +34,9 @@ use crate::rolling::{self, ContactLength, RollingConfig};
 use crate::slider::capped_spring;
 use crate::tangential::{self, TangentialConfig};
 
-/// Scenario section `laws`.
-#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+/// Scenario section `laws`. `Default` is the paper's law set with the onset correction on, the same as an
+/// empty `{}` in a scenario.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct LawConfig {
     /// Normal spring-dashpot.
@@ -54,6 +55,17 @@ pub struct LawConfig {
 
 fn default_true() -> bool {
     true
+}
+
+impl Default for LawConfig {
+    fn default() -> Self {
+        Self {
+            normal: NormalConfig::default(),
+            tangential: TangentialConfig::default(),
+            rolling: RollingConfig::default(),
+            onset_correction: default_true(),
+        }
+    }
 }
 
 /// Where each sub-model keeps its history inside a contact's history slice.
@@ -396,5 +408,69 @@ impl<F: Real> ContactLaws<F> {
 
         out.force_on_j = [f_n * n[0] + out.f_t * t[0], f_n * n[1] + out.f_t * t[1]];
         out
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_default_law_set_is_the_empty_scenario_section() {
+        let parsed: LawConfig = serde_json::from_str("{}").unwrap();
+        assert_eq!(parsed, LawConfig::default());
+    }
+
+    #[test]
+    fn history_is_declared_only_for_what_the_scene_uses() {
+        let frictionless = LawConfig {
+            tangential: TangentialConfig::None,
+            ..Default::default()
+        };
+        assert_eq!(
+            ContactLaws::compile(&frictionless).unwrap().history_len(),
+            0
+        );
+        let plain = ContactLaws::compile(&LawConfig::default()).unwrap();
+        assert_eq!(
+            plain.layout(),
+            HistoryLayout {
+                tangential: Some(0),
+                rolling: None,
+                len: 1
+            }
+        );
+        let rolling = LawConfig {
+            rolling: RollingConfig::Fixed {
+                l_c: 0.05,
+                gamma_r: 0.0,
+            },
+            ..Default::default()
+        };
+        let l = ContactLaws::compile(&rolling).unwrap().layout();
+        assert_eq!(
+            l,
+            HistoryLayout {
+                tangential: Some(0),
+                rolling: Some(1),
+                len: 2
+            }
+        );
+    }
+
+    #[test]
+    fn rolling_without_friction_is_refused() {
+        let cfg = LawConfig {
+            tangential: TangentialConfig::None,
+            rolling: RollingConfig::Fixed {
+                l_c: 0.05,
+                gamma_r: 0.0,
+            },
+            ..Default::default()
+        };
+        assert_eq!(
+            ContactLaws::compile(&cfg).unwrap_err().field,
+            "laws.rolling"
+        );
     }
 }
