@@ -1,0 +1,535 @@
+//! Protocol configuration: every parameter of the deposition (SPEC §5.1), the discharge (§5.2), the
+//! equilibrium detector (§5.3) and the surface measurement, with the SPEC defaults.
+//!
+//! All sections are serde structs with `deny_unknown_fields`, so a misspelt field is an error, not a silent
+//! default. [`DepositionConfig::validate`] and [`DischargeConfig::validate`] name the field at fault.
+
+use serde::{Deserialize, Serialize};
+
+use granpile_hooks::{ContactLaws, GrainExtremes};
+
+use crate::engine::Precision;
+use crate::error::{Error, Result};
+use crate::state::mass_for_diameter;
+
+/// Gravity in the protocol's units (SPEC §1: g = 1 along −y).
+pub const GRAVITY: [f64; 2] = [0.0, -1.0];
+
+/// Scenario section `deposition` (SPEC §5.1).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DepositionConfig {
+    /// Substrate length L in d (required; the SPEC grid is 25, 50, 100, 200).
+    pub length: f64,
+    /// Substrate disk diameter d_s (SPEC §2: 0.1 d). L/d_s must be an integer: the substrate is L/d_s touching
+    /// disks whose surfaces span exactly [−L/2, L/2].
+    #[serde(default = "default_substrate_diameter")]
+    pub substrate_diameter: f64,
+    /// Height of the release line (the centre line of every new row) above the substrate; default L
+    /// (choice: SPEC "at height L" read as the row's centre line).
+    #[serde(default)]
+    pub release_height: Option<f64>,
+    /// Filling ratio of a row: sum of diameters / L (SPEC: 0.5).
+    #[serde(default = "default_filling")]
+    pub filling: f64,
+    /// Smallest free-grain diameter (SPEC §2: 0.95 d).
+    #[serde(default = "default_d_min")]
+    pub d_min: f64,
+    /// Largest free-grain diameter (SPEC §2: 1.05 d); the heaviest grain has mass 1.
+    #[serde(default = "default_d_max")]
+    pub d_max: f64,
+    /// Time between rows; default sqrt(2 d_max / g), the time a row takes to fall d_max from rest (SPEC §5.1).
+    #[serde(default)]
+    pub row_interval: Option<f64>,
+    /// Free grains whose centre is below y = −removal_depth leave the system (SPEC §5.1 choice: 1 d).
+    #[serde(default = "default_removal_depth")]
+    pub removal_depth: f64,
+    /// The rain stops once the pile count changed by less than this fraction over the last
+    /// `stationary_rows` rows (SPEC §5.1 choice: 1%).
+    #[serde(default = "default_stationary_tolerance")]
+    pub stationary_tolerance: f64,
+    /// Number of rows over which stationarity is judged (SPEC §5.1 choice: 20).
+    #[serde(default = "default_stationary_rows")]
+    pub stationary_rows: usize,
+    /// Longest simulated time of the rain phase (sqrt(d/g)); reaching it ends the run as `time_limit`.
+    #[serde(default = "default_rain_max_time")]
+    pub max_time: f64,
+    /// Longest simulated time of the relaxation after the rain; reaching it ends the run as `time_limit`.
+    #[serde(default = "default_relax_max_time")]
+    pub relax_max_time: f64,
+    /// Mechanical equilibrium criteria (SPEC §5.3).
+    #[serde(default)]
+    pub equilibrium: EquilibriumConfig,
+    /// Free-surface measurement.
+    #[serde(default)]
+    pub surface: SurfaceConfig,
+    /// Time step; default the laws' default (SPEC §4: t_c(min)/50 or smaller). Checked against every
+    /// stability bound.
+    #[serde(default)]
+    pub dt: Option<f64>,
+    /// Verlet skin passed to the engine (d).
+    #[serde(default = "default_skin")]
+    pub skin: f64,
+    /// Float type of the native engine's kernel.
+    #[serde(default)]
+    pub precision: Precision,
+    /// Overlap (d) at which a contact-length rolling stiffness is evaluated for the stability bound.
+    #[serde(default = "default_stability_overlap")]
+    pub stability_overlap: f64,
+    /// Simulated time between intermediate checkpoints (written to the run's checkpoint path, if any);
+    /// none by default.
+    #[serde(default)]
+    pub checkpoint_every: Option<f64>,
+}
+
+fn default_substrate_diameter() -> f64 {
+    0.1
+}
+fn default_filling() -> f64 {
+    0.5
+}
+fn default_d_min() -> f64 {
+    0.95
+}
+fn default_d_max() -> f64 {
+    1.05
+}
+fn default_removal_depth() -> f64 {
+    1.0
+}
+fn default_stationary_tolerance() -> f64 {
+    0.01
+}
+fn default_stationary_rows() -> usize {
+    20
+}
+fn default_rain_max_time() -> f64 {
+    3000.0
+}
+fn default_relax_max_time() -> f64 {
+    1000.0
+}
+fn default_skin() -> f64 {
+    0.2
+}
+fn default_stability_overlap() -> f64 {
+    0.05
+}
+
+/// Criteria of mechanical equilibrium (SPEC §5.3). Each threshold is a scenario field.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct EquilibriumConfig {
+    /// Steps between two checks (removal of fallen grains happens at the same cadence).
+    #[serde(default = "default_check_every")]
+    pub check_every: u64,
+    /// Kinetic energy per free grain, in m_max g d (SPEC: 1e-8).
+    #[serde(default = "default_kinetic_energy")]
+    pub kinetic_energy: f64,
+    /// Net force on each grain (contacts + weight), in its own weight m_i g (SPEC: 1e-4).
+    #[serde(default = "default_force")]
+    pub force: f64,
+    /// Net torque on each grain, in m_max g d (SPEC: 1e-4).
+    #[serde(default = "default_torque")]
+    pub torque: f64,
+    /// |vertical substrate reaction − total weight| / total weight (SPEC: 1e-3).
+    #[serde(default = "default_substrate")]
+    pub substrate_vertical: f64,
+    /// |horizontal substrate reaction| / total weight (SPEC "≈ 0"; choice 1e-3).
+    #[serde(default = "default_substrate")]
+    pub substrate_horizontal: f64,
+}
+
+fn default_check_every() -> u64 {
+    200
+}
+fn default_kinetic_energy() -> f64 {
+    1e-8
+}
+fn default_force() -> f64 {
+    1e-4
+}
+fn default_torque() -> f64 {
+    1e-4
+}
+fn default_substrate() -> f64 {
+    1e-3
+}
+
+impl Default for EquilibriumConfig {
+    fn default() -> Self {
+        Self {
+            check_every: default_check_every(),
+            kinetic_energy: default_kinetic_energy(),
+            force: default_force(),
+            torque: default_torque(),
+            substrate_vertical: default_substrate(),
+            substrate_horizontal: default_substrate(),
+        }
+    }
+}
+
+impl EquilibriumConfig {
+    /// Checks every threshold; `prefix` is the dotted path of this section.
+    pub fn validate(&self, prefix: &str) -> Result<()> {
+        if self.check_every == 0 {
+            return Err(Error::input(
+                format!("{prefix}.check_every"),
+                "must be ≥ 1 step",
+            ));
+        }
+        for (name, v) in [
+            ("kinetic_energy", self.kinetic_energy),
+            ("force", self.force),
+            ("torque", self.torque),
+            ("substrate_vertical", self.substrate_vertical),
+            ("substrate_horizontal", self.substrate_horizontal),
+        ] {
+            positive(&format!("{prefix}.{name}"), v)?;
+        }
+        Ok(())
+    }
+}
+
+/// How the free-surface angle is measured (see [`crate::protocol::measure::surface_angle`]).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SurfaceConfig {
+    /// Width of the columns in which the highest grain top is taken (d).
+    #[serde(default = "default_bin")]
+    pub bin: f64,
+    /// Columns whose centre lies within this distance of x = 0 are left out (the rounded apex).
+    #[serde(default = "default_central")]
+    pub central_exclusion: f64,
+    /// Columns whose centre lies within this distance of a substrate end are left out (the rounded foot).
+    #[serde(default = "default_edge")]
+    pub edge_exclusion: f64,
+}
+
+fn default_bin() -> f64 {
+    1.0
+}
+fn default_central() -> f64 {
+    2.0
+}
+fn default_edge() -> f64 {
+    1.0
+}
+
+impl Default for SurfaceConfig {
+    fn default() -> Self {
+        Self {
+            bin: default_bin(),
+            central_exclusion: default_central(),
+            edge_exclusion: default_edge(),
+        }
+    }
+}
+
+impl SurfaceConfig {
+    /// Checks the fields; `prefix` is the dotted path of this section.
+    pub fn validate(&self, prefix: &str) -> Result<()> {
+        positive(&format!("{prefix}.bin"), self.bin)?;
+        non_negative(
+            &format!("{prefix}.central_exclusion"),
+            self.central_exclusion,
+        )?;
+        non_negative(&format!("{prefix}.edge_exclusion"), self.edge_exclusion)
+    }
+}
+
+impl DepositionConfig {
+    /// The SPEC defaults for a substrate of length `length`.
+    pub fn new(length: f64) -> Self {
+        Self {
+            length,
+            substrate_diameter: default_substrate_diameter(),
+            release_height: None,
+            filling: default_filling(),
+            d_min: default_d_min(),
+            d_max: default_d_max(),
+            row_interval: None,
+            removal_depth: default_removal_depth(),
+            stationary_tolerance: default_stationary_tolerance(),
+            stationary_rows: default_stationary_rows(),
+            max_time: default_rain_max_time(),
+            relax_max_time: default_relax_max_time(),
+            equilibrium: EquilibriumConfig::default(),
+            surface: SurfaceConfig::default(),
+            dt: None,
+            skin: default_skin(),
+            precision: Precision::default(),
+            stability_overlap: default_stability_overlap(),
+            checkpoint_every: None,
+        }
+    }
+
+    /// Height of the release line (default L).
+    pub fn release_height(&self) -> f64 {
+        self.release_height.unwrap_or(self.length)
+    }
+
+    /// Time between rows (default sqrt(2 d_max / g)).
+    pub fn row_interval(&self) -> f64 {
+        self.row_interval
+            .unwrap_or_else(|| (2.0 * self.d_max / -GRAVITY[1]).sqrt())
+    }
+
+    /// Number of substrate disks, L / d_s.
+    pub fn substrate_count(&self) -> usize {
+        (self.length / self.substrate_diameter).round() as usize
+    }
+
+    /// Extremes of the free-grain population for the stability bounds: the lightest grain has diameter d_min.
+    pub fn extremes(&self) -> GrainExtremes {
+        let m_min = mass_for_diameter(self.d_min, self.d_max);
+        GrainExtremes {
+            m_min,
+            i_min: m_min * self.d_min * self.d_min / 8.0,
+            r_max: 0.5 * self.d_max,
+            free_pairs: true,
+            overlap_for_bound: self.stability_overlap,
+        }
+    }
+
+    /// The time step: the configured one if it passes every stability bound, else the laws' default.
+    pub fn time_step(&self, laws: &ContactLaws<f64>) -> Result<f64> {
+        let ext = self.extremes();
+        match self.dt {
+            None => Ok(laws.default_dt(&ext)),
+            Some(dt) => {
+                positive("deposition.dt", dt)?;
+                laws.check_dt(dt, &ext).map_err(|b| {
+                    Error::input(
+                        "deposition.dt",
+                        format!(
+                            "{dt} is beyond the stability bound of the {} mode (ω = {:.4}, dt must be < {:.6}); \
+                             leave dt out for the default {:.6}",
+                            b.mode,
+                            b.omega,
+                            b.dt_max,
+                            laws.default_dt(&ext)
+                        ),
+                    )
+                })?;
+                Ok(dt)
+            }
+        }
+    }
+
+    /// Checks every field and names the one at fault.
+    pub fn validate(&self) -> Result<()> {
+        positive("deposition.length", self.length)?;
+        positive("deposition.substrate_diameter", self.substrate_diameter)?;
+        let n = self.length / self.substrate_diameter;
+        if (n - n.round()).abs() > 1e-6 * n.max(1.0) || n.round() < 2.0 {
+            return Err(Error::input(
+                "deposition.length",
+                format!(
+                    "must be a whole number (≥ 2) of substrate diameters ({}), got L/d_s = {n}; \
+                     adjust length or substrate_diameter",
+                    self.substrate_diameter
+                ),
+            ));
+        }
+        if let Some(h) = self.release_height {
+            positive("deposition.release_height", h)?;
+            if h <= self.d_max {
+                return Err(Error::input(
+                    "deposition.release_height",
+                    format!("must be above the substrate by more than d_max, got {h}"),
+                ));
+            }
+        }
+        positive("deposition.d_min", self.d_min)?;
+        positive("deposition.d_max", self.d_max)?;
+        if self.d_min > self.d_max {
+            return Err(Error::input(
+                "deposition.d_min",
+                format!("must not exceed d_max ({}), got {}", self.d_max, self.d_min),
+            ));
+        }
+        if !(self.filling.is_finite() && self.filling > 0.0 && self.filling < 1.0) {
+            return Err(Error::input(
+                "deposition.filling",
+                format!("must be in (0, 1), got {}", self.filling),
+            ));
+        }
+        if self.filling * self.length < 0.5 * (self.d_min + self.d_max) {
+            return Err(Error::input(
+                "deposition.filling",
+                format!(
+                    "a row of filling × L = {} d holds no grain; raise filling or length",
+                    self.filling * self.length
+                ),
+            ));
+        }
+        if (1.0 - self.filling) * self.length <= self.d_max {
+            return Err(Error::input(
+                "deposition.filling",
+                format!(
+                    "leaves (1 − filling) × L = {} d of free line, less than d_max: lower filling",
+                    (1.0 - self.filling) * self.length
+                ),
+            ));
+        }
+        if let Some(t) = self.row_interval {
+            positive("deposition.row_interval", t)?;
+        }
+        positive("deposition.removal_depth", self.removal_depth)?;
+        positive("deposition.stationary_tolerance", self.stationary_tolerance)?;
+        if self.stationary_rows == 0 {
+            return Err(Error::input(
+                "deposition.stationary_rows",
+                "must be ≥ 1 row",
+            ));
+        }
+        positive("deposition.max_time", self.max_time)?;
+        positive("deposition.relax_max_time", self.relax_max_time)?;
+        self.equilibrium.validate("deposition.equilibrium")?;
+        self.surface.validate("deposition.surface")?;
+        non_negative("deposition.skin", self.skin)?;
+        positive("deposition.stability_overlap", self.stability_overlap)?;
+        if let Some(t) = self.checkpoint_every {
+            positive("deposition.checkpoint_every", t)?;
+        }
+        Ok(())
+    }
+}
+
+/// Scenario section `discharge` (SPEC §5.2).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DischargeConfig {
+    /// Longest simulated time of a discharge; reaching it ends the run as `time_limit`.
+    #[serde(default = "default_discharge_max_time")]
+    pub max_time: f64,
+    /// Grains below y = −removal_depth leave the system; default: the deposition's value.
+    #[serde(default)]
+    pub removal_depth: Option<f64>,
+    /// The pile above the orifice counts as gone once no grain has covered x = 0 for this long (sqrt(d/g)):
+    /// a single instant without a grain over the orifice can happen inside a flow.
+    #[serde(default = "default_empty_hold")]
+    pub empty_hold: f64,
+    /// Mechanical equilibrium criteria (SPEC §5.3) for the clogged state.
+    #[serde(default)]
+    pub equilibrium: EquilibriumConfig,
+    /// Run the discharge with another engine than the one that deposited the pile.
+    #[serde(default)]
+    pub engine: Option<EngineOverride>,
+}
+
+/// Engine and precision of a discharge, when they differ from the checkpoint's.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct EngineOverride {
+    /// Engine kind.
+    pub kind: crate::engine::EngineKind,
+    /// Kernel precision.
+    #[serde(default)]
+    pub precision: Precision,
+}
+
+fn default_discharge_max_time() -> f64 {
+    1000.0
+}
+fn default_empty_hold() -> f64 {
+    1.0
+}
+
+impl Default for DischargeConfig {
+    fn default() -> Self {
+        Self {
+            max_time: default_discharge_max_time(),
+            removal_depth: None,
+            empty_hold: default_empty_hold(),
+            equilibrium: EquilibriumConfig::default(),
+            engine: None,
+        }
+    }
+}
+
+impl DischargeConfig {
+    /// Checks every field and names the one at fault.
+    pub fn validate(&self) -> Result<()> {
+        positive("discharge.max_time", self.max_time)?;
+        if let Some(d) = self.removal_depth {
+            positive("discharge.removal_depth", d)?;
+        }
+        non_negative("discharge.empty_hold", self.empty_hold)?;
+        self.equilibrium.validate("discharge.equilibrium")
+    }
+}
+
+pub(crate) fn positive(field: &str, v: f64) -> Result<()> {
+    if v.is_finite() && v > 0.0 {
+        Ok(())
+    } else {
+        Err(Error::input(
+            field,
+            format!("must be a finite number > 0, got {v}"),
+        ))
+    }
+}
+
+pub(crate) fn non_negative(field: &str, v: f64) -> Result<()> {
+    if v.is_finite() && v >= 0.0 {
+        Ok(())
+    } else {
+        Err(Error::input(
+            field,
+            format!("must be a finite number ≥ 0, got {v}"),
+        ))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn defaults_follow_the_spec() {
+        let c: DepositionConfig = serde_json::from_str(r#"{"length": 25}"#).unwrap();
+        assert_eq!(c, DepositionConfig::new(25.0));
+        assert_eq!(c.substrate_count(), 250);
+        assert_eq!(c.release_height(), 25.0);
+        assert!((c.row_interval() - (2.0f64 * 1.05).sqrt()).abs() < 1e-15);
+        assert_eq!(c.equilibrium.kinetic_energy, 1e-8);
+        c.validate().unwrap();
+    }
+
+    #[test]
+    fn unknown_and_bad_fields_are_named() {
+        assert!(
+            serde_json::from_str::<DepositionConfig>(r#"{"length": 25, "lenght": 3}"#).is_err()
+        );
+        let mut c = DepositionConfig::new(25.05);
+        let e = c.validate().unwrap_err().to_string();
+        assert!(e.contains("deposition.length"), "{e}");
+        c.length = 25.0;
+        c.filling = 1.5;
+        assert!(c
+            .validate()
+            .unwrap_err()
+            .to_string()
+            .contains("deposition.filling"));
+        c.filling = 0.5;
+        c.equilibrium.check_every = 0;
+        assert!(c
+            .validate()
+            .unwrap_err()
+            .to_string()
+            .contains("deposition.equilibrium.check_every"));
+    }
+
+    #[test]
+    fn a_time_step_beyond_the_bound_is_refused() {
+        let laws = ContactLaws::compile(&granpile_hooks::LawConfig::default()).unwrap();
+        let mut c = DepositionConfig::new(20.0);
+        let dt = c.time_step(&laws).unwrap();
+        assert!(dt > 0.0);
+        c.dt = Some(1.0);
+        let e = c.time_step(&laws).unwrap_err().to_string();
+        assert!(e.contains("deposition.dt") && e.contains("mode"), "{e}");
+    }
+}

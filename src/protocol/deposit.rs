@@ -1,0 +1,509 @@
+//! Deposition by a dense rain (SPEC §5.1), then relaxation to mechanical equilibrium (§5.3).
+//!
+//! ## What happens, in order, at every step of the loop
+//! 1. **Row release** (rain phase), when the clock reaches the next release time (rows every
+//!    [`DepositionConfig::row_interval`], the first at t = 0): the pile is counted ([`pile_grains`]); if the
+//!    count is stationary the rain stops and relaxation begins, else a new row is released.
+//! 2. **Every `equilibrium.check_every` steps**: free grains below y = −removal_depth are removed; during
+//!    relaxation the equilibrium criteria are checked; the phase's time limit is checked; an intermediate
+//!    checkpoint is written if one is due.
+//! 3. One engine step.
+//!
+//! Events at a given time are idempotent, so a run paused before step 3 and resumed from its checkpoint
+//! re-evaluates them without effect and continues bit for bit as if it had never stopped.
+//!
+//! ## Choices (SPEC §5.1 leaves them open; each is a config field where it has a value)
+//! - A row: diameters uniform in [d_min, d_max] drawn one by one while adding the next brings the sum of
+//!   diameters closer to filling × L (so the sum is within d_max/2 of it); the free length
+//!   L − Σd is split into N + 1 gaps by N sorted uniform cuts, which places the grains uniformly at random
+//!   among the non-overlapping arrangements in [−L/2, L/2]. Grains start at rest with their centres on the
+//!   release line y = release_height (default L).
+//! - Uniform numbers are `(next_u64 >> 11) · 2⁻⁵³` from `ChaCha8Rng::seed_from_u64(seed)`, a documented
+//!   mapping that does not depend on `rand`'s distribution code.
+//! - Grains in the pile: free grains connected to the substrate through touching contacts (see
+//!   [`pile_grains`]), counted just before each row release. The pile is stationary when
+//!   |N_k − N_{k−n}| < tolerance · N_k with n = `stationary_rows`.
+//! - Free grains below y = −removal_depth (1 d) leave the system.
+
+use std::time::Instant;
+
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+
+use granpile_hooks::ContactLaws;
+
+use super::config::{DepositionConfig, GRAVITY};
+use super::equilibrium::{self, EquilibriumReport};
+use super::measure::{height_at_centre, pile_grains, surface_angle, SurfaceAngle};
+use super::{spinner, DepositionScenario, RunOptions};
+use crate::checkpoint::{Checkpoint, EngineSettings};
+use crate::engine::{Engine, EngineKind, Precision};
+use crate::error::{Error, Result};
+use crate::state::{mass_for_diameter, GrainSpec, Grains};
+
+/// A uniform number in [0, 1) from the top 53 bits of one 64-bit draw.
+pub fn uniform(rng: &mut ChaCha8Rng) -> f64 {
+    (rng.next_u64() >> 11) as f64 * (1.0 / (1u64 << 53) as f64)
+}
+
+/// The substrate (SPEC §2): L/d_s fixed disks of diameter d_s, touching, centres on y = 0 at
+/// x_k = (k − (n − 1)/2) d_s, so their surfaces span [−L/2, L/2] and the layout is exactly symmetric.
+pub fn substrate(cfg: &DepositionConfig) -> Vec<GrainSpec> {
+    let n = cfg.substrate_count();
+    let ds = cfg.substrate_diameter;
+    (0..n)
+        .map(|k| {
+            let x = (k as f64 - (n as f64 - 1.0) / 2.0) * ds;
+            GrainSpec::at_rest([x, 0.0], 0.5 * ds, 0.0, true)
+        })
+        .collect()
+}
+
+/// One row of the rain (see the module docs for the rule).
+pub fn row(cfg: &DepositionConfig, rng: &mut ChaCha8Rng) -> Vec<GrainSpec> {
+    let target = cfg.filling * cfg.length;
+    let mut diameters = Vec::new();
+    let mut sum = 0.0;
+    loop {
+        let d = cfg.d_min + (cfg.d_max - cfg.d_min) * uniform(rng);
+        if (sum + d - target).abs() < (sum - target).abs() {
+            diameters.push(d);
+            sum += d;
+        } else {
+            break;
+        }
+    }
+    let free = cfg.length - sum;
+    let mut cuts: Vec<f64> = diameters.iter().map(|_| free * uniform(rng)).collect();
+    cuts.sort_by(f64::total_cmp);
+    let y = cfg.release_height();
+    let mut left = -0.5 * cfg.length;
+    diameters
+        .iter()
+        .zip(&cuts)
+        .map(|(&d, &cut)| {
+            // Grain k sits after k grains and the gap up to its cut: x = −L/2 + cut_k + Σ_{j<k} d_j + d_k/2.
+            let x = left + cut + 0.5 * d;
+            left += d;
+            GrainSpec::at_rest([x, y], 0.5 * d, mass_for_diameter(d, cfg.d_max), false)
+        })
+        .collect()
+}
+
+/// Phase of a deposition.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Phase {
+    /// Rows are being released.
+    Rain,
+    /// The rain has stopped; waiting for equilibrium.
+    Relax,
+    /// Finished.
+    Done,
+}
+
+/// How a deposition ended.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum DepositionEnd {
+    /// All equilibrium criteria hold.
+    Equilibrium,
+    /// A phase reached its maximum simulated time (never treated as equilibrium).
+    TimeLimit,
+}
+
+/// The protocol's own state, saved in checkpoints.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DepositionProgress {
+    /// Current phase.
+    pub phase: Phase,
+    /// Rows released.
+    pub rows: u64,
+    /// Grains released.
+    pub released: u64,
+    /// Time of the next row.
+    pub next_release: f64,
+    /// Grains in the pile, counted before each row release.
+    pub pile_counts: Vec<usize>,
+    /// Grains removed below the substrate.
+    pub removed: u64,
+    /// When relaxation began.
+    pub relax_start: Option<f64>,
+    /// Simulated time of the last intermediate checkpoint.
+    pub last_checkpoint: f64,
+    /// Wall time spent so far, over all sessions (s).
+    pub wall_time_s: f64,
+    /// The final report, once done.
+    pub report: Option<DepositionReport>,
+}
+
+/// What a deposition produced.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DepositionReport {
+    /// How it ended.
+    pub outcome: DepositionEnd,
+    /// The phase whose time limit was reached, if any.
+    pub time_limit_phase: Option<Phase>,
+    /// Substrate length L.
+    pub length: f64,
+    /// Engine.
+    pub engine: EngineKind,
+    /// Kernel precision.
+    pub precision: Precision,
+    /// Seed.
+    pub seed: u64,
+    /// Time step.
+    pub dt: f64,
+    /// Rows released.
+    pub rows: u64,
+    /// Grains released.
+    pub released: u64,
+    /// Grains removed below the substrate.
+    pub removed: u64,
+    /// Free grains at the end.
+    pub free_grains: usize,
+    /// Grains in the pile at the end (connected to the substrate).
+    pub grains_in_pile: usize,
+    /// Height over the centre (SPEC §6), the h0 of later discharges.
+    pub h0: f64,
+    /// Free-surface angle.
+    pub surface: Option<SurfaceAngle>,
+    /// The final equilibrium check.
+    pub equilibrium: EquilibriumReport,
+    /// Simulated time of the rain.
+    pub rain_time: f64,
+    /// Simulated time of the relaxation.
+    pub relax_time: f64,
+    /// Total simulated time.
+    pub simulated_time: f64,
+    /// Steps.
+    pub steps: u64,
+    /// Wall time (s).
+    pub wall_time_s: f64,
+    /// Grains in the pile before each row release.
+    pub pile_counts: Vec<usize>,
+}
+
+/// A finished deposition: its report and the recorded pile.
+#[derive(Clone, Debug)]
+pub struct DepositionOutcome {
+    /// The report.
+    pub report: DepositionReport,
+    /// The final state (also written to the run's checkpoint path, if any).
+    pub checkpoint: Checkpoint,
+}
+
+/// A deposition in progress.
+pub struct Deposition {
+    scenario: DepositionScenario,
+    settings: EngineSettings,
+    engine: Box<dyn Engine>,
+    rng: ChaCha8Rng,
+    progress: DepositionProgress,
+}
+
+impl Deposition {
+    /// Starts a deposition: the substrate alone, clock at 0.
+    pub fn new(scenario: &DepositionScenario) -> Result<Self> {
+        let cfg = &scenario.deposition;
+        cfg.validate()?;
+        let laws = ContactLaws::compile(&scenario.laws)?;
+        let dt = cfg.time_step(&laws)?;
+        let settings = EngineSettings {
+            engine: scenario.engine,
+            precision: cfg.precision,
+            dt,
+            gravity: GRAVITY,
+            skin: cfg.skin,
+            laws: scenario.laws.clone(),
+        };
+        let mut grains = Grains::new();
+        for s in substrate(cfg) {
+            grains.push(&s);
+        }
+        let engine = settings.build(grains)?;
+        Ok(Self {
+            scenario: scenario.clone(),
+            settings,
+            engine,
+            rng: ChaCha8Rng::seed_from_u64(scenario.seed),
+            progress: DepositionProgress {
+                phase: Phase::Rain,
+                rows: 0,
+                released: 0,
+                next_release: 0.0,
+                pile_counts: Vec::new(),
+                removed: 0,
+                relax_start: None,
+                last_checkpoint: 0.0,
+                wall_time_s: 0.0,
+                report: None,
+            },
+        })
+    }
+
+    /// Continues a deposition from its checkpoint.
+    pub fn from_checkpoint(cp: &Checkpoint) -> Result<Self> {
+        let scenario: DepositionScenario = serde_json::from_value(cp.scenario.clone())
+            .map_err(|e| Error::input("checkpoint", format!("not a deposition checkpoint: {e}")))?;
+        let progress: DepositionProgress = serde_json::from_value(cp.protocol.clone())
+            .map_err(|e| Error::input("checkpoint", format!("not a deposition checkpoint: {e}")))?;
+        let rng = cp.rng.clone().ok_or_else(|| {
+            Error::input(
+                "checkpoint",
+                "a deposition checkpoint must hold the random generator",
+            )
+        })?;
+        Ok(Self {
+            scenario,
+            settings: cp.settings.clone(),
+            engine: cp.restore()?,
+            rng,
+            progress,
+        })
+    }
+
+    /// The engine.
+    pub fn engine(&self) -> &dyn Engine {
+        self.engine.as_ref()
+    }
+
+    /// The protocol state.
+    pub fn progress(&self) -> &DepositionProgress {
+        &self.progress
+    }
+
+    /// The current state as a checkpoint.
+    pub fn checkpoint(&self) -> Checkpoint {
+        Checkpoint::capture(
+            &self.settings,
+            self.engine.as_ref(),
+            Some(&self.rng),
+            serde_json::to_value(&self.scenario).expect("scenario serialises"),
+            serde_json::to_value(&self.progress).expect("progress serialises"),
+        )
+    }
+
+    fn equilibrium(&self) -> EquilibriumReport {
+        equilibrium::check(
+            self.engine.grains(),
+            self.engine.stats(),
+            self.settings.gravity,
+            self.engine.time(),
+            &self.scenario.deposition.equilibrium,
+        )
+    }
+
+    fn stationary(&self) -> bool {
+        let c = &self.progress.pile_counts;
+        let n = self.scenario.deposition.stationary_rows;
+        if c.len() <= n {
+            return false;
+        }
+        let (now, then) = (c[c.len() - 1] as f64, c[c.len() - 1 - n] as f64);
+        (now - then).abs() < self.scenario.deposition.stationary_tolerance * now
+    }
+
+    fn finish(&mut self, outcome: DepositionEnd, eq: EquilibriumReport) -> DepositionReport {
+        let cfg = &self.scenario.deposition;
+        let g = self.engine.grains();
+        let t = self.engine.time();
+        let relax_start = self.progress.relax_start;
+        let report = DepositionReport {
+            outcome,
+            time_limit_phase: (outcome == DepositionEnd::TimeLimit).then_some(self.progress.phase),
+            length: cfg.length,
+            engine: self.engine.kind(),
+            precision: self.settings.precision,
+            seed: self.scenario.seed,
+            dt: self.engine.dt(),
+            rows: self.progress.rows,
+            released: self.progress.released,
+            removed: self.progress.removed,
+            free_grains: g.n_free,
+            grains_in_pile: pile_grains(g, &self.engine.contacts()),
+            h0: height_at_centre(g),
+            surface: surface_angle(g, 0.5 * cfg.length, &cfg.surface),
+            equilibrium: eq,
+            rain_time: relax_start.unwrap_or(t),
+            relax_time: relax_start.map(|s| t - s).unwrap_or(0.0),
+            simulated_time: t,
+            steps: self.engine.steps(),
+            wall_time_s: self.progress.wall_time_s,
+            pile_counts: self.progress.pile_counts.clone(),
+        };
+        self.progress.phase = Phase::Done;
+        self.progress.report = Some(report.clone());
+        report
+    }
+
+    /// Runs until the deposition ends (returns its report) or, with `until`, until the clock reaches it
+    /// (returns `None`; continue with another call or from [`Self::checkpoint`]).
+    pub fn advance(
+        &mut self,
+        until: Option<f64>,
+        opts: &RunOptions,
+    ) -> Result<Option<DepositionReport>> {
+        if let Some(r) = &self.progress.report {
+            return Ok(Some(r.clone()));
+        }
+        let session = Instant::now();
+        let wall_base = self.progress.wall_time_s;
+        let bar = spinner(opts.progress, "deposition");
+        let cfg = self.scenario.deposition.clone();
+        let every = cfg.equilibrium.check_every;
+        let dt = self.engine.dt();
+        let interval = cfg.row_interval();
+        let result = loop {
+            let t = self.engine.time();
+            if self.progress.phase == Phase::Rain && t >= self.progress.next_release - 0.5 * dt {
+                let count = pile_grains(self.engine.grains(), &self.engine.contacts());
+                self.progress.pile_counts.push(count);
+                if self.stationary() {
+                    self.progress.phase = Phase::Relax;
+                    self.progress.relax_start = Some(t);
+                } else {
+                    let specs = row(&cfg, &mut self.rng);
+                    self.engine.add_grains(&specs);
+                    self.progress.rows += 1;
+                    self.progress.released += specs.len() as u64;
+                    self.progress.next_release += interval;
+                }
+            }
+            if self.engine.steps() % every == 0 {
+                let fallen = self.engine.grains().free_below(-cfg.removal_depth);
+                if !fallen.is_empty() {
+                    self.engine.remove_grains(&fallen);
+                    self.progress.removed += fallen.len() as u64;
+                }
+                self.progress.wall_time_s = wall_base + session.elapsed().as_secs_f64();
+                match self.progress.phase {
+                    Phase::Rain => {
+                        bar.set_message(format!(
+                            "rain t = {t:.1}, rows {}, pile {}, free {}",
+                            self.progress.rows,
+                            self.progress.pile_counts.last().copied().unwrap_or(0),
+                            self.engine.grains().n_free
+                        ));
+                        if t >= cfg.max_time {
+                            let eq = self.equilibrium();
+                            break Some(self.finish(DepositionEnd::TimeLimit, eq));
+                        }
+                    }
+                    Phase::Relax => {
+                        let eq = self.equilibrium();
+                        bar.set_message(format!("relax t = {t:.1}: {}", eq.summary()));
+                        if eq.holds {
+                            break Some(self.finish(DepositionEnd::Equilibrium, eq));
+                        }
+                        if t - self.progress.relax_start.unwrap_or(t) >= cfg.relax_max_time {
+                            break Some(self.finish(DepositionEnd::TimeLimit, eq));
+                        }
+                    }
+                    Phase::Done => unreachable!("a finished deposition returns above"),
+                }
+                if let (Some(each), Some(path)) = (cfg.checkpoint_every, &opts.checkpoint) {
+                    if t >= self.progress.last_checkpoint + each {
+                        self.progress.last_checkpoint = t;
+                        self.checkpoint().save(path)?;
+                    }
+                }
+            }
+            if let Some(u) = until {
+                if t >= u - 0.5 * dt {
+                    break None;
+                }
+            }
+            self.engine.step();
+        };
+        bar.finish_and_clear();
+        self.progress.wall_time_s = wall_base + session.elapsed().as_secs_f64();
+        if let Some(r) = self.progress.report.as_mut() {
+            r.wall_time_s = self.progress.wall_time_s;
+        }
+        Ok(result.map(|_| self.progress.report.clone().expect("finished")))
+    }
+
+    /// Runs to the end and returns the report and the final state, writing it to `opts.checkpoint`.
+    pub fn run(mut self, opts: &RunOptions) -> Result<DepositionOutcome> {
+        let report = self
+            .advance(None, opts)?
+            .expect("advance without a stop time runs to the end");
+        let checkpoint = self.checkpoint();
+        if let Some(path) = &opts.checkpoint {
+            checkpoint.save(path)?;
+        }
+        Ok(DepositionOutcome { report, checkpoint })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn rows_do_not_overlap_and_fill_half_the_line() {
+        let cfg = DepositionConfig::new(25.0);
+        let mut rng = ChaCha8Rng::seed_from_u64(7);
+        for _ in 0..200 {
+            let r = row(&cfg, &mut rng);
+            let sum: f64 = r.iter().map(|g| 2.0 * g.radius).sum();
+            assert!((sum - 12.5).abs() <= 0.5 * cfg.d_max, "sum {sum}");
+            for (a, b) in r.iter().zip(r.iter().skip(1)) {
+                assert!(b.position[0] - a.position[0] > a.radius + b.radius);
+            }
+            for g in &r {
+                assert!(g.position[0] - g.radius >= -12.5 && g.position[0] + g.radius <= 12.5);
+                assert!(
+                    2.0 * g.radius >= cfg.d_min && 2.0 * g.radius <= cfg.d_max,
+                    "{}",
+                    g.radius
+                );
+                assert_eq!(g.position[1], 25.0);
+                assert_eq!(g.velocity, [0.0, 0.0]);
+                assert_eq!(g.mass, (2.0 * g.radius / 1.05).powi(2));
+            }
+        }
+    }
+
+    #[test]
+    fn row_positions_cover_the_line_uniformly() {
+        // Hard rods placed by random gaps: every part of the line is about as likely to be covered.
+        let cfg = DepositionConfig::new(20.0);
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        let mut hist = [0usize; 10];
+        let rows = 4000;
+        for _ in 0..rows {
+            for g in row(&cfg, &mut rng) {
+                let k = ((g.position[0] + 10.0) / 2.0).floor() as usize;
+                hist[k.min(9)] += 1;
+            }
+        }
+        let mean = hist.iter().sum::<usize>() as f64 / 10.0;
+        // Away from the ends (where a rod's centre cannot reach the outer half diameter) within 5%.
+        for &h in &hist[1..9] {
+            assert!((h as f64 - mean).abs() < 0.05 * mean, "{hist:?}");
+        }
+    }
+
+    #[test]
+    fn the_substrate_spans_the_length_symmetrically() {
+        let cfg = DepositionConfig::new(25.0);
+        let s = substrate(&cfg);
+        assert_eq!(s.len(), 250);
+        let first = s.first().unwrap();
+        let last = s.last().unwrap();
+        assert!((first.position[0] - first.radius + 12.5).abs() < 1e-12);
+        assert!((last.position[0] + last.radius - 12.5).abs() < 1e-12);
+        for (a, b) in s.iter().zip(s.iter().rev()) {
+            assert_eq!(a.position[0], -b.position[0]);
+        }
+        for w in s.windows(2) {
+            assert!((w[1].position[0] - w[0].position[0] - 0.1).abs() < 1e-12);
+        }
+        assert!(s.iter().all(|g| g.fixed && g.position[1] == 0.0));
+    }
+}
