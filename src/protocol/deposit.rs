@@ -9,8 +9,8 @@
 //!    checkpoint is written if one is due.
 //! 3. One engine step.
 //!
-//! Events at a given time are idempotent, so a run paused before step 3 and resumed from its checkpoint
-//! re-evaluates them without effect and continues bit for bit as if it had never stopped.
+//! A run paused before step 3 and resumed from its checkpoint does not repeat the events (the release time
+//! has moved on, the last check's step is recorded) and continues bit for bit as if it had never stopped.
 //!
 //! ## Choices (SPEC §5.1 leaves them open; each is a config field where it has a value)
 //! - A row: diameters uniform in [d_min, d_max] drawn one by one while adding the next brings the sum of
@@ -129,6 +129,11 @@ pub struct DepositionProgress {
     pub pile_counts: Vec<usize>,
     /// Grains removed below the substrate.
     pub removed: u64,
+    /// Checks at which some free grain was below the intact substrate (centre y < 0 within |x| < L/2): a
+    /// grain that got through it. A grain leaving past an end is at |x| > L/2 once below y = 0.
+    pub leaks: u64,
+    /// Step of the last periodic check (a resumed run does not repeat it).
+    pub last_check: Option<u64>,
     /// When relaxation began.
     pub relax_start: Option<f64>,
     /// Simulated time of the last intermediate checkpoint.
@@ -163,6 +168,8 @@ pub struct DepositionReport {
     pub released: u64,
     /// Grains removed below the substrate.
     pub removed: u64,
+    /// Checks that saw a grain below the intact substrate (must be 0; see [`DepositionProgress::leaks`]).
+    pub leaks: u64,
     /// Free grains at the end.
     pub free_grains: usize,
     /// Grains in the pile at the end (connected to the substrate).
@@ -237,6 +244,8 @@ impl Deposition {
                 next_release: 0.0,
                 pile_counts: Vec::new(),
                 removed: 0,
+                leaks: 0,
+                last_check: None,
                 relax_start: None,
                 last_checkpoint: 0.0,
                 wall_time_s: 0.0,
@@ -323,6 +332,7 @@ impl Deposition {
             rows: self.progress.rows,
             released: self.progress.released,
             removed: self.progress.removed,
+            leaks: self.progress.leaks,
             free_grains: g.n_free,
             grains_in_pile: pile_grains(g, &self.engine.contacts()),
             h0: height_at_centre(g),
@@ -373,7 +383,14 @@ impl Deposition {
                     self.progress.next_release += interval;
                 }
             }
-            if self.engine.steps() % every == 0 {
+            let steps = self.engine.steps();
+            if steps % every == 0 && self.progress.last_check != Some(steps) {
+                self.progress.last_check = Some(steps);
+                let g = self.engine.grains();
+                let half = 0.5 * cfg.length;
+                if (0..g.n_free).any(|i| g.y[i] < 0.0 && g.x[i].abs() < half) {
+                    self.progress.leaks += 1;
+                }
                 let fallen = self.engine.grains().free_below(-cfg.removal_depth);
                 if !fallen.is_empty() {
                     self.engine.remove_grains(&fallen);

@@ -1,0 +1,345 @@
+//! The protocol end to end (SPEC §5–6): deposition to equilibrium in both engines, rolling resistance and the
+//! angle of the pile, discharges that clog and that empty, the orifice gap, the intact substrate, presets.
+//!
+//! Piles are L = 20 d with the release line at 12 d (the rain's impact speed, not the pile, depends on it)
+//! to keep the suite fast. `measure_protocol` (ignored) prints the figures of the report:
+//! `cargo test --release --test protocol -- --ignored --nocapture measure_protocol`.
+
+use std::path::Path;
+use std::sync::OnceLock;
+use std::time::Instant;
+
+use granpile::checkpoint::Checkpoint;
+use granpile::engine::EngineKind;
+use granpile::hooks::ContactLaws;
+use granpile::protocol::{
+    self, DepositionConfig, DepositionEnd, DepositionOutcome, DepositionScenario, DischargeConfig,
+    DischargeEnd, Model, RunOptions,
+};
+
+fn scene(model: Model, length: f64, engine: EngineKind, seed: u64) -> DepositionScenario {
+    let mut s = DepositionScenario::preset(model, length, engine, seed);
+    s.deposition.release_height = Some(12.0f64.min(length));
+    s
+}
+
+fn run(s: &DepositionScenario) -> DepositionOutcome {
+    protocol::deposit_scenario(s, &RunOptions::default()).unwrap()
+}
+
+/// One L = 20 pile per engine, shared by the tests of this file.
+fn pile(engine: EngineKind) -> &'static DepositionOutcome {
+    static NATIVE: OnceLock<DepositionOutcome> = OnceLock::new();
+    static RAPIER: OnceLock<DepositionOutcome> = OnceLock::new();
+    let cell = match engine {
+        EngineKind::Native => &NATIVE,
+        EngineKind::Rapier => &RAPIER,
+    };
+    cell.get_or_init(|| run(&scene(Model::Fixed, 20.0, engine, 1)))
+}
+
+fn deposits_to_equilibrium(engine: EngineKind) {
+    let out = pile(engine);
+    let r = &out.report;
+    let eq = &r.equilibrium;
+    assert_eq!(r.outcome, DepositionEnd::Equilibrium, "{}", eq.summary());
+    // All four criteria, each with its measured value below the SPEC threshold.
+    assert!(
+        eq.kinetic_energy.holds && eq.kinetic_energy.value < 1e-8,
+        "{eq:?}"
+    );
+    assert!(eq.force.holds && eq.force.value < 1e-4, "{eq:?}");
+    assert!(eq.torque.holds && eq.torque.value < 1e-4, "{eq:?}");
+    assert!(
+        eq.caps_hold && eq.sliding == 0 && eq.rolling_at_cap == 0,
+        "{eq:?}"
+    );
+    assert!(eq.substrate_vertical.value < 1e-3 && eq.substrate_horizontal.value < 1e-3);
+    assert!(eq.holds);
+    // A real pile: the rain stopped because the count was stationary, every free grain rests in it.
+    let c = &r.pile_counts;
+    let n = c.len();
+    assert!(n > 21 && (c[n - 1] as f64 - c[n - 21] as f64).abs() < 0.01 * c[n - 1] as f64);
+    assert_eq!(r.grains_in_pile, r.free_grains);
+    assert!(r.free_grains > 50, "{}", r.free_grains);
+    assert!(r.h0 > 2.0);
+    assert_eq!(r.leaks, 0, "a grain got through the intact substrate");
+    // Weight is carried by the substrate alone: the reaction is the weight.
+    assert!((eq.reaction[1] - eq.weight).abs() < 1e-3 * eq.weight);
+    // The recorded pile is the final state.
+    assert_eq!(out.checkpoint.grains.n_free, r.free_grains);
+}
+
+#[test]
+fn deposits_to_equilibrium_native() {
+    deposits_to_equilibrium(EngineKind::Native);
+}
+
+#[test]
+fn deposits_to_equilibrium_rapier() {
+    deposits_to_equilibrium(EngineKind::Rapier);
+}
+
+/// Rolling resistance lets a pile stand steeper (the paper's premise). Three seeds per model on L = 20
+/// (native engine); the mean angle is larger with rolling resistance, and so is each seed's.
+#[test]
+fn rolling_resistance_steepens_the_pile() {
+    let seeds = [11, 12, 13];
+    let angles = |model: Model| -> Vec<f64> {
+        seeds
+            .iter()
+            .map(|&seed| {
+                let out = run(&scene(model, 20.0, EngineKind::Native, seed));
+                assert_eq!(out.report.outcome, DepositionEnd::Equilibrium);
+                out.report.surface.expect("a fit").angle_deg
+            })
+            .collect()
+    };
+    let none = angles(Model::None);
+    let fixed = angles(Model::Fixed);
+    let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
+    eprintln!("angles without rolling resistance {none:?}, with (fixed l_c) {fixed:?}");
+    assert!(mean(&fixed) > mean(&none), "{fixed:?} vs {none:?}");
+    let steepest_none = none.iter().cloned().fold(f64::MIN, f64::max);
+    let shallowest_fixed = fixed.iter().cloned().fold(f64::MAX, f64::min);
+    assert!(shallowest_fixed > steepest_none, "{fixed:?} vs {none:?}");
+}
+
+/// w = 1 d: an arch forms at once; only the grains right over the hole move.
+#[test]
+fn a_narrow_orifice_clogs_at_once() {
+    let src = &pile(EngineKind::Native).checkpoint;
+    let out = protocol::discharge(
+        src,
+        1.0,
+        &DischargeConfig::default(),
+        &RunOptions::default(),
+    )
+    .unwrap();
+    let r = &out.result;
+    assert_eq!(r.outcome, DischargeEnd::Clogged, "{r:?}");
+    assert!((r.gap.unwrap() - 1.0).abs() < 1e-9);
+    assert!(r.h > 0.0 && r.h0 - r.h < 2.0, "h0 {} h {}", r.h0, r.h);
+    assert!(r.discharged <= 3, "{}", r.discharged);
+    assert_eq!(
+        r.grains_after + r.discharged + r.fell_off_ends,
+        r.grains_before
+    );
+    assert!(r.equilibrium.as_ref().unwrap().holds);
+}
+
+/// w ≥ L/2: the centre of the pile empties and h = 0.
+#[test]
+fn a_wide_orifice_empties_the_centre() {
+    let src = &pile(EngineKind::Native).checkpoint;
+    let out = protocol::discharge(
+        src,
+        10.0,
+        &DischargeConfig::default(),
+        &RunOptions::default(),
+    )
+    .unwrap();
+    let r = &out.result;
+    assert_eq!(r.outcome, DischargeEnd::Emptied, "{r:?}");
+    assert_eq!(r.h, 0.0);
+    assert!((r.gap.unwrap() - 10.0).abs() < 1e-9);
+    assert!(r.discharged > r.grains_before / 4, "{r:?}");
+    assert!(!out
+        .checkpoint
+        .grains
+        .x
+        .iter()
+        .zip(&out.checkpoint.grains.radius)
+        .take(out.checkpoint.grains.n_free)
+        .any(|(x, r)| x.abs() < *r));
+}
+
+/// The free gap between the remaining substrate disks is w on the lattice of 2 d_s, and the next lattice
+/// value above w otherwise; the discharge reports it.
+#[test]
+fn the_free_gap_equals_the_width() {
+    let src = &pile(EngineKind::Native).checkpoint;
+    for (w, gap) in [(1.0, 1.0), (2.4, 2.4), (1.25, 1.4), (3.1, 3.2)] {
+        let hole = protocol::discharge::orifice(&src.grains, w);
+        let measured = hole.gap.unwrap();
+        assert!((measured - gap).abs() < 1e-9, "w {w}: gap {measured}");
+        // Direct measurement: surfaces of the nearest remaining disks on each side.
+        let g = &src.grains;
+        let kept: Vec<usize> = (g.n_free..g.len())
+            .filter(|&s| !hole.removed.contains(&g.id[s]))
+            .collect();
+        let right = kept
+            .iter()
+            .filter(|&&s| g.x[s] > 0.0)
+            .map(|&s| g.x[s] - g.radius[s])
+            .fold(f64::MAX, f64::min);
+        let left = kept
+            .iter()
+            .filter(|&&s| g.x[s] < 0.0)
+            .map(|&s| g.x[s] + g.radius[s])
+            .fold(f64::MIN, f64::max);
+        assert!((right - left - gap).abs() < 1e-9);
+        // Every removed disk intruded into |x| < w/2, every kept one does not.
+        for s in g.n_free..g.len() {
+            let intrudes = g.x[s].abs() - g.radius[s] < 0.5 * w - 1e-9;
+            assert_eq!(intrudes, hole.removed.contains(&g.id[s]));
+        }
+    }
+}
+
+/// Discharging from the file gives the same result as from memory (same engine, same bits).
+#[test]
+fn discharge_from_file_matches_memory() {
+    let src = &pile(EngineKind::Native).checkpoint;
+    let dir = tempfile::tempdir().unwrap();
+    let p = dir.path().join("pile.ckpt");
+    src.save(&p).unwrap();
+    let cfg = DischargeConfig::default();
+    let a = protocol::discharge_file(&p, 1.0, &cfg, &RunOptions::default()).unwrap();
+    let b = protocol::discharge(src, 1.0, &cfg, &RunOptions::default()).unwrap();
+    assert_eq!(a.h.to_bits(), b.result.h.to_bits());
+    assert_eq!(a.steps, b.result.steps);
+    assert_eq!(a.discharged, b.result.discharged);
+}
+
+#[test]
+fn presets_load_and_match_the_models() {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios");
+    let mut found = 0;
+    for model in Model::ALL {
+        for length in [25, 50, 100] {
+            let p = dir.join(format!("deposit-{}-L{length}.json", model.name()));
+            let s = DepositionScenario::load(&p).unwrap();
+            assert_eq!(s.deposition, DepositionConfig::new(length as f64), "{p:?}");
+            let a = ContactLaws::compile(&s.laws).unwrap();
+            let b = ContactLaws::compile(&model.laws()).unwrap();
+            assert_eq!(a.summary(), b.summary(), "{p:?}");
+            assert_eq!(s.seed, 1);
+            found += 1;
+        }
+    }
+    assert_eq!(found, 9);
+    assert_eq!(
+        protocol::laws_for_model("contact-length").unwrap(),
+        Model::ContactLength.laws()
+    );
+    let e = protocol::laws_for_model("rolling").unwrap_err().to_string();
+    assert!(e.contains("model") && e.contains("contact-length"), "{e}");
+}
+
+#[test]
+fn bad_scenarios_name_the_field() {
+    let e = DepositionScenario::from_json(r#"{"deposition": {"length": 20, "filing": 0.5}}"#)
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("deposition") && e.contains("filing"), "{e}");
+    let e = DepositionScenario::from_json(r#"{"deposition": {"length": -3}}"#)
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("deposition.length"), "{e}");
+    let e = DepositionScenario::from_json(
+        r#"{"deposition": {"length": 20}, "laws": {"rolling": {"model": "fixed", "l_c": 3}}}"#,
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(e.contains("laws.rolling.l_c"), "{e}");
+    let e = DepositionScenario::from_json(r#"{"deposition": {"length": 20, "dt": 0.5}}"#)
+        .and_then(|s| protocol::deposit_scenario(&s, &RunOptions::default()).map(|_| ()))
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("deposition.dt"), "{e}");
+}
+
+#[test]
+fn a_bad_width_or_an_unfinished_pile_is_refused() {
+    // An unfinished deposition (paused mid-rain) cannot be discharged; neither can a zero width.
+    let mut d =
+        protocol::Deposition::new(&scene(Model::None, 12.0, EngineKind::Native, 1)).unwrap();
+    assert!(d
+        .advance(Some(1.0), &RunOptions::default())
+        .unwrap()
+        .is_none());
+    let cp: Checkpoint = d.checkpoint();
+    let e = protocol::discharge(
+        &cp,
+        1.0,
+        &DischargeConfig::default(),
+        &RunOptions::default(),
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(e.contains("unfinished"), "{e}");
+    let src = &pile(EngineKind::Native).checkpoint;
+    let e = protocol::discharge(
+        src,
+        0.0,
+        &DischargeConfig::default(),
+        &RunOptions::default(),
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(e.starts_with("width"), "{e}");
+}
+
+/// The figures of the report: per engine and model, grains in the pile, angle, h0, wall times.
+#[test]
+#[ignore = "measurement, minutes: run with --ignored --nocapture"]
+fn measure_protocol() {
+    let lengths: Vec<f64> = std::env::var("GRANPILE_MEASURE_L")
+        .unwrap_or_else(|_| "25".into())
+        .split(',')
+        .map(|s| s.trim().parse().unwrap())
+        .collect();
+    let engines: Vec<EngineKind> = std::env::var("GRANPILE_MEASURE_ENGINES")
+        .unwrap_or_else(|_| "native,rapier".into())
+        .split(',')
+        .map(|s| match s.trim() {
+            "native" => EngineKind::Native,
+            _ => EngineKind::Rapier,
+        })
+        .collect();
+    println!(
+        "engine  model           L    rows  pile  angle   left  right  h0     t_sim   dep_wall  w   \
+         outcome  h      out  dis_wall"
+    );
+    for &engine in &engines {
+        for &length in &lengths {
+            for model in Model::ALL {
+                let s = DepositionScenario::preset(model, length, engine, 1);
+                let t = Instant::now();
+                let out = run(&s);
+                let dep_wall = t.elapsed().as_secs_f64();
+                let r = &out.report;
+                let a = r.surface.clone().unwrap();
+                let w = 3.0;
+                let d = protocol::discharge(
+                    &out.checkpoint,
+                    w,
+                    &DischargeConfig::default(),
+                    &RunOptions::default(),
+                )
+                .unwrap()
+                .result;
+                println!(
+                    "{engine:<7} {:<15} {length:<4} {:<5} {:<5} {:<7.2} {:<5.1} {:<6.1} {:<6.2} {:<7.1} {:<9.1} \
+                     {w:<3} {:<8} {:<6.2} {:<4} {:.1}   [{:?}; {}]",
+                    model.name(),
+                    r.rows,
+                    r.grains_in_pile,
+                    a.angle_deg,
+                    a.left_deg.unwrap_or(f64::NAN),
+                    a.right_deg.unwrap_or(f64::NAN),
+                    r.h0,
+                    r.simulated_time,
+                    dep_wall,
+                    format!("{:?}", d.outcome),
+                    d.h,
+                    d.discharged,
+                    d.wall_time_s,
+                    r.outcome,
+                    r.equilibrium.summary(),
+                );
+            }
+        }
+    }
+}
