@@ -55,6 +55,10 @@ pub struct DepositionConfig {
     #[serde(default = "default_rain_max_time")]
     pub max_time: f64,
     /// Longest simulated time of the relaxation after the rain; reaching it ends the run as `time_limit`.
+    /// Generous by default: without rolling damping (the paper's γ_r = 0) a grain balanced on one contact
+    /// rocks on its rolling spring almost undamped (pure rolling leaves the tangential dashpot idle); such a
+    /// rocker decays with a time constant of ~750 sqrt(d/g) and can hold a pile off equilibrium for
+    /// thousands of time units, where most piles relax in under 100.
     #[serde(default = "default_relax_max_time")]
     pub relax_max_time: f64,
     /// Mechanical equilibrium criteria (SPEC §5.3).
@@ -107,7 +111,7 @@ fn default_rain_max_time() -> f64 {
     3000.0
 }
 fn default_relax_max_time() -> f64 {
-    1000.0
+    5000.0
 }
 fn default_skin() -> f64 {
     0.2
