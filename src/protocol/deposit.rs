@@ -22,7 +22,11 @@
 //!   mapping that does not depend on `rand`'s distribution code.
 //! - Grains in the pile: free grains connected to the substrate through touching contacts (see
 //!   [`pile_grains`]), counted just before each row release. The pile is stationary when
-//!   |N_k − N_{k−n}| < tolerance · N_k with n = `stationary_rows`.
+//!   |N_k − N_{k−n}| < tolerance · N_k with n = `stationary_rows`. Under the dense rain the count fluctuates
+//!   by some 10–20% from row to row (impacts knock grains off the contact network for a moment), so for
+//!   small piles (N < 100, where 1% is less than one grain) the rule asks for N_k = N_{k−n} exactly and the
+//!   rain stops at a random row of the steady state; the growth phase never satisfies it. The counts are
+//!   in the report (`pile_counts`).
 //! - Free grains below y = −removal_depth (1 d) leave the system.
 
 use std::time::Instant;
