@@ -80,6 +80,39 @@ fn deposits_to_equilibrium_rapier() {
     deposits_to_equilibrium(EngineKind::Rapier);
 }
 
+/// The engines visit pairs in the same canonical order through the same kernel: the whole deposition (rain,
+/// removals, relaxation) gives the same pile bit for bit, and so does a discharge run in the other engine.
+#[test]
+fn both_engines_give_the_same_pile_bit_for_bit() {
+    let (a, b) = (pile(EngineKind::Native), pile(EngineKind::Rapier));
+    assert_eq!(a.report.steps, b.report.steps);
+    let (ga, gb) = (&a.checkpoint.grains, &b.checkpoint.grains);
+    assert_eq!(ga.id, gb.id);
+    for (u, v) in [
+        (&ga.x, &gb.x),
+        (&ga.y, &gb.y),
+        (&ga.vx, &gb.vx),
+        (&ga.vy, &gb.vy),
+        (&ga.omega, &gb.omega),
+        (&ga.fx, &gb.fx),
+        (&ga.fy, &gb.fy),
+        (&ga.torque, &gb.torque),
+    ] {
+        assert!(u.iter().zip(v).all(|(p, q)| p.to_bits() == q.to_bits()));
+    }
+    let mut cfg = DischargeConfig::default();
+    let native = protocol::discharge(&a.checkpoint, 2.0, &cfg, &RunOptions::default()).unwrap();
+    cfg.engine = Some(protocol::config::EngineOverride {
+        kind: EngineKind::Rapier,
+        precision: Default::default(),
+    });
+    let rapier = protocol::discharge(&a.checkpoint, 2.0, &cfg, &RunOptions::default()).unwrap();
+    assert_eq!(rapier.result.engine, EngineKind::Rapier);
+    assert_eq!(native.result.steps, rapier.result.steps);
+    assert_eq!(native.result.h.to_bits(), rapier.result.h.to_bits());
+    assert_eq!(native.result.discharged, rapier.result.discharged);
+}
+
 /// Rolling resistance lets a pile stand steeper (the paper's premise). Three seeds per model on L = 20
 /// (native engine); the mean angle is larger with rolling resistance, and so is each seed's.
 #[test]
