@@ -235,6 +235,43 @@ fn discharge_from_file_matches_memory() {
     assert_eq!(a.discharged, b.result.discharged);
 }
 
+/// Reaching a phase's time limit is an outcome, never equilibrium; such a pile cannot be discharged.
+#[test]
+fn time_limits_are_outcomes() {
+    let mut s = scene(Model::None, 12.0, EngineKind::Native, 2);
+    s.deposition.max_time = 4.0;
+    let out = run(&s);
+    assert_eq!(out.report.outcome, DepositionEnd::TimeLimit);
+    assert_eq!(
+        out.report.time_limit_phase,
+        Some(protocol::deposit::Phase::Rain)
+    );
+    assert!(!out.report.equilibrium.holds);
+    let e = protocol::discharge(
+        &out.checkpoint,
+        1.0,
+        &DischargeConfig::default(),
+        &RunOptions::default(),
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(e.contains("not at equilibrium"), "{e}");
+
+    let src = &pile(EngineKind::Native).checkpoint;
+    let cfg = DischargeConfig {
+        max_time: 0.5,
+        ..DischargeConfig::default()
+    };
+    let r = protocol::discharge(src, 6.0, &cfg, &RunOptions::default())
+        .unwrap()
+        .result;
+    assert_eq!(r.outcome, DischargeEnd::TimeLimit);
+    // The limit is checked at the equilibrium cadence.
+    let cadence = cfg.equilibrium.check_every as f64 * src.settings.dt;
+    assert!(r.simulated_time >= 0.5 && r.simulated_time < 0.5 + cadence + 1e-9);
+    assert!(!r.equilibrium.unwrap().holds);
+}
+
 #[test]
 fn presets_load_and_match_the_models() {
     let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios");
