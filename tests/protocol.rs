@@ -114,7 +114,8 @@ fn both_engines_give_the_same_pile_bit_for_bit() {
 }
 
 /// Rolling resistance lets a pile stand steeper (the paper's premise). Three seeds per model on L = 20
-/// (native engine); the mean angle is larger with rolling resistance, and so is each seed's.
+/// (native engine): every pile with rolling resistance (fixed or contact-length l_c) stands steeper than
+/// every pile without.
 #[test]
 fn rolling_resistance_steepens_the_pile() {
     let seeds = [11, 12, 13];
@@ -129,13 +130,13 @@ fn rolling_resistance_steepens_the_pile() {
             .collect()
     };
     let none = angles(Model::None);
-    let fixed = angles(Model::Fixed);
-    let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
-    eprintln!("angles without rolling resistance {none:?}, with (fixed l_c) {fixed:?}");
-    assert!(mean(&fixed) > mean(&none), "{fixed:?} vs {none:?}");
     let steepest_none = none.iter().cloned().fold(f64::MIN, f64::max);
-    let shallowest_fixed = fixed.iter().cloned().fold(f64::MAX, f64::min);
-    assert!(shallowest_fixed > steepest_none, "{fixed:?} vs {none:?}");
+    for model in [Model::Fixed, Model::ContactLength] {
+        let with = angles(model);
+        eprintln!("angles: none {none:?}, {} {with:?}", model.name());
+        let shallowest = with.iter().cloned().fold(f64::MAX, f64::min);
+        assert!(shallowest > steepest_none, "{with:?} vs {none:?}");
+    }
 }
 
 /// w = 1 d: an arch forms at once; only the grains right over the hole move.
