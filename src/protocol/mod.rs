@@ -2,7 +2,7 @@
 //! orifice of width w, measure h.
 //!
 //! - [`config`]: every parameter, with the SPEC defaults;
-//! - [`deposit`]: the rain and the relaxation ([`deposit()`], [`resume_deposition`]);
+//! - [`deposit`](mod@deposit): the rain and the relaxation ([`deposit()`], [`resume_deposition`]);
 //! - [`equilibrium`]: the four equilibrium criteria of SPEC §5.3;
 //! - [`discharge`](mod@discharge): opening the orifice and running to a clog or an empty centre
 //!   ([`discharge()`], [`discharge_file`]);
