@@ -10,9 +10,12 @@
 //! - [`error`]: errors and exit codes; [`fsio`]: atomic writes;
 //! - [`scenario`]: the scenario format, validation and set-up;
 //! - [`run`]: the run loop and its outputs; [`bench`]: the engine benchmark; [`cli`]: the command line;
+//! - [`protocol`]: deposition, equilibrium detection, discharge, measurements (SPEC §5–6);
+//! - [`checkpoint`]: versioned, checksummed full-state files for bit-identical restarts;
 //! - [`render`]: pictures of piles (PNG, SVG); [`export`]: VTK, LAMMPS and CSV files; [`plot`]: time-series plots.
 
 pub mod bench;
+pub mod checkpoint;
 pub mod cli;
 pub mod engine;
 pub mod error;
@@ -20,6 +23,7 @@ pub mod export;
 pub mod fsio;
 pub mod integrate;
 pub mod plot;
+pub mod protocol;
 pub mod render;
 pub mod run;
 pub mod scenario;
