@@ -275,7 +275,7 @@ fn time_limits_are_outcomes() {
 
 #[test]
 fn presets_load_and_match_the_models() {
-    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios");
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios/deposition");
     let mut found = 0;
     for model in Model::ALL {
         for length in [25, 50, 100] {
