@@ -392,3 +392,12 @@ fn malformed_json() {
         &["expected", "line"],
     );
 }
+
+#[test]
+fn load_on_a_fixed_grain() {
+    let text = edit(
+        r#"{ "x": 0.6, "y": 0, "d": 1, "vx": -0.5 }"#,
+        r#"{ "x": 0.6, "y": 0, "d": 1, "vx": -0.5 }, { "x": 3, "y": 0, "d": 1, "fixed": true, "torque": 1 }"#,
+    );
+    refuse(&text, &[], "grains.list[2].fixed", &["load", "free"]);
+}

@@ -202,3 +202,24 @@ fn co_rotation_gives_no_rolling_moment() {
         }
     }
 }
+
+#[test]
+fn the_shipped_two_grain_rolling_scenario_swings_to_twice_the_static_rotation() {
+    let path =
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios/two-grain-rolling.json");
+    let scenario = granpile::scenario::Scenario::load(&path).unwrap();
+    let (k_r, tau) = (2.5, 0.0125);
+    for kind in ENGINES {
+        let mut e = granpile::engine::build(kind, scenario.precision, scenario.setup().unwrap());
+        let mut peak = 0.0_f64;
+        while e.time() < scenario.duration {
+            e.step();
+            peak = peak.max(common::angle(e.as_ref(), 0));
+        }
+        let want = 2.0 * tau / (2.0 * k_r);
+        assert!(
+            (peak / want - 1.0).abs() < 1e-3,
+            "{kind}: peak {peak:.6e}, want {want:.6e}"
+        );
+    }
+}

@@ -55,6 +55,13 @@ pub struct GrainEntry {
     /// A fixed grain never moves (default false).
     #[serde(default)]
     pub fixed: bool,
+    /// Constant external force on a free grain, like LAMMPS `fix addforce` (default none: a scene without
+    /// loads stores and computes nothing for them).
+    #[serde(default)]
+    pub force: Option<[f64; 2]>,
+    /// Constant external torque on a free grain (default none).
+    #[serde(default)]
+    pub torque: Option<f64>,
 }
 
 /// `grains.random`: random sequential placement without overlap, seeded by the scenario's `seed`.
@@ -178,6 +185,20 @@ impl GrainSet {
                     finite(&f("vx"), g.vx)?;
                     finite(&f("vy"), g.vy)?;
                     finite(&f("omega"), g.omega)?;
+                    if let Some(force) = g.force {
+                        finite(&f("force[0]"), force[0])?;
+                        finite(&f("force[1]"), force[1])?;
+                    }
+                    if let Some(torque) = g.torque {
+                        finite(&f("torque"), torque)?;
+                    }
+                    if g.fixed && (g.force.is_some() || g.torque.is_some()) {
+                        return Err(Error::input(
+                            f("fixed"),
+                            "a fixed grain never moves, so a load on it does nothing; remove \"force\" and \"torque\" \
+                             or make the grain free",
+                        ));
+                    }
                 }
                 if !list.iter().any(|g| !g.fixed) {
                     return Err(Error::input(
@@ -402,8 +423,17 @@ pub fn build(set: &GrainSet, substrate: Option<&Substrate>, seed: u64) -> Result
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let specs = set.specs(&mut rng, &fixed)?;
     let mut grains = Grains::new();
-    for s in specs.iter().chain(fixed.iter()) {
-        grains.push(s);
+    let ids: Vec<_> = specs
+        .iter()
+        .chain(fixed.iter())
+        .map(|s| grains.push(s))
+        .collect();
+    if let GrainSet::List(list) = set {
+        for (g, &id) in list.iter().zip(&ids) {
+            if g.force.is_some() || g.torque.is_some() {
+                grains.set_load(id, g.force.unwrap_or([0.0; 2]), g.torque.unwrap_or(0.0));
+            }
+        }
     }
     Ok(grains)
 }
@@ -487,6 +517,8 @@ mod tests {
             vy: 0.0,
             omega: 0.0,
             fixed,
+            force: None,
+            torque: None,
         };
         let set = GrainSet::List(vec![g(0.5, false), g(1.0, false), g(3.0, true)]);
         let grains = build(&set, None, 0).unwrap();
