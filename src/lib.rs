@@ -7,7 +7,7 @@
 //! - [`state`]: grains as structure of arrays;
 //! - [`integrate`]: velocity Verlet stages;
 //! - [`engine`]: the engine interface, the Rapier and the native engine, the shared pair evaluation;
-//! - [`error`]: errors and exit codes; [`fsio`]: atomic writes;
+//! - [`error`]: errors and exit codes; [`check`]: input value checks; [`fsio`]: atomic writes;
 //! - [`scenario`]: the scenario format, validation and set-up;
 //! - [`run`]: the run loop and its outputs; [`bench`]: the engine benchmark; [`cli`]: the command line;
 //! - [`protocol`]: deposition, equilibrium detection, discharge, measurements (SPEC §5–6);
@@ -15,6 +15,7 @@
 //! - [`render`]: pictures of piles (PNG, SVG); [`export`]: VTK, LAMMPS and CSV files; [`plot`]: time-series plots.
 
 pub mod bench;
+pub mod check;
 pub mod checkpoint;
 pub mod cli;
 pub mod engine;

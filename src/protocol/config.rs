@@ -8,6 +8,7 @@ use serde::{Deserialize, Serialize};
 
 use granpile_hooks::{ContactLaws, GrainExtremes};
 
+use crate::check::{non_negative, positive};
 use crate::engine::Precision;
 use crate::error::{Error, Result};
 use crate::state::mass_for_diameter;
@@ -462,28 +463,6 @@ impl DischargeConfig {
         }
         non_negative("discharge.empty_hold", self.empty_hold)?;
         self.equilibrium.validate("discharge.equilibrium")
-    }
-}
-
-pub(crate) fn positive(field: &str, v: f64) -> Result<()> {
-    if v.is_finite() && v > 0.0 {
-        Ok(())
-    } else {
-        Err(Error::input(
-            field,
-            format!("must be a finite number > 0, got {v}"),
-        ))
-    }
-}
-
-pub(crate) fn non_negative(field: &str, v: f64) -> Result<()> {
-    if v.is_finite() && v >= 0.0 {
-        Ok(())
-    } else {
-        Err(Error::input(
-            field,
-            format!("must be a finite number ≥ 0, got {v}"),
-        ))
     }
 }
 

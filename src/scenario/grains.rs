@@ -11,6 +11,7 @@ use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
+use crate::check::{finite, positive};
 use crate::error::{Error, Result};
 use crate::state::{mass_for_diameter, GrainSpec, Grains};
 
@@ -111,28 +112,6 @@ pub struct Substrate {
 
 fn default_substrate_diameter() -> f64 {
     0.1
-}
-
-fn finite(field: &str, v: f64) -> Result<()> {
-    if v.is_finite() {
-        Ok(())
-    } else {
-        Err(Error::input(
-            field,
-            format!("must be a finite number, got {v}"),
-        ))
-    }
-}
-
-fn positive(field: &str, v: f64) -> Result<()> {
-    if v.is_finite() && v > 0.0 {
-        Ok(())
-    } else {
-        Err(Error::input(
-            field,
-            format!("must be a finite number > 0, got {v}"),
-        ))
-    }
 }
 
 fn range(field: &str, r: [f64; 2]) -> Result<()> {

@@ -19,6 +19,7 @@ pub use grains::{
     GrainEntry, GrainSet, LatticeGrains, RandomGrains, Substrate, MAX_GRAINS, PLACEMENT_ATTEMPTS,
 };
 
+use crate::check::positive;
 use crate::engine::{EngineKind, Precision, Setup};
 use crate::error::{Error, Result};
 use crate::state::Grains;
@@ -103,10 +104,9 @@ impl Default for Outputs {
     }
 }
 
-/// The laws an empty `laws` section means. Taken from the hooks' own serde defaults so the two never drift
-/// apart (`LawConfig::default()` differs: its `onset_correction` is false).
+/// The laws an empty `laws` section means: the paper's, with the onset correction on.
 pub fn default_laws() -> LawConfig {
-    serde_json::from_str("{}").expect("an empty laws section is valid")
+    LawConfig::default()
 }
 fn default_gravity() -> [f64; 2] {
     [0.0, -1.0]
@@ -122,17 +122,6 @@ fn default_series_every() -> u64 {
 }
 fn default_true() -> bool {
     true
-}
-
-fn finite_positive(field: &str, v: f64) -> Result<()> {
-    if v.is_finite() && v > 0.0 {
-        Ok(())
-    } else {
-        Err(Error::input(
-            field,
-            format!("must be a finite number > 0, got {v}"),
-        ))
-    }
 }
 
 /// Significant-figure rounding *down*, so that a suggested "use dt < X" is itself below the bound.
@@ -203,7 +192,7 @@ impl Scenario {
             }
         }
         if let Some(dt) = self.dt {
-            finite_positive("dt", dt)?;
+            positive("dt", dt)?;
         }
         if let Some(y) = self.remove_below {
             if !y.is_finite() {
@@ -213,7 +202,7 @@ impl Scenario {
                 ));
             }
         }
-        finite_positive("duration", self.duration)?;
+        positive("duration", self.duration)?;
         if !(self.skin.is_finite() && self.skin > 0.0 && self.skin < 1.0) {
             return Err(Error::input(
                 "skin",
