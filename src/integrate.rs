@@ -8,8 +8,74 @@
 //! half_kick   v(t + dt)   = v(t + dt/2) + (dt/2) a(t + dt)
 //! ```
 //! a = F/m + g for free grains; fixed grains are never touched (they occupy the slots after `n_free`).
+//!
+//! [`step`] strings the stages together for any engine that provides the two engine-specific ones through
+//! [`Stages`], and keeps the clock and the stage timers in one place.
 
+use std::time::Instant;
+
+use crate::engine::StageTimes;
 use crate::state::Grains;
+
+/// Time step, gravity, simulated time, steps taken and wall time per stage.
+#[derive(Clone, Debug, Default)]
+pub struct Clock {
+    /// Time step.
+    pub dt: f64,
+    /// Gravity vector.
+    pub gravity: [f64; 2],
+    /// Simulated time.
+    pub time: f64,
+    /// Steps taken.
+    pub steps: u64,
+    /// Wall time per stage.
+    pub times: StageTimes,
+}
+
+impl Clock {
+    /// A clock at t = 0.
+    pub fn new(dt: f64, gravity: [f64; 2]) -> Self {
+        Self {
+            dt,
+            gravity,
+            ..Default::default()
+        }
+    }
+}
+
+/// The engine-specific stages of a step; everything else is [`step`].
+pub trait Stages {
+    /// The grain state, the predicted velocities and the clock.
+    fn parts(&mut self) -> (&mut Grains, &mut Predicted, &mut Clock);
+    /// Refreshes the pair list if the grains moved far enough; `max_drift2` is the largest squared
+    /// displacement of this step's drift.
+    fn detect_stage(&mut self, max_drift2: f64);
+    /// Contact forces at the current positions, histories advanced over `dt`.
+    fn force_stage(&mut self, dt: f64);
+}
+
+/// One velocity-Verlet step: `half_kick → drift → predict → detect → forces → half_kick`.
+pub fn step<S: Stages>(engine: &mut S) {
+    let t0 = Instant::now();
+    let (g, pred, clock) = engine.parts();
+    let (dt, gravity) = (clock.dt, clock.gravity);
+    half_kick(g, dt, gravity);
+    let max_drift2 = drift(g, dt);
+    predict(g, dt, gravity, pred);
+    let t1 = Instant::now();
+    engine.detect_stage(max_drift2);
+    let t2 = Instant::now();
+    engine.force_stage(dt);
+    let t3 = Instant::now();
+    let (g, _, clock) = engine.parts();
+    half_kick(g, dt, gravity);
+    clock.time += dt;
+    clock.steps += 1;
+    let t4 = Instant::now();
+    clock.times.integration += (t1 - t0) + (t4 - t3);
+    clock.times.detection += t2 - t1;
+    clock.times.forces += t3 - t2;
+}
 
 /// Predicted full-step velocities of the free grains (v*, ω*), refreshed each step before the forces.
 #[derive(Clone, Debug, Default)]

@@ -26,15 +26,13 @@
 mod cells;
 mod list;
 
-use std::time::Instant;
-
 use granpile_hooks::{ContactLaws, Real};
 
 use super::{
     pair, ContactRecord, ContactStats, Engine, EngineKind, GrainId, GrainSpec, Grains, Setup,
     StageTimes,
 };
-use crate::integrate::{clear_forces, drift, half_kick, predict, Predicted};
+use crate::integrate::{self, clear_forces, predict, Clock, Predicted, Stages};
 use cells::CellGrid;
 use list::PairList;
 
@@ -43,12 +41,8 @@ pub struct NativeEngine<F: Real> {
     grains: Grains,
     pred: Predicted,
     laws: ContactLaws<F>,
-    dt: f64,
-    gravity: [f64; 2],
+    clock: Clock,
     skin: f64,
-    time: f64,
-    steps: u64,
-    times: StageTimes,
     stats: ContactStats,
     detections: u64,
     /// The current Verlet list with its contact history.
@@ -81,12 +75,8 @@ impl<F: Real> NativeEngine<F> {
             grains: setup.grains,
             pred: Predicted::default(),
             laws,
-            dt: setup.dt,
-            gravity: setup.gravity,
+            clock: Clock::new(setup.dt, setup.gravity),
             skin,
-            time: 0.0,
-            steps: 0,
-            times: StageTimes::default(),
             stats: ContactStats::default(),
             detections: 0,
             list: PairList::new(stride),
@@ -97,7 +87,7 @@ impl<F: Real> NativeEngine<F> {
             moved: 0.0,
         };
         e.rebuild();
-        predict(&e.grains, 0.0, e.gravity, &mut e.pred);
+        predict(&e.grains, 0.0, e.clock.gravity, &mut e.pred);
         e.compute_forces(F::zero());
         e
     }
@@ -273,6 +263,23 @@ fn accumulate<F: Real>(
     }
 }
 
+impl<F: Real> Stages for NativeEngine<F> {
+    fn parts(&mut self) -> (&mut Grains, &mut Predicted, &mut Clock) {
+        (&mut self.grains, &mut self.pred, &mut self.clock)
+    }
+
+    fn detect_stage(&mut self, max_drift2: f64) {
+        self.moved += max_drift2.sqrt();
+        if self.moved >= 0.5 * self.skin {
+            self.check_skin();
+        }
+    }
+
+    fn force_stage(&mut self, dt: f64) {
+        self.compute_forces(F::of(dt));
+    }
+}
+
 impl<F: Real> Engine for NativeEngine<F> {
     fn kind(&self) -> EngineKind {
         EngineKind::Native
@@ -283,43 +290,24 @@ impl<F: Real> Engine for NativeEngine<F> {
     }
 
     fn dt(&self) -> f64 {
-        self.dt
+        self.clock.dt
     }
 
     fn time(&self) -> f64 {
-        self.time
+        self.clock.time
     }
 
     fn steps(&self) -> u64 {
-        self.steps
+        self.clock.steps
     }
 
     fn set_clock(&mut self, time: f64, steps: u64) {
-        self.time = time;
-        self.steps = steps;
+        self.clock.time = time;
+        self.clock.steps = steps;
     }
 
     fn step(&mut self) {
-        let (dt, gravity) = (self.dt, self.gravity);
-        let t0 = Instant::now();
-        half_kick(&mut self.grains, dt, gravity);
-        let step2 = drift(&mut self.grains, dt);
-        predict(&self.grains, dt, gravity, &mut self.pred);
-        let t1 = Instant::now();
-        self.moved += step2.sqrt();
-        if self.moved >= 0.5 * self.skin {
-            self.check_skin();
-        }
-        let t2 = Instant::now();
-        self.compute_forces(F::of(dt));
-        let t3 = Instant::now();
-        half_kick(&mut self.grains, dt, gravity);
-        let t4 = Instant::now();
-        self.times.integration += (t1 - t0) + (t4 - t3);
-        self.times.detection += t2 - t1;
-        self.times.forces += t3 - t2;
-        self.time += dt;
-        self.steps += 1;
+        integrate::step(self);
     }
 
     /// New grains start with zero contact force; their contacts are found at the next step's detection.
@@ -392,7 +380,7 @@ impl<F: Real> Engine for NativeEngine<F> {
     }
 
     fn stage_times(&self) -> StageTimes {
-        self.times
+        self.clock.times
     }
 
     fn detections(&self) -> u64 {

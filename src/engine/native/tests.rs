@@ -2,6 +2,7 @@
 //! changes, conservation, removal, checkpoint restart.
 
 use super::*;
+use std::time::Instant;
 use crate::state::mass_for_diameter;
 use granpile_hooks::rolling::RollingConfig;
 use granpile_hooks::tangential::TangentialConfig;

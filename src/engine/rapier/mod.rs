@@ -51,7 +51,7 @@ use granpile_hooks::ContactLaws;
 use serde::{Deserialize, Serialize};
 
 use super::{pair, ContactRecord, ContactStats, Engine, EngineKind, Setup, StageTimes};
-use crate::integrate::{self, Predicted};
+use crate::integrate::{self, Clock, Predicted, Stages};
 use crate::state::{GrainId, GrainSpec, Grains};
 pub use world::Detection;
 use world::World;
@@ -96,11 +96,8 @@ struct PairEntry {
 pub struct RapierEngine {
     g: Grains,
     laws: ContactLaws<f64>,
-    dt: f64,
-    gravity: [f64; 2],
+    clock: Clock,
     skin: f64,
-    time: f64,
-    steps: u64,
     options: RapierOptions,
     world: World,
     pred: Predicted,
@@ -119,8 +116,7 @@ pub struct RapierEngine {
     drift_bound: f64,
     candidates: Vec<(GrainId, GrainId)>,
     stats: ContactStats,
-    times: StageTimes,
-    /// The part of `times.detection` spent inside Rapier (moving bodies included).
+    /// The part of `clock.times.detection` spent inside Rapier (moving bodies included).
     rapier_time: Duration,
     detections: u64,
 }
@@ -139,11 +135,8 @@ impl RapierEngine {
         let mut e = Self {
             g: setup.grains,
             laws: setup.laws,
-            dt: setup.dt,
-            gravity: setup.gravity,
+            clock: Clock::new(setup.dt, setup.gravity),
             skin,
-            time: 0.0,
-            steps: 0,
             options,
             world,
             pred: Predicted::default(),
@@ -155,19 +148,18 @@ impl RapierEngine {
             drift_bound: 0.0,
             candidates: Vec::new(),
             stats: ContactStats::default(),
-            times: StageTimes::default(),
             rapier_time: Duration::ZERO,
             detections: 0,
         };
         // Initial forces a(0): the dashpots see v(0) itself (a prediction over dt = 0), histories are not
         // advanced (an evaluation with dt = 0).
-        integrate::predict(&e.g, 0.0, e.gravity, &mut e.pred);
+        integrate::predict(&e.g, 0.0, e.clock.gravity, &mut e.pred);
         let t = Instant::now();
         e.detect();
         let t1 = Instant::now();
         e.evaluate(0.0);
-        e.times.detection += t1 - t;
-        e.times.forces += t1.elapsed();
+        e.clock.times.detection += t1 - t;
+        e.clock.times.forces += t1.elapsed();
         e
     }
 
@@ -451,6 +443,22 @@ impl RapierEngine {
     }
 }
 
+impl Stages for RapierEngine {
+    fn parts(&mut self) -> (&mut Grains, &mut Predicted, &mut Clock) {
+        (&mut self.g, &mut self.pred, &mut self.clock)
+    }
+
+    fn detect_stage(&mut self, max_drift2: f64) {
+        if !self.pairs_valid || self.moved_beyond_half_skin(max_drift2) {
+            self.detect();
+        }
+    }
+
+    fn force_stage(&mut self, dt: f64) {
+        self.evaluate(dt);
+    }
+}
+
 impl Engine for RapierEngine {
     fn kind(&self) -> EngineKind {
         EngineKind::Rapier
@@ -461,43 +469,24 @@ impl Engine for RapierEngine {
     }
 
     fn dt(&self) -> f64 {
-        self.dt
+        self.clock.dt
     }
 
     fn time(&self) -> f64 {
-        self.time
+        self.clock.time
     }
 
     fn steps(&self) -> u64 {
-        self.steps
+        self.clock.steps
     }
 
     fn set_clock(&mut self, time: f64, steps: u64) {
-        self.time = time;
-        self.steps = steps;
+        self.clock.time = time;
+        self.clock.steps = steps;
     }
 
     fn step(&mut self) {
-        let (dt, gravity) = (self.dt, self.gravity);
-        let t0 = Instant::now();
-        integrate::half_kick(&mut self.g, dt, gravity);
-        let max2 = integrate::drift(&mut self.g, dt);
-        integrate::predict(&self.g, dt, gravity, &mut self.pred);
-        let redetect = !self.pairs_valid || self.moved_beyond_half_skin(max2);
-        let t1 = Instant::now();
-        if redetect {
-            self.detect();
-        }
-        let t2 = Instant::now();
-        self.evaluate(dt);
-        let t3 = Instant::now();
-        integrate::half_kick(&mut self.g, dt, gravity);
-        let t4 = Instant::now();
-        self.time += dt;
-        self.steps += 1;
-        self.times.integration += (t1 - t0) + (t4 - t3);
-        self.times.detection += t2 - t1;
-        self.times.forces += t3 - t2;
+        integrate::step(self);
     }
 
     fn add_grains(&mut self, specs: &[GrainSpec]) -> Vec<GrainId> {
@@ -603,7 +592,7 @@ impl Engine for RapierEngine {
     }
 
     fn stage_times(&self) -> StageTimes {
-        self.times
+        self.clock.times
     }
 
     fn detections(&self) -> u64 {
