@@ -12,7 +12,8 @@
 //! - [`run`]: the run loop and its outputs; [`bench`]: the engine benchmark; [`cli`]: the command line;
 //! - [`protocol`]: deposition, equilibrium detection, discharge, measurements (SPEC §5–6);
 //! - [`checkpoint`]: versioned, checksummed full-state files for bit-identical restarts;
-//! - [`render`]: pictures of piles (PNG, SVG); [`export`]: VTK, LAMMPS and CSV files; [`plot`]: time-series plots.
+//! - [`render`]: pictures of piles (PNG, SVG); [`export`]: VTK, LAMMPS and CSV files; [`plot`]: time-series plots;
+//! - [`state_file`]: reading a checkpoint or a `final_state.json` for pictures and exports.
 
 pub mod bench;
 pub mod checkpoint;
@@ -28,5 +29,6 @@ pub mod render;
 pub mod run;
 pub mod scenario;
 pub mod state;
+pub mod state_file;
 
 pub use granpile_hooks as hooks;

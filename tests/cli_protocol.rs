@@ -1,0 +1,690 @@
+//! The protocol and output commands through the real binary: `deposit`, `discharge`, `render`, `export`, and
+//! their refusals (exit code 2, one `error: <field>: …` line, never a panic).
+//!
+//! Piles are L = 12 d with the native engine (release line at L, about 0.3 s each) so the file stays fast.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+use std::sync::OnceLock;
+
+use serde_json::Value;
+
+const BIN: &str = env!("CARGO_BIN_EXE_granpile");
+
+fn granpile<S: AsRef<std::ffi::OsStr>>(args: &[S]) -> Output {
+    Command::new(BIN).args(args).output().unwrap()
+}
+
+/// Runs and expects success; returns stdout.
+fn ok<S: AsRef<std::ffi::OsStr> + std::fmt::Debug>(args: &[S]) -> String {
+    let o = granpile(args);
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{args:?}: {stderr}");
+    assert!(!stderr.contains("panicked"), "{stderr}");
+    String::from_utf8(o.stdout).unwrap()
+}
+
+/// Runs and expects a refusal: exit 2, stderr starting with `error: <prefix>`, containing `needles`, no panic.
+fn refused<S: AsRef<std::ffi::OsStr> + std::fmt::Debug>(
+    args: &[S],
+    prefix: &str,
+    needles: &[&str],
+) {
+    let o = granpile(args);
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{args:?}: {stderr}");
+    assert!(
+        stderr.starts_with(&format!("error: {prefix}")),
+        "{args:?}: expected `error: {prefix}…`, got: {stderr}"
+    );
+    for n in needles {
+        assert!(stderr.contains(n), "{args:?}: expected {n:?} in: {stderr}");
+    }
+    assert!(!stderr.contains("panicked"), "{stderr}");
+    assert!(!stderr.contains("RUST_BACKTRACE"), "{stderr}");
+    assert!(o.stdout.is_empty(), "a refusal printed a result");
+}
+
+fn p(path: &Path) -> &str {
+    path.to_str().unwrap()
+}
+
+/// One deposited pile (fixed model, L = 12, seed 1, native), shared by the tests of this file.
+struct Pile {
+    _dir: tempfile::TempDir,
+    ckpt: PathBuf,
+    picture: PathBuf,
+    report: Value,
+}
+
+fn pile() -> &'static Pile {
+    static PILE: OnceLock<Pile> = OnceLock::new();
+    PILE.get_or_init(|| {
+        let dir = tempfile::tempdir().unwrap();
+        let ckpt = dir.path().join("piles").join("pile.ckpt");
+        let picture = dir.path().join("pile.png");
+        let out = ok(&[
+            "deposit",
+            "--model",
+            "fixed",
+            "--length",
+            "12",
+            "--seed",
+            "1",
+            "--engine",
+            "native",
+            "--out",
+            p(&ckpt),
+            "--picture",
+            p(&picture),
+            "--json",
+            "--quiet",
+        ]);
+        assert_eq!(out.lines().count(), 1, "exactly one JSON object: {out}");
+        let report: Value = serde_json::from_str(&out).unwrap();
+        Pile {
+            _dir: dir,
+            ckpt,
+            picture,
+            report,
+        }
+    })
+}
+
+fn num(v: &Value, key: &str) -> f64 {
+    v[key]
+        .as_f64()
+        .unwrap_or_else(|| panic!("{key} is not a number in {v}"))
+}
+
+fn is_png(path: &Path) -> bool {
+    std::fs::read(path)
+        .unwrap()
+        .starts_with(b"\x89PNG\r\n\x1a\n")
+}
+
+fn is_svg(path: &Path) -> bool {
+    let text = std::fs::read_to_string(path).unwrap();
+    text.trim_start().starts_with("<svg") && text.trim_end().ends_with("</svg>")
+}
+
+/// A run's final_state.json: a few grains dropped onto a short substrate (fast).
+fn run_final_state(dir: &Path) -> PathBuf {
+    let scenario = dir.join("drop.json");
+    std::fs::write(
+        &scenario,
+        r#"{
+          "name": "drop", "engine": "native", "duration": 2.0,
+          "grains": { "list": [ { "x": -1, "y": 1.5, "d": 1 }, { "x": 0.2, "y": 1.5, "d": 0.95 },
+                                { "x": 1.4, "y": 1.5, "d": 1.05 } ] },
+          "substrate": { "length": 6.0, "diameter": 0.1 },
+          "outputs": { "series_every": 100 }
+        }"#,
+    )
+    .unwrap();
+    let out = dir.join("drop");
+    ok(&["run", p(&scenario), "--quiet", "--out", p(&out)]);
+    out.join("final_state.json")
+}
+
+#[test]
+fn deposit_writes_the_checkpoint_and_one_json_report() {
+    let pile = pile();
+    let r = &pile.report;
+    for key in [
+        "outcome",
+        "length",
+        "engine",
+        "seed",
+        "dt",
+        "grains_in_pile",
+        "free_grains",
+        "h0",
+        "surface",
+        "equilibrium",
+        "simulated_time",
+        "wall_time_s",
+        "pile_counts",
+    ] {
+        assert!(r.get(key).is_some(), "{key} missing from {r}");
+    }
+    assert_eq!(r["outcome"], "equilibrium");
+    assert_eq!(r["length"], 12.0);
+    assert_eq!(r["seed"], 1);
+    assert_eq!(r["engine"], "native");
+    assert_eq!(r["equilibrium"]["holds"], true);
+    assert!(r["grains_in_pile"].as_u64().unwrap() > 0);
+    assert_eq!(r["grains_in_pile"], r["free_grains"]);
+    assert!(num(r, "h0") > 1.0, "{r}");
+    // The checkpoint is complete (magic line) and no temporary file is left beside it.
+    let bytes = std::fs::read(&pile.ckpt).unwrap();
+    assert!(bytes.starts_with(b"granpile checkpoint\nformat 1\n"));
+    for e in std::fs::read_dir(pile.ckpt.parent().unwrap()).unwrap() {
+        let name = e.unwrap().file_name().to_string_lossy().into_owned();
+        assert!(!name.starts_with('.'), "left over: {name}");
+    }
+    assert!(is_png(&pile.picture));
+}
+
+#[test]
+fn deposit_prints_a_human_summary() {
+    let dir = tempfile::tempdir().unwrap();
+    let ckpt = dir.path().join("p.ckpt");
+    let svg = dir.path().join("p.svg");
+    let text = ok(&[
+        "deposit",
+        "--model",
+        "none",
+        "--length",
+        "12",
+        "--seed",
+        "2",
+        "--out",
+        p(&ckpt),
+        "--picture",
+        p(&svg),
+        "--quiet",
+    ]);
+    for needle in [
+        "outcome: equilibrium",
+        "grains in the pile",
+        "h0 = ",
+        "free-surface angle",
+        "simulated",
+        "s wall",
+        "equilibrium criteria: KE/grain",
+        "no rolling resistance",
+        "native engine",
+    ] {
+        assert!(text.contains(needle), "{needle:?} missing from:\n{text}");
+    }
+    assert!(ckpt.exists());
+    assert!(is_svg(&svg));
+}
+
+/// Flags given explicitly override the scenario file: a file that says L = 14, seed 3, no rolling
+/// resistance, rapier, overridden to the shared pile's settings, deposits the same pile bit for bit.
+#[test]
+fn flags_override_the_scenario_file() {
+    let pile = pile();
+    let dir = tempfile::tempdir().unwrap();
+    let scenario = dir.path().join("dep.json");
+    std::fs::write(
+        &scenario,
+        r#"{"deposition": {"length": 14}, "laws": {"rolling": {"model": "none"}}, "engine": "rapier", "seed": 3}"#,
+    )
+    .unwrap();
+    let ckpt = dir.path().join("p.ckpt");
+    let out = ok(&[
+        "deposit",
+        "--scenario",
+        p(&scenario),
+        "--model",
+        "fixed",
+        "--length",
+        "12",
+        "--seed",
+        "1",
+        "--engine",
+        "native",
+        "--out",
+        p(&ckpt),
+        "--json",
+        "--quiet",
+    ]);
+    let r: Value = serde_json::from_str(&out).unwrap();
+    for key in [
+        "length",
+        "seed",
+        "engine",
+        "steps",
+        "h0",
+        "grains_in_pile",
+        "pile_counts",
+    ] {
+        assert_eq!(r[key], pile.report[key], "{key}");
+    }
+    // Without the overrides the file's own values hold.
+    let own = dir.path().join("own.ckpt");
+    let grown: Value = serde_json::from_str(&ok(&[
+        "deposit",
+        "--scenario",
+        p(&scenario),
+        "--engine",
+        "native",
+        "--out",
+        p(&own),
+        "--json",
+        "--quiet",
+    ]))
+    .unwrap();
+    assert_eq!(grown["length"], 14.0);
+    assert_eq!(grown["seed"], 3);
+}
+
+/// A deposition that reaches its time limit still writes its checkpoint, exits 0 and says so; the pile is
+/// then refused by `discharge`.
+#[test]
+fn a_time_limit_is_reported_and_the_pile_refused_for_discharge() {
+    let dir = tempfile::tempdir().unwrap();
+    let scenario = dir.path().join("short.json");
+    std::fs::write(
+        &scenario,
+        r#"{"deposition": {"length": 12, "relax_max_time": 0.5}, "engine": "native", "seed": 1}"#,
+    )
+    .unwrap();
+    let ckpt = dir.path().join("short.ckpt");
+    let o = granpile(&[
+        "deposit",
+        "--scenario",
+        p(&scenario),
+        "--out",
+        p(&ckpt),
+        "--json",
+        "--quiet",
+    ]);
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{stderr}");
+    assert!(
+        stderr.starts_with("warning: ") && stderr.contains("time limit"),
+        "{stderr}"
+    );
+    let r: Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(r["outcome"], "time_limit");
+    assert_eq!(r["time_limit_phase"], "relax");
+    assert_eq!(r["equilibrium"]["holds"], false);
+    assert!(ckpt.exists());
+    refused(
+        &["discharge", p(&ckpt), "--width", "2", "--quiet"],
+        "checkpoint: ",
+        &["not at equilibrium"],
+    );
+}
+
+#[test]
+fn discharge_runs_every_width_on_a_fresh_copy_of_the_pile() {
+    let pile = pile();
+    let dir = tempfile::tempdir().unwrap();
+    let keep = dir.path().join("kept");
+    let out = ok(&[
+        "discharge",
+        p(&pile.ckpt),
+        "--width",
+        "1",
+        "--width",
+        "4",
+        "--json",
+        "--quiet",
+        "--keep",
+        p(&keep),
+    ]);
+    assert_eq!(out.lines().count(), 1, "exactly one JSON array: {out}");
+    let v: Value = serde_json::from_str(&out).unwrap();
+    let results = v.as_array().unwrap();
+    assert_eq!(results.len(), 2);
+    for (r, w) in results.iter().zip([1.0, 4.0]) {
+        for key in [
+            "width",
+            "gap",
+            "h0",
+            "h",
+            "outcome",
+            "discharged",
+            "simulated_time",
+            "equilibrium",
+        ] {
+            assert!(r.get(key).is_some(), "{key} missing from {r}");
+        }
+        assert_eq!(num(r, "width"), w);
+        // On the lattice of gaps (multiples of 2 d_s) the gap is the width.
+        assert!((num(r, "gap") - w).abs() < 1e-9, "{r}");
+        // h0 is the deposited pile's, bit for bit.
+        assert_eq!(num(r, "h0").to_bits(), num(&pile.report, "h0").to_bits());
+        assert!(keep.join(format!("w{w}.ckpt")).exists());
+    }
+    assert_eq!(results[0]["outcome"], "clogged", "{}", results[0]);
+    assert!(num(&results[0], "h") > 0.0);
+    // The second width ran on the recorded pile, not on what the first left: alone it gives the same.
+    let alone: Value = serde_json::from_str(&ok(&[
+        "discharge",
+        p(&pile.ckpt),
+        "--width",
+        "4",
+        "--json",
+        "--quiet",
+    ]))
+    .unwrap();
+    for key in ["h", "outcome", "discharged", "steps", "grains_after"] {
+        assert_eq!(alone[0][key], results[1][key], "{key}");
+    }
+    // The kept piles are states `render` and `export` read.
+    let png = dir.path().join("kept.png");
+    ok(&[
+        "render",
+        p(&pile.ckpt),
+        p(&keep.join("w1.ckpt")),
+        p(&keep.join("w4.ckpt")),
+        "--out",
+        p(&png),
+    ]);
+    assert!(is_png(&png));
+}
+
+#[test]
+fn discharge_prints_a_table() {
+    let text = ok(&["discharge", p(&pile().ckpt), "--width", "1,2", "--quiet"]);
+    assert!(text.contains("h0 = ") && text.contains("outcome"), "{text}");
+    let rows: Vec<&str> = text
+        .lines()
+        .filter(|l| l.contains("clogged") || l.contains("emptied") || l.contains("time_limit"))
+        .collect();
+    assert_eq!(rows.len(), 2, "{text}");
+}
+
+#[test]
+fn render_draws_checkpoints_and_final_states() {
+    let pile = pile();
+    let dir = tempfile::tempdir().unwrap();
+    let fin = run_final_state(dir.path());
+    for (state, name) in [(&pile.ckpt, "ckpt"), (&fin, "final")] {
+        let png = dir.path().join(format!("{name}.png"));
+        let svg = dir.path().join(format!("{name}.svg"));
+        ok(&["render", p(state), "--out", p(&png), "--by", "contacts"]);
+        ok(&[
+            "render",
+            p(state),
+            "--out",
+            p(&svg),
+            "--by",
+            "force",
+            "--ticks",
+            "--width",
+            "800",
+            "--title",
+            "a pile",
+        ]);
+        assert!(is_png(&png), "{name}");
+        assert!(is_svg(&svg), "{name}");
+        assert!(std::fs::read_to_string(&svg).unwrap().contains("a pile"));
+    }
+    // Several states in one picture, labelled by hand or by default (file stem, a run's folder name).
+    let both = dir.path().join("both.svg");
+    ok(&[
+        "render",
+        p(&pile.ckpt),
+        p(&fin),
+        "--out",
+        p(&both),
+        "--label",
+        "deposited",
+        "--label",
+        "dropped",
+    ]);
+    let text = std::fs::read_to_string(&both).unwrap();
+    assert!(is_svg(&both) && text.contains("deposited") && text.contains("dropped"));
+    let defaults = dir.path().join("defaults.svg");
+    ok(&["render", p(&pile.ckpt), p(&fin), "--out", p(&defaults)]);
+    let text = std::fs::read_to_string(&defaults).unwrap();
+    assert!(
+        text.contains("pile") && text.contains("drop"),
+        "default labels"
+    );
+}
+
+#[test]
+fn export_writes_all_three_formats() {
+    let pile = pile();
+    let dir = tempfile::tempdir().unwrap();
+    let fin = run_final_state(dir.path());
+    let free = pile.report["free_grains"].as_u64().unwrap() as usize;
+    // The L = 12 substrate has 120 disks.
+    let total = free + 120;
+    for (state, grains) in [(&pile.ckpt, total), (&fin, 3 + 60)] {
+        let vtk = dir.path().join("s.vtk");
+        let lmp = dir.path().join("s.data");
+        let csv = dir.path().join("s.csv");
+        ok(&["export", p(state), "--format", "vtk", "--out", p(&vtk)]);
+        ok(&["export", p(state), "--format", "lammps", "--out", p(&lmp)]);
+        ok(&["export", p(state), "--format", "csv", "--out", p(&csv)]);
+        let vtk = std::fs::read_to_string(&vtk).unwrap();
+        assert!(vtk.starts_with("# vtk DataFile"));
+        assert!(
+            vtk.contains(&format!("POINTS {grains} double")),
+            "{vtk:.300}"
+        );
+        let lmp = std::fs::read_to_string(&lmp).unwrap();
+        assert!(lmp.contains(&format!("\n{grains} atoms\n")), "{lmp:.600}");
+        let csv = std::fs::read_to_string(&csv).unwrap();
+        let mut lines = csv.lines();
+        assert!(lines.next().unwrap().starts_with("id,fixed,x,y,radius"));
+        assert_eq!(lines.count(), grains);
+    }
+}
+
+/// A copy of the shared checkpoint with one payload byte flipped.
+fn corrupted(dir: &Path) -> PathBuf {
+    let mut bytes = std::fs::read(&pile().ckpt).unwrap();
+    let k = bytes.len() / 2;
+    bytes[k] ^= 0x01;
+    let path = dir.join("bad.ckpt");
+    std::fs::write(&path, bytes).unwrap();
+    path
+}
+
+#[test]
+fn a_corrupted_checkpoint_is_refused_by_every_command() {
+    let dir = tempfile::tempdir().unwrap();
+    let bad = corrupted(dir.path());
+    let png = dir.path().join("x.png");
+    let csv = dir.path().join("x.csv");
+    refused(
+        &["discharge", p(&bad), "--width", "2", "--quiet"],
+        "checkpoint ",
+        &["bad.ckpt", "checksum mismatch", "corrupted"],
+    );
+    refused(
+        &["render", p(&bad), "--out", p(&png)],
+        "checkpoint ",
+        &["corrupted"],
+    );
+    refused(
+        &["export", p(&bad), "--format", "csv", "--out", p(&csv)],
+        "checkpoint ",
+        &["corrupted"],
+    );
+    assert!(!png.exists() && !csv.exists());
+}
+
+#[test]
+fn bad_widths_are_refused_naming_the_flag() {
+    let ckpt = p(&pile().ckpt);
+    for w in ["0", "-1", "NaN", "inf"] {
+        refused(
+            &["discharge", ckpt, "--width", w, "--quiet"],
+            "--width: ",
+            &["finite number > 0"],
+        );
+    }
+    // Wider than the 12 d substrate allows (the outermost disks' inner rims are 11.8 d apart).
+    refused(
+        &["discharge", ckpt, "--width", "12", "--quiet"],
+        "--width: ",
+        &["widest orifice", "11.8"],
+    );
+    // A bad width anywhere in the list stops everything before the first discharge runs.
+    refused(
+        &["discharge", ckpt, "--width", "1", "--width", "0", "--quiet"],
+        "--width: ",
+        &[],
+    );
+    refused(
+        &["discharge", ckpt, "--width", "2,2", "--quiet"],
+        "--width: ",
+        &["twice"],
+    );
+}
+
+#[test]
+fn bad_deposit_arguments_are_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("x.ckpt");
+    let o = p(&out);
+    // clap's own refusal of an unknown model: exit 2, lists the models.
+    let r = granpile(&[
+        "deposit", "--model", "bogus", "--length", "12", "--seed", "1", "--out", o,
+    ]);
+    let stderr = String::from_utf8_lossy(&r.stderr);
+    assert_eq!(r.status.code(), Some(2), "{stderr}");
+    assert!(
+        stderr.starts_with("error: ") && stderr.contains("contact-length"),
+        "{stderr}"
+    );
+    assert!(!stderr.contains("panicked"));
+    refused(
+        &["deposit", "--length", "12", "--seed", "1", "--out", o],
+        "--model: ",
+        &["required without --scenario"],
+    );
+    refused(
+        &["deposit", "--model", "none", "--seed", "1", "--out", o],
+        "--length: ",
+        &[],
+    );
+    refused(
+        &["deposit", "--model", "none", "--length", "12", "--out", o],
+        "--seed: ",
+        &[],
+    );
+    refused(
+        &[
+            "deposit", "--model", "none", "--length", "12.05", "--seed", "1", "--out", o,
+        ],
+        "--length: ",
+        &["whole number"],
+    );
+    refused(
+        &[
+            "deposit", "--model", "none", "--length", "-3", "--seed", "1", "--out", o,
+        ],
+        "--length: ",
+        &["> 0"],
+    );
+    refused(
+        &[
+            "deposit",
+            "--model",
+            "none",
+            "--length",
+            "12",
+            "--seed",
+            "1",
+            "--out",
+            o,
+            "--picture",
+            "pile.jpg",
+        ],
+        "--picture: ",
+        &[".png or .svg"],
+    );
+    let bad_scenario = dir.path().join("s.json");
+    std::fs::write(
+        &bad_scenario,
+        r#"{"deposition": {"length": 12, "lenght": 3}}"#,
+    )
+    .unwrap();
+    refused(
+        &["deposit", "--scenario", p(&bad_scenario), "--out", o],
+        "",
+        &["s.json", "lenght"],
+    );
+    assert!(!out.exists(), "a refused deposition wrote a checkpoint");
+}
+
+#[test]
+fn bad_render_and_export_arguments_are_refused() {
+    let pile = pile();
+    let dir = tempfile::tempdir().unwrap();
+    let ckpt = p(&pile.ckpt);
+    refused(
+        &["render", ckpt, "--out", p(&dir.path().join("x.jpg"))],
+        "--out: ",
+        &[".png or .svg"],
+    );
+    refused(
+        &["render", ckpt, "--out", p(&dir.path().join("x"))],
+        "--out: ",
+        &["without extension"],
+    );
+    refused(
+        &[
+            "render",
+            ckpt,
+            "--out",
+            p(&dir.path().join("x.png")),
+            "--label",
+            "a",
+            "--label",
+            "b",
+        ],
+        "--label: ",
+        &["2 label(s) for 1 state(s)"],
+    );
+    refused(
+        &[
+            "render",
+            ckpt,
+            "--out",
+            p(&dir.path().join("x.png")),
+            "--by",
+            "force",
+            "--kn",
+            "-5",
+        ],
+        "--kn: ",
+        &[],
+    );
+    refused(
+        &[
+            "render",
+            ckpt,
+            "--out",
+            p(&dir.path().join("x.png")),
+            "--width",
+            "50",
+        ],
+        "--width: ",
+        &["200 to 16384"],
+    );
+    let junk = dir.path().join("notes.txt");
+    std::fs::write(&junk, "hello\n").unwrap();
+    refused(
+        &["render", p(&junk), "--out", p(&dir.path().join("x.png"))],
+        "STATE: ",
+        &[
+            "notes.txt",
+            "neither a granpile checkpoint nor a final_state.json",
+        ],
+    );
+    refused(
+        &[
+            "export",
+            p(&junk),
+            "--format",
+            "csv",
+            "--out",
+            p(&dir.path().join("x.csv")),
+        ],
+        "STATE: ",
+        &[],
+    );
+    let r = granpile(&[
+        "export",
+        ckpt,
+        "--format",
+        "xyz",
+        "--out",
+        p(&dir.path().join("x.xyz")),
+    ]);
+    assert_eq!(r.status.code(), Some(2));
+    assert!(!String::from_utf8_lossy(&r.stderr).contains("panicked"));
+}
