@@ -9,7 +9,7 @@
 //! - [`engine`]: the engine interface, the Rapier and the native engine, the shared pair evaluation;
 //! - [`error`]: errors and exit codes; [`check`]: input value checks; [`fsio`]: atomic writes;
 //! - [`scenario`]: the scenario format, validation and set-up;
-//! - [`run`]: the run loop and its outputs; [`bench`]: the engine benchmark; [`cli`]: the command line;
+//! - [`run`]: the run loop and its outputs; [`bench`](mod@bench): the engine benchmark; [`cli`]: the command line;
 //! - [`protocol`]: deposition, equilibrium detection, discharge, measurements (SPEC §5–6);
 //! - [`checkpoint`]: versioned, checksummed full-state files for bit-identical restarts;
 //! - [`render`]: pictures of piles (PNG, SVG); [`export`]: VTK, LAMMPS and CSV files; [`plot`]: time-series plots;

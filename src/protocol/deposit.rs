@@ -117,6 +117,25 @@ pub enum DepositionEnd {
     TimeLimit,
 }
 
+impl std::fmt::Display for Phase {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            Phase::Rain => "rain",
+            Phase::Relax => "relax",
+            Phase::Done => "done",
+        })
+    }
+}
+
+impl std::fmt::Display for DepositionEnd {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            DepositionEnd::Equilibrium => "equilibrium",
+            DepositionEnd::TimeLimit => "time_limit",
+        })
+    }
+}
+
 /// The protocol's own state, saved in checkpoints.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]

@@ -182,9 +182,10 @@ pub fn discharge(
             return Err(Error::input(
                 "checkpoint",
                 format!(
-                    "the deposition ended by {:?} in phase {:?}, not at equilibrium; deposit again with \
+                    "the deposition ended by {} in its {} phase, not at equilibrium; deposit again with \
                      a longer max_time / relax_max_time",
-                    r.outcome, r.time_limit_phase
+                    r.outcome,
+                    r.time_limit_phase.map_or("last".to_string(), |p| p.to_string())
                 ),
             ))
         }
@@ -192,7 +193,7 @@ pub fn discharge(
             return Err(Error::input(
                 "checkpoint",
                 format!(
-                    "the deposition is unfinished (phase {:?}); resume it before discharging",
+                    "the deposition is unfinished (phase {}); resume it before discharging",
                     progress.phase
                 ),
             ))

@@ -2,11 +2,11 @@
 //! changes, conservation, removal, checkpoint restart.
 
 use super::*;
-use std::time::Instant;
 use crate::state::mass_for_diameter;
 use granpile_hooks::rolling::RollingConfig;
 use granpile_hooks::tangential::TangentialConfig;
 use granpile_hooks::LawConfig;
+use std::time::Instant;
 
 /// SplitMix64: a tiny deterministic generator for test scenes.
 struct Rng(u64);
