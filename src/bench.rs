@@ -1,12 +1,13 @@
 //! `granpile bench`: particle-steps per second of each engine on the benchmark heap.
 //!
-//! The heap is scenarios/bench-heap.json (50 × 40 grains on a lattice of spacing 1.2 above a substrate of
-//! length 60), rescaled for another grain count: ≈ sqrt(5N/4) columns, as many rows as needed, the substrate as
-//! wide as the lattice. Per engine: build, let the lattice fall and settle for the warm-up steps (default
-//! 20 000 ≈ 20 time units, the deposition time of the LAMMPS reference in shared/anchors/lammps), removing the
-//! grains that spill past the substrate's ends (`remove_below`), then time `repeats` consecutive blocks of
-//! `steps` steps on the dense pile. The rate is (free + fixed grains) × steps / wall time of a block; the reported rate is the median
-//! over blocks, with the stage split of that median block.
+//! The heap is scenarios/bench-heap.json, the pile of the LAMMPS reference inputs: 50 × 40 grains on a lattice
+//! of spacing 1.2 falling into a container (a substrate of length 60 between two walls), rescaled for another
+//! grain count: ≈ sqrt(5N/4) columns, as many rows as needed, the substrate as wide as the lattice and the
+//! walls as high. Per engine: build, let the lattice fall and settle for the warm-up steps (default 10 000
+//! steps of dt = 2e-3 = 20 time units, the deposition time of the LAMMPS reference in
+//! shared/anchors/lammps), removing grains that escape below the substrate (`remove_below`), then time
+//! `repeats` consecutive blocks of `steps` steps on the dense pile. The rate is (free + fixed grains) × steps /
+//! wall time of a block; the reported rate is the median over blocks, with the stage split of that block.
 
 use std::time::Instant;
 
@@ -41,7 +42,7 @@ impl Default for BenchOptions {
             grains: 2000,
             steps: 1000,
             repeats: 3,
-            warmup: 20_000,
+            warmup: 10_000,
             native_precision: Precision::F64,
         }
     }
@@ -101,10 +102,14 @@ pub fn bench_scenario(grains: usize) -> Result<Scenario> {
         lattice.rows = grains.div_ceil(columns);
         lattice.origin[0] = -0.5 * (columns - 1) as f64 * lattice.spacing;
         let width = columns as f64 * lattice.spacing;
+        let top = lattice.origin[1] + lattice.rows as f64 * lattice.spacing;
         if let Some(sub) = &mut s.substrate {
-            // A whole number of substrate disks at least as wide as the lattice.
+            // A whole number of substrate disks at least as wide as the lattice, walls as high as it.
             let disks = (width / sub.diameter - 1e-9).ceil().max(1.0);
             sub.length = disks * sub.diameter;
+            if let Some(w) = &mut sub.walls {
+                w.height = top;
+            }
         }
     }
     s.validate()?;
@@ -259,7 +264,8 @@ mod tests {
         assert_eq!(s, Scenario::from_json_str(BENCH_SCENARIO).unwrap());
         let g = s.build_grains().unwrap();
         assert_eq!(g.n_free, 2000);
-        assert_eq!(g.len(), 2600);
+        // 600 substrate disks and two walls of 49 disks (height 49 = 1 + 40 × 1.2).
+        assert_eq!(g.len(), 2000 + 600 + 2 * 49);
     }
 
     #[test]

@@ -91,9 +91,9 @@ pub struct BenchArgs {
     /// Timed repeats; the median is reported.
     #[arg(long, default_value_t = 3, value_parser = clap::value_parser!(u64).range(1..=1000))]
     pub repeats: u64,
-    /// Untimed warm-up steps: the lattice falls and settles into a dense pile (20 000 steps ≈ 20 time units,
+    /// Untimed warm-up steps: the lattice falls and settles into a dense pile (10 000 steps of dt = 2e-3 = 20 time units,
     /// as the LAMMPS reference deposition); grains spilling past the substrate are removed meanwhile.
-    #[arg(long, default_value_t = 20_000)]
+    #[arg(long, default_value_t = 10_000)]
     pub warmup: u64,
     /// Kernel precision of the native engine (the rapier engine is always f64).
     #[arg(long, value_enum, default_value_t = Precision::F64)]

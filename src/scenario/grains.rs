@@ -11,7 +11,7 @@ use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
-use crate::check::{finite, positive};
+use crate::check::{finite, non_negative, positive};
 use crate::error::{Error, Result};
 use crate::state::{mass_for_diameter, GrainSpec, Grains};
 
@@ -93,6 +93,11 @@ pub struct LatticeGrains {
     pub origin: [f64; 2],
     /// Diameters are uniform in `[lo, hi]`, seeded by the scenario's `seed`.
     pub d: [f64; 2],
+    /// Initial velocity components drawn uniformly in `[−velocity, velocity]` (default 0): breaks the
+    /// lattice's symmetry (an exact lattice of disks falls as balanced columns), like LAMMPS's
+    /// `velocity create` in the reference inputs.
+    #[serde(default)]
+    pub velocity: f64,
 }
 
 /// Scenario section `substrate` (SPEC §2): fixed disks of diameter `diameter`, touching (pitch = diameter),
@@ -108,6 +113,26 @@ pub struct Substrate {
     /// Height of the centres (default 0).
     #[serde(default)]
     pub y: f64,
+    /// Optional side walls: a column of touching fixed disks just beyond each end of the substrate, making
+    /// it a container (default none: an open pile, SPEC §5).
+    #[serde(default)]
+    pub walls: Option<Walls>,
+}
+
+/// `substrate.walls`: fixed disks of diameter `diameter` stacked at pitch `diameter` from the substrate up to
+/// `height`, centred at x = ±(L/2 + diameter/2).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Walls {
+    /// Height of the walls above the substrate's centre line.
+    pub height: f64,
+    /// Wall disk diameter (default 1).
+    #[serde(default = "default_wall_diameter")]
+    pub diameter: f64,
+}
+
+fn default_wall_diameter() -> f64 {
+    1.0
 }
 
 fn default_substrate_diameter() -> f64 {
@@ -221,6 +246,7 @@ impl GrainSet {
                 }
                 finite("grains.lattice.origin[0]", l.origin[0])?;
                 finite("grains.lattice.origin[1]", l.origin[1])?;
+                non_negative("grains.lattice.velocity", l.velocity)?;
             }
         }
         Ok(())
@@ -271,7 +297,14 @@ impl GrainSet {
                             l.origin[0] + c as f64 * l.spacing,
                             l.origin[1] + r as f64 * l.spacing,
                         ];
-                        out.push(free(p, d));
+                        let mut g = free(p, d);
+                        if l.velocity > 0.0 {
+                            g.velocity = [
+                                rng.random_range(-l.velocity..=l.velocity),
+                                rng.random_range(-l.velocity..=l.velocity),
+                            ];
+                        }
+                        out.push(g);
                     }
                 }
                 out
@@ -369,20 +402,27 @@ impl Substrate {
         count_cap("substrate.length", Some(whole as usize))
     }
 
-    /// The fixed disks, centres at −L/2 + d_s/2 + k d_s.
+    /// The fixed disks, centres at −L/2 + d_s/2 + k d_s, then the walls' disks if any.
     pub fn specs(&self) -> Result<Vec<GrainSpec>> {
         let n = self.disk_count()?;
         let start = -0.5 * self.length + 0.5 * self.diameter;
-        Ok((0..n)
-            .map(|k| {
-                GrainSpec::at_rest(
-                    [start + k as f64 * self.diameter, self.y],
-                    0.5 * self.diameter,
-                    0.0,
-                    true,
-                )
-            })
-            .collect())
+        let disk = |x: f64, y: f64, d: f64| GrainSpec::at_rest([x, y], 0.5 * d, 0.0, true);
+        let mut out: Vec<GrainSpec> = (0..n)
+            .map(|k| disk(start + k as f64 * self.diameter, self.y, self.diameter))
+            .collect();
+        if let Some(w) = self.walls {
+            positive("substrate.walls.height", w.height)?;
+            positive("substrate.walls.diameter", w.diameter)?;
+            let per_wall = (w.height / w.diameter).ceil() as usize;
+            count_cap("substrate.walls", per_wall.checked_mul(2))?;
+            let x = 0.5 * self.length + 0.5 * w.diameter;
+            for k in 0..per_wall {
+                let y = self.y + (k as f64 + 0.5) * w.diameter;
+                out.push(disk(-x, y, w.diameter));
+                out.push(disk(x, y, w.diameter));
+            }
+        }
+        Ok(out)
     }
 }
 
@@ -427,6 +467,7 @@ mod tests {
             length: 20.0,
             diameter: 0.1,
             y: 0.0,
+            walls: None,
         };
         let d = s.specs().unwrap();
         assert_eq!(d.len(), 200);
@@ -435,6 +476,32 @@ mod tests {
         assert!(d.iter().all(|g| g.fixed && g.radius == 0.05));
         let bad = Substrate { length: 20.05, ..s };
         assert!(bad.disk_count().is_err());
+    }
+
+    #[test]
+    fn walls_stand_just_beyond_the_substrate_ends() {
+        let s = Substrate {
+            length: 20.0,
+            diameter: 0.1,
+            y: 0.0,
+            walls: Some(Walls {
+                height: 5.0,
+                diameter: 1.0,
+            }),
+        };
+        let d = s.specs().unwrap();
+        let walls: Vec<_> = d.iter().filter(|g| g.radius == 0.5).collect();
+        assert_eq!(walls.len(), 10);
+        // Inner surfaces at x = ±L/2, bottom disk resting on the substrate's centre line, touching columns.
+        assert!(walls
+            .iter()
+            .all(|g| (g.position[0].abs() - 10.5).abs() < 1e-12 && g.fixed));
+        let lowest = walls
+            .iter()
+            .map(|g| g.position[1])
+            .fold(f64::INFINITY, f64::min);
+        let highest = walls.iter().map(|g| g.position[1]).fold(0.0, f64::max);
+        assert_eq!((lowest, highest), (0.5, 4.5));
     }
 
     #[test]
@@ -449,6 +516,7 @@ mod tests {
             length: 20.0,
             diameter: 0.1,
             y: 0.0,
+            walls: None,
         };
         let a = build(&set, Some(&sub), 7).unwrap();
         let b = build(&set, Some(&sub), 7).unwrap();
