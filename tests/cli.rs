@@ -212,9 +212,10 @@ fn bench_json_is_one_object_with_both_engines() {
     for e in engines {
         assert!(num(e, "particle_steps_per_s") > 0.0);
         assert_eq!(e["steps"], 20);
-        // 30 grains: 6 columns × 5 rows; substrate 6 × 1.2 = 7.2 long, 72 disks.
+        // 30 grains: 6 columns × 5 rows; substrate 6 × 1.2 = 7.2 long, 72 disks; walls 1 + 5 × 1.2 = 7 high,
+        // 7 disks each.
         assert_eq!(e["free_grains"], 30);
-        assert_eq!(e["grains"], 30 + 72);
+        assert_eq!(e["grains"], 30 + 72 + 2 * 7);
         assert_eq!(e["samples"].as_array().unwrap().len(), 3);
         for k in ["detection", "forces", "integration"] {
             assert!(num(&e["stages_s"], k) >= 0.0, "{k}");
