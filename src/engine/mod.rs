@@ -19,6 +19,7 @@ use std::time::Duration;
 
 use granpile_hooks::ContactLaws;
 
+use crate::integrate::Clock;
 use crate::state::{GrainId, GrainSpec, Grains};
 
 /// Which engine steps a scene.
@@ -116,14 +117,28 @@ pub trait Engine: Send {
     fn kind(&self) -> EngineKind;
     /// The grain state (slots as the engine holds them).
     fn grains(&self) -> &Grains;
+    /// Time step, gravity, simulated time, steps taken and stage timers.
+    fn clock(&self) -> &Clock;
+    /// The clock, for checkpoint restores.
+    fn clock_mut(&mut self) -> &mut Clock;
     /// The time step.
-    fn dt(&self) -> f64;
+    fn dt(&self) -> f64 {
+        self.clock().dt
+    }
     /// Simulated time.
-    fn time(&self) -> f64;
+    fn time(&self) -> f64 {
+        self.clock().time
+    }
     /// Steps taken.
-    fn steps(&self) -> u64;
+    fn steps(&self) -> u64 {
+        self.clock().steps
+    }
     /// Sets the clock (checkpoint restore).
-    fn set_clock(&mut self, time: f64, steps: u64);
+    fn set_clock(&mut self, time: f64, steps: u64) {
+        let c = self.clock_mut();
+        c.time = time;
+        c.steps = steps;
+    }
     /// One velocity-Verlet step.
     fn step(&mut self);
     /// Adds grains (at run time too) and returns their ids. They feel contacts from the next force
@@ -142,7 +157,9 @@ pub trait Engine: Send {
     /// Replaces the grain state wholesale (checkpoint restore), keeping laws, dt and gravity.
     fn restore_grains(&mut self, grains: Grains);
     /// Wall time per stage.
-    fn stage_times(&self) -> StageTimes;
+    fn stage_times(&self) -> StageTimes {
+        self.clock().times
+    }
     /// How many times detection has run.
     fn detections(&self) -> u64;
     /// Advances `n` steps.

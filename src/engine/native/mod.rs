@@ -30,7 +30,6 @@ use granpile_hooks::{ContactLaws, Real};
 
 use super::{
     pair, ContactRecord, ContactStats, Engine, EngineKind, GrainId, GrainSpec, Grains, Setup,
-    StageTimes,
 };
 use crate::integrate::{self, clear_forces, predict, Clock, Predicted, Stages};
 use cells::CellGrid;
@@ -289,21 +288,12 @@ impl<F: Real> Engine for NativeEngine<F> {
         &self.grains
     }
 
-    fn dt(&self) -> f64 {
-        self.clock.dt
+    fn clock(&self) -> &Clock {
+        &self.clock
     }
 
-    fn time(&self) -> f64 {
-        self.clock.time
-    }
-
-    fn steps(&self) -> u64 {
-        self.clock.steps
-    }
-
-    fn set_clock(&mut self, time: f64, steps: u64) {
-        self.clock.time = time;
-        self.clock.steps = steps;
+    fn clock_mut(&mut self) -> &mut Clock {
+        &mut self.clock
     }
 
     fn step(&mut self) {
@@ -377,10 +367,6 @@ impl<F: Real> Engine for NativeEngine<F> {
         self.grains = grains;
         self.list.clear();
         self.rebuild();
-    }
-
-    fn stage_times(&self) -> StageTimes {
-        self.clock.times
     }
 
     fn detections(&self) -> u64 {

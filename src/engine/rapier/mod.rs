@@ -50,7 +50,7 @@ use std::time::{Duration, Instant};
 use granpile_hooks::ContactLaws;
 use serde::{Deserialize, Serialize};
 
-use super::{pair, ContactRecord, ContactStats, Engine, EngineKind, Setup, StageTimes};
+use super::{pair, ContactRecord, ContactStats, Engine, EngineKind, Setup};
 use crate::integrate::{self, Clock, Predicted, Stages};
 use crate::state::{GrainId, GrainSpec, Grains};
 pub use world::Detection;
@@ -187,7 +187,7 @@ impl RapierEngine {
     }
 
     /// Wall time spent inside Rapier (moving the bodies and colliders, broad/narrow phase, reading pairs):
-    /// the part of [`StageTimes::detection`] that is not the pair-list build.
+    /// the part of [`super::StageTimes::detection`] that is not the pair-list build.
     pub fn rapier_time(&self) -> Duration {
         self.rapier_time
     }
@@ -468,21 +468,12 @@ impl Engine for RapierEngine {
         &self.g
     }
 
-    fn dt(&self) -> f64 {
-        self.clock.dt
+    fn clock(&self) -> &Clock {
+        &self.clock
     }
 
-    fn time(&self) -> f64 {
-        self.clock.time
-    }
-
-    fn steps(&self) -> u64 {
-        self.clock.steps
-    }
-
-    fn set_clock(&mut self, time: f64, steps: u64) {
-        self.clock.time = time;
-        self.clock.steps = steps;
+    fn clock_mut(&mut self) -> &mut Clock {
+        &mut self.clock
     }
 
     fn step(&mut self) {
@@ -589,10 +580,6 @@ impl Engine for RapierEngine {
         self.history
             .retain(|&(a, b), _| g.slot(a).is_some() && g.slot(b).is_some());
         self.stats = ContactStats::default();
-    }
-
-    fn stage_times(&self) -> StageTimes {
-        self.clock.times
     }
 
     fn detections(&self) -> u64 {
