@@ -107,6 +107,9 @@ fn restitution_and_duration_match_the_clipped_law_at_a_hundredth_of_tc() {
     for kind in ENGINES {
         for zeta in [0.05, 0.2, 0.5] {
             let (de, dtc) = worst_errors(kind, zeta, true, 100.0);
+            eprintln!(
+                "{kind}: ζ = {zeta}: worst restitution error {de:.2e}, duration error {dtc:.2e}"
+            );
             assert!(de < 1e-3, "{kind}: ζ = {zeta}: restitution error {de:.2e}");
             assert!(dtc < 1e-3, "{kind}: ζ = {zeta}: duration error {dtc:.2e}");
         }
@@ -129,6 +132,9 @@ fn error_falls_at_second_order_with_the_onset_correction() {
     for kind in ENGINES {
         for zeta in [0.0, 0.05, 0.2, 0.5] {
             let (fall, p, errs) = convergence(kind, zeta, true);
+            eprintln!(
+                "{kind}: ζ = {zeta}, corrected: fell {fall:.1}× (order {p:.2}), errors {errs:?}"
+            );
             assert!(
                 fall > 20.0,
                 "{kind}: ζ = {zeta}: fell {fall:.1}× (order {p:.2}), errors {errs:?}"
@@ -148,6 +154,7 @@ fn without_the_onset_correction_the_dashpot_jump_makes_it_first_order() {
         );
         for zeta in [0.05, 0.2, 0.5] {
             let (fall, p, errs) = convergence(kind, zeta, false);
+            eprintln!("{kind}: ζ = {zeta}, plain: fell {fall:.1}× (order {p:.2}), errors {errs:?}");
             assert!(
                 (5.0..13.0).contains(&fall),
                 "{kind}: ζ = {zeta}: fell {fall:.1}× (order {p:.2}), errors {errs:?}"
