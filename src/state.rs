@@ -152,6 +152,19 @@ impl Grains {
     /// moves to the end), a fixed grain to the end.
     pub fn push(&mut self, g: &GrainSpec) -> GrainId {
         let id = self.slot_of.len() as GrainId;
+        self.push_with_id(id, g);
+        id
+    }
+
+    /// Adds a grain under a given id (reading back a saved state); ids in between stay unissued. Returns
+    /// false, adding nothing, if `id` is alive already.
+    pub fn push_with_id(&mut self, id: GrainId, g: &GrainSpec) -> bool {
+        if self.slot(id).is_some() {
+            return false;
+        }
+        if id as usize >= self.slot_of.len() {
+            self.slot_of.resize(id as usize + 1, NO_SLOT);
+        }
         let (inv_m, inv_i) = if g.fixed {
             (0.0, 0.0)
         } else {
@@ -176,7 +189,7 @@ impl Grains {
         self.fx.push(0.0);
         self.fy.push(0.0);
         self.torque.push(0.0);
-        self.slot_of.push(slot as u32);
+        self.slot_of[id as usize] = slot as u32;
         if let Some(l) = &mut self.loads {
             l.fx.push(0.0);
             l.fy.push(0.0);
@@ -188,7 +201,7 @@ impl Grains {
             }
             self.n_free += 1;
         }
-        id
+        true
     }
 
     /// Removes a live grain. The last grain of the same kind takes its slot, and the last grain overall
@@ -358,6 +371,21 @@ mod tests {
         assert_eq!(g.x[g.slot(b).unwrap()], 3.0);
         assert_eq!(g.x[g.slot(s1).unwrap()], 2.0);
         assert!(!g.remove(a));
+    }
+
+    #[test]
+    fn saved_ids_are_kept_and_never_reissued() {
+        let mut g = Grains::new();
+        assert!(g.push_with_id(5, &free(1.0)));
+        assert!(g.push_with_id(2, &fixed(0.0)));
+        assert!(!g.push_with_id(5, &free(2.0)), "an alive id is refused");
+        assert_eq!((g.slot(5), g.slot(2), g.slot(3)), (Some(0), Some(1), None));
+        assert_eq!(
+            g.push(&free(3.0)),
+            6,
+            "new ids continue after the highest saved one"
+        );
+        assert_eq!(g.n_free, 2);
     }
 
     #[test]

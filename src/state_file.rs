@@ -16,7 +16,7 @@ use crate::checkpoint::{Checkpoint, MAGIC};
 use crate::error::{Error, Result};
 use crate::export::validate;
 use crate::run::FinalState;
-use crate::state::Grains;
+use crate::state::{mass_for_diameter, GrainSpec, Grains};
 
 /// A state read from a file.
 #[derive(Clone, Debug)]
@@ -93,30 +93,17 @@ pub fn grains_from_final_state(fin: &FinalState) -> Result<Grains> {
         .fold(0.0, f64::max);
     let mut g = Grains::new();
     for r in &records {
-        let (inv_m, inv_i) = if r.fixed || d_max <= 0.0 {
-            (0.0, 0.0)
-        } else {
-            let d = 2.0 * r.radius;
-            let m = (d / d_max).powi(2);
-            (1.0 / m, 8.0 / (m * d * d))
+        let d = 2.0 * r.radius;
+        let spec = GrainSpec {
+            position: [r.x, r.y],
+            velocity: [r.vx, r.vy],
+            omega: r.omega,
+            radius: r.radius,
+            mass: mass_for_diameter(d, d_max),
+            fixed: r.fixed || d_max <= 0.0,
         };
-        g.id.push(r.id);
-        g.x.push(r.x);
-        g.y.push(r.y);
-        g.vx.push(if r.fixed { 0.0 } else { r.vx });
-        g.vy.push(if r.fixed { 0.0 } else { r.vy });
-        g.angle.push(0.0);
-        g.omega.push(if r.fixed { 0.0 } else { r.omega });
-        g.radius.push(r.radius);
-        g.inv_mass.push(inv_m);
-        g.inv_inertia.push(inv_i);
-        g.fx.push(0.0);
-        g.fy.push(0.0);
-        g.torque.push(0.0);
+        g.push_with_id(r.id, &spec);
     }
-    g.n_free = records.iter().filter(|r| !r.fixed).count();
-    let issued = g.id.iter().map(|&i| i as usize + 1).max().unwrap_or(0);
-    g.reindex(issued);
     validate(&g)?;
     Ok(g)
 }
