@@ -27,7 +27,7 @@ use crate::protocol::{
     Model,
 };
 use crate::render::{self, ColourBy, RenderOptions};
-use crate::run::{self, RunOptions, FINAL_STATE_FILE, SERIES_FILE, SUMMARY_FILE};
+use crate::run::{self, RunOptions, ENERGY_PLOT_FILE, FINAL_STATE_FILE, SERIES_FILE, SUMMARY_FILE};
 use crate::scenario::Scenario;
 use crate::state_file;
 
@@ -254,6 +254,9 @@ fn run_command(a: RunArgs) -> Result<()> {
     )?;
     let s = &report.summary;
     let mut files = vec![SERIES_FILE, SUMMARY_FILE];
+    if out.join(ENERGY_PLOT_FILE).exists() {
+        files.push(ENERGY_PLOT_FILE);
+    }
     if scenario.outputs.final_state {
         files.push(FINAL_STATE_FILE);
     }

@@ -31,6 +31,9 @@ pub const SUMMARY_FILE: &str = "summary.json";
 /// See [`SERIES_FILE`].
 pub const FINAL_STATE_FILE: &str = "final_state.json";
 
+/// Plot of the kinetic energy against time, written beside the series.
+pub const ENERGY_PLOT_FILE: &str = "kinetic_energy.png";
+
 /// Steps between two checks for grains below `remove_below` (at most; series rows also end a chunk).
 pub const REMOVAL_CHECK_EVERY: u64 = 100;
 
@@ -331,6 +334,21 @@ pub fn write_outputs(dir: &Path, scenario: &Scenario, report: &RunReport) -> Res
         &dir.join(SERIES_FILE),
         series_csv(&report.series).as_bytes(),
     )?;
+    // A log axis shows relaxation over decades; a run that is at rest throughout (E = 0) has nothing to plot.
+    let energy: Vec<(f64, f64)> = report
+        .series
+        .iter()
+        .map(|r| (r.t, r.kinetic_energy))
+        .collect();
+    if energy.iter().any(|&(_, e)| e > 0.0) {
+        crate::plot::time_series(
+            &dir.join(ENERGY_PLOT_FILE),
+            &format!("{}: kinetic energy", scenario.name),
+            "t (sqrt(d/g))",
+            &[("kinetic energy (m_max g d)", &energy)],
+            true,
+        )?;
+    }
     if scenario.outputs.final_state {
         fsio::write_json(&dir.join(FINAL_STATE_FILE), &report.final_state)?;
     }

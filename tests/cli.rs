@@ -64,6 +64,9 @@ fn run_impact(text: &str, extra: &[&str]) -> (Value, Vec<Vec<f64>>, Option<Value
         .join("final_state.json")
         .exists()
         .then(|| read_json(&out.join("final_state.json")));
+    // The kinetic energy is plotted (the impact has energy throughout), as a PNG.
+    let png = std::fs::read(out.join("kinetic_energy.png")).unwrap();
+    assert_eq!(&png[..8], b"\x89PNG\r\n\x1a\n");
     // No temporary files are left beside the outputs.
     for e in std::fs::read_dir(&out).unwrap() {
         let name = e.unwrap().file_name().to_string_lossy().into_owned();
