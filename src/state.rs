@@ -337,6 +337,27 @@ impl Grains {
     }
 }
 
+/// Asserts that two states agree to the last bit in every per-slot array (engine tests).
+#[cfg(test)]
+pub(crate) fn assert_bit_identical(a: &Grains, b: &Grains, what: &str) {
+    assert_eq!(a.id, b.id, "{what}: ids");
+    for (name, u, v) in [
+        ("x", &a.x, &b.x),
+        ("y", &a.y, &b.y),
+        ("vx", &a.vx, &b.vx),
+        ("vy", &a.vy, &b.vy),
+        ("omega", &a.omega, &b.omega),
+        ("angle", &a.angle, &b.angle),
+        ("fx", &a.fx, &b.fx),
+        ("fy", &a.fy, &b.fy),
+        ("torque", &a.torque, &b.torque),
+    ] {
+        for (s, (p, q)) in u.iter().zip(v.iter()).enumerate() {
+            assert_eq!(p.to_bits(), q.to_bits(), "{what}: {name}[{s}] {p} vs {q}");
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -2,6 +2,7 @@
 //! changes, conservation, removal, checkpoint restart.
 
 use super::*;
+use crate::state::assert_bit_identical;
 use crate::state::mass_for_diameter;
 use granpile_hooks::rolling::RollingConfig;
 use granpile_hooks::tangential::TangentialConfig;
@@ -148,25 +149,6 @@ fn assert_touching_listed<F: Real>(e: &NativeEngine<F>, what: &str) {
             l.binary_search(&p).is_ok(),
             "{what}: touching pair {p:?} not listed"
         );
-    }
-}
-
-fn assert_bit_identical(a: &Grains, b: &Grains, what: &str) {
-    assert_eq!(a.id, b.id, "{what}: ids");
-    for (name, u, v) in [
-        ("x", &a.x, &b.x),
-        ("y", &a.y, &b.y),
-        ("vx", &a.vx, &b.vx),
-        ("vy", &a.vy, &b.vy),
-        ("omega", &a.omega, &b.omega),
-        ("angle", &a.angle, &b.angle),
-        ("fx", &a.fx, &b.fx),
-        ("fy", &a.fy, &b.fy),
-        ("torque", &a.torque, &b.torque),
-    ] {
-        for (s, (p, q)) in u.iter().zip(v.iter()).enumerate() {
-            assert_eq!(p.to_bits(), q.to_bits(), "{what}: {name}[{s}] {p} vs {q}");
-        }
     }
 }
 

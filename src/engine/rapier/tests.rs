@@ -488,20 +488,7 @@ fn small_heap() -> Grains {
 }
 
 fn assert_same_state(a: &RapierEngine, b: &RapierEngine, what: &str) {
-    let (ga, gb) = (a.grains(), b.grains());
-    assert_eq!(ga.id, gb.id, "{what}");
-    for (name, u, v) in [
-        ("x", &ga.x, &gb.x),
-        ("y", &ga.y, &gb.y),
-        ("vx", &ga.vx, &gb.vx),
-        ("vy", &ga.vy, &gb.vy),
-        ("omega", &ga.omega, &gb.omega),
-        ("fx", &ga.fx, &gb.fx),
-        ("torque", &ga.torque, &gb.torque),
-    ] {
-        let same = u.iter().zip(v).all(|(p, q)| p.to_bits() == q.to_bits());
-        assert!(same, "{what}: {name} differs");
-    }
+    crate::state::assert_bit_identical(a.grains(), b.grains(), what);
     assert_eq!(a.contacts(), b.contacts(), "{what}: contacts");
 }
 
