@@ -3,8 +3,8 @@
 use clap::Parser;
 
 fn main() {
-    let cli = granpile::cli::Cli::parse();
-    if let Err(e) = granpile::cli::execute(cli) {
+    let cli = granpile::app::cli::Cli::parse();
+    if let Err(e) = granpile::app::cli::execute(cli) {
         eprintln!("error: {e}");
         std::process::exit(e.exit_code());
     }

@@ -6,9 +6,10 @@ use std::path::Path;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
-use granpile::checkpoint::{Checkpoint, EngineSettings, FORMAT_VERSION};
+use granpile::engine::EngineSettings;
 use granpile::engine::{ContactRecord, EngineKind, Precision};
 use granpile::error::Error;
+use granpile::io::checkpoint::{Checkpoint, FORMAT_VERSION};
 use granpile::protocol::{Deposition, DepositionScenario, Model, RunOptions};
 use granpile::state::{GrainSpec, Grains};
 

@@ -10,7 +10,7 @@ use std::path::Path;
 use std::process::Command;
 
 use granpile::error::Error;
-use granpile::export::{contact_counts, export, overlapping_pairs, ExportFormat};
+use granpile::io::export::{contact_counts, export, overlapping_pairs, ExportFormat};
 use granpile::state::Grains;
 use serde_json::Value;
 

@@ -9,9 +9,9 @@ use std::path::Path;
 use std::sync::OnceLock;
 use std::time::Instant;
 
-use granpile::checkpoint::Checkpoint;
 use granpile::engine::EngineKind;
 use granpile::hooks::ContactLaws;
+use granpile::io::checkpoint::Checkpoint;
 use granpile::protocol::{
     self, DepositionConfig, DepositionEnd, DepositionOutcome, DepositionScenario, DischargeConfig,
     DischargeEnd, Model, RunOptions,

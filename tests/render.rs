@@ -9,8 +9,8 @@ use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 
 use granpile::error::Error;
-use granpile::export::{contact_counts, elastic_force_sums, overlapping_pairs};
-use granpile::render::{colour_scale, orifice, render, render_many, ColourBy, RenderOptions};
+use granpile::io::export::{contact_counts, elastic_force_sums, overlapping_pairs};
+use granpile::io::render::{colour_scale, orifice, render, render_many, ColourBy, RenderOptions};
 use granpile::state::{GrainSpec, Grains};
 use svg::node::element::tag;
 use svg::parser::Event;
@@ -569,8 +569,10 @@ fn time_series_plot_draws_exponential_decay_straight_on_a_log_axis() {
     let series: [(&str, &[(f64, f64)]); 2] = [("kinetic energy", &decay), ("other", &other)];
     let log = dir.path().join("ke_log.png");
     let lin = dir.path().join("ke_lin.png");
-    granpile::plot::time_series(&log, "Kinetic energy", "t / sqrt(d/g)", &series, true).unwrap();
-    granpile::plot::time_series(&lin, "Kinetic energy", "t / sqrt(d/g)", &series, false).unwrap();
+    granpile::io::plot::time_series(&log, "Kinetic energy", "t / sqrt(d/g)", &series, true)
+        .unwrap();
+    granpile::io::plot::time_series(&lin, "Kinetic energy", "t / sqrt(d/g)", &series, false)
+        .unwrap();
     pile::keep(&log);
     pile::keep(&lin);
     let blue = [31, 119, 180]; // the first series' colour
@@ -615,23 +617,23 @@ fn time_series_plot_refuses_what_it_cannot_draw() {
     let ok: [(&str, &[(f64, f64)]); 1] = [("a", &pts)];
     let p = dir.path().join("x.svg");
     assert_eq!(
-        field(granpile::plot::time_series(&p, "t", "x", &ok, false).unwrap_err()),
+        field(granpile::io::plot::time_series(&p, "t", "x", &ok, false).unwrap_err()),
         "--out"
     );
     let p = dir.path().join("x.png");
     let zeros = [(0.0, 0.0), (1.0, -1.0), (2.0, f64::NAN)];
     let bad: [(&str, &[(f64, f64)]); 1] = [("a", &zeros)];
     assert_eq!(
-        field(granpile::plot::time_series(&p, "t", "x", &bad, true).unwrap_err()),
+        field(granpile::io::plot::time_series(&p, "t", "x", &bad, true).unwrap_err()),
         "series"
     );
     assert_eq!(
-        field(granpile::plot::time_series(&p, "t", "x", &[], false).unwrap_err()),
+        field(granpile::io::plot::time_series(&p, "t", "x", &[], false).unwrap_err()),
         "series"
     );
     assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 0);
     // One point, or one x value: still a picture.
     let one = [(3.0, 2.0)];
-    granpile::plot::time_series(&p, "t", "x", &[("one", &one)], true).unwrap();
+    granpile::io::plot::time_series(&p, "t", "x", &[("one", &one)], true).unwrap();
     assert!(p.exists());
 }

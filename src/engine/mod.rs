@@ -1,6 +1,6 @@
 //! The engines: one interface, two implementations, the same contact kernel.
 //!
-//! Every step reads top to bottom as the same stages (see [`crate::integrate`]):
+//! Every step reads top to bottom as the same stages (see [`crate::engine::step`]):
 //! `half_kick → drift → predict → detect → forces → half_kick`. The engines differ only in *detect*:
 //! - [`rapier::RapierEngine`]: rapier2d's broad and narrow phase find the pairs and its body/collider sets hold
 //!   the grains; its solver never acts on them;
@@ -12,6 +12,10 @@
 pub mod native;
 pub mod pair;
 pub mod rapier;
+pub mod settings;
+pub mod step;
+
+pub use settings::EngineSettings;
 
 use serde::{Deserialize, Serialize};
 use std::fmt;
@@ -19,7 +23,7 @@ use std::time::Duration;
 
 use granpile_hooks::ContactLaws;
 
-use crate::integrate::Clock;
+use crate::engine::step::Clock;
 use crate::state::{GrainId, GrainSpec, Grains};
 
 /// Which engine steps a scene.

@@ -4,7 +4,7 @@
 use granpile_hooks::{Advance, ContactGeometry, ContactLaws, Kinematics, Real, RelativeMotion};
 
 use super::{ContactStats, CAP_MARGIN};
-use crate::integrate::Predicted;
+use crate::engine::step::Predicted;
 use crate::state::Grains;
 
 /// Evaluates the pair of slots `i < j` if it touches, adds its forces and torques to both grains and

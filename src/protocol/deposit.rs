@@ -41,9 +41,10 @@ use super::config::{DepositionConfig, GRAVITY};
 use super::equilibrium::{self, EquilibriumReport};
 use super::measure::{height_at_centre, pile_grains, surface_angle, SurfaceAngle};
 use super::{spinner, DepositionScenario, RunOptions};
-use crate::checkpoint::{Checkpoint, EngineSettings};
+use crate::engine::EngineSettings;
 use crate::engine::{Engine, EngineKind, Precision};
 use crate::error::{Error, Result};
+use crate::io::checkpoint::Checkpoint;
 use crate::state::{mass_for_diameter, GrainSpec, Grains};
 
 /// A uniform number in [0, 1) from the top 53 bits of one 64-bit draw.

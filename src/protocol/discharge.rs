@@ -34,9 +34,10 @@ use super::deposit::{DepositionEnd, DepositionProgress};
 use super::equilibrium::{self, EquilibriumReport};
 use super::measure::{centre_covered, height_at_centre};
 use super::{spinner, DepositionScenario, RunOptions};
-use crate::checkpoint::{Checkpoint, EngineSettings};
+use crate::engine::EngineSettings;
 use crate::engine::{EngineKind, Precision};
 use crate::error::{Error, Result};
+use crate::io::checkpoint::Checkpoint;
 use crate::state::{GrainId, Grains};
 
 /// Tolerance of the intrusion test, in d (see the module docs).

@@ -27,9 +27,9 @@ use serde::{Deserialize, Serialize};
 use granpile_hooks::rolling::{ContactLengthRule, RollingConfig};
 use granpile_hooks::LawConfig;
 
-use crate::checkpoint::Checkpoint;
 use crate::engine::EngineKind;
 use crate::error::{Error, Result};
+use crate::io::checkpoint::Checkpoint;
 
 pub use config::{DepositionConfig, DischargeConfig, EquilibriumConfig, SurfaceConfig};
 pub use deposit::{Deposition, DepositionEnd, DepositionOutcome, DepositionReport};

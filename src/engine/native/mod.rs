@@ -2,7 +2,7 @@
 //! and the cross-check of the Rapier engine.
 //!
 //! A step is `half_kick → drift → predict → detect → clear_forces + interact → half_kick` (SPEC §4, see
-//! [`crate::integrate`]). *detect* rebuilds the Verlet list only when some grain has moved more than
+//! [`crate::engine::step`]). *detect* rebuilds the Verlet list only when some grain has moved more than
 //! `skin / 2` since the last build (so no pair can have closed a gap of `skin` unseen), or after grains were
 //! added or removed. The list holds every slot pair `i < j` (never fixed–fixed) with centre distance
 //! `< r_i + r_j + skin` at build time, sorted by `(i, j)`: the force loop adds the same numbers in the same
@@ -31,7 +31,7 @@ use granpile_hooks::{ContactLaws, Real};
 use super::{
     pair, ContactRecord, ContactStats, Engine, EngineKind, GrainId, GrainSpec, Grains, Setup,
 };
-use crate::integrate::{self, clear_forces, predict, Clock, Predicted, Stages};
+use crate::engine::step::{self, clear_forces, predict, Clock, Predicted, Stages};
 use cells::CellGrid;
 use list::PairList;
 
@@ -297,7 +297,7 @@ impl<F: Real> Engine for NativeEngine<F> {
     }
 
     fn step(&mut self) {
-        integrate::step(self);
+        step::velocity_verlet(self);
     }
 
     /// New grains start with zero contact force; their contacts are found at the next step's detection.

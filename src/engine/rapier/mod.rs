@@ -5,7 +5,7 @@
 //! - Rapier (module `world`): free grains are dynamic bodies with a ball collider, fixed grains parentless ball
 //!   colliders (so fixed–fixed pairs never occur). Rapier's solver never acts (`solver_groups` none) and Rapier
 //!   never integrates: bodies are only teleported to granpile's f64 positions when detection runs.
-//! - granpile: the f64 [`Grains`] state is integrated with the stages of [`crate::integrate`]; contact geometry
+//! - granpile: the f64 [`Grains`] state is integrated with the stages of [`crate::engine::step`]; contact geometry
 //!   and forces come from [`pair::interact`] at the current f64 positions every step (never from Rapier's f32
 //!   manifolds, never one step stale).
 //!
@@ -51,7 +51,7 @@ use granpile_hooks::ContactLaws;
 use serde::{Deserialize, Serialize};
 
 use super::{pair, ContactRecord, ContactStats, Engine, EngineKind, Setup};
-use crate::integrate::{self, Clock, Predicted, Stages};
+use crate::engine::step::{self, Clock, Predicted, Stages};
 use crate::state::{GrainId, GrainSpec, Grains};
 pub use world::Detection;
 use world::World;
@@ -153,7 +153,7 @@ impl RapierEngine {
         };
         // Initial forces a(0): the dashpots see v(0) itself (a prediction over dt = 0), histories are not
         // advanced (an evaluation with dt = 0).
-        integrate::predict(&e.g, 0.0, e.clock.gravity, &mut e.pred);
+        step::predict(&e.g, 0.0, e.clock.gravity, &mut e.pred);
         let t = Instant::now();
         e.detect();
         let t1 = Instant::now();
@@ -355,7 +355,7 @@ impl RapierEngine {
     /// Contact forces at the current positions over the Verlet list in canonical order; `dt` = 0 evaluates
     /// without advancing histories (initial forces).
     fn evaluate(&mut self, dt: f64) {
-        integrate::clear_forces(&mut self.g);
+        step::clear_forces(&mut self.g);
         let mut stats = ContactStats::default();
         let hl = self.laws.history_len();
         let rolling = self.laws.layout().rolling;
@@ -477,7 +477,7 @@ impl Engine for RapierEngine {
     }
 
     fn step(&mut self) {
-        integrate::step(self);
+        step::velocity_verlet(self);
     }
 
     fn add_grains(&mut self, specs: &[GrainSpec]) -> Vec<GrainId> {

@@ -2,7 +2,7 @@
 //! substrate row in a distinct colour, the orifice marked by a red bar under the gap, the aspect ratio kept.
 //!
 //! Grains can be coloured by their number of contacts or by the sum of the elastic normal forces k_n δ on them
-//! (both found geometrically from the state, see [`crate::export::overlapping_pairs`]), with a colour-scale
+//! (both found geometrically from the state, see [`crate::io::export::overlapping_pairs`]), with a colour-scale
 //! legend; an optional tick from each centre to its rim shows the grain's orientation.
 //!
 //! One layout is drawn on two backends: PNG through tiny-skia (text rasterised with ab_glyph from the embedded
@@ -15,8 +15,10 @@ use ab_glyph::{Font, FontRef, PxScale, ScaleFont};
 use tiny_skia::{FillRule, Paint, PathBuilder, Pixmap, Rect, Stroke, Transform};
 
 use crate::error::{Error, Result};
-use crate::export::{contact_counts, elastic_force_sums, extension, overlapping_pairs, validate};
-use crate::fsio::atomic_write;
+use crate::io::export::{
+    contact_counts, elastic_force_sums, extension, overlapping_pairs, validate,
+};
+use crate::io::fsio::atomic_write;
 use crate::state::Grains;
 
 /// What colours the free grains.

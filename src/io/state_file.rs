@@ -2,7 +2,7 @@
 //! `final_state.json` (`granpile run`).
 //!
 //! The kind is told by the content, not the name: a file whose first line is the checkpoint magic
-//! ([`crate::checkpoint::MAGIC`]), or any file named `*.ckpt`, is read as a checkpoint, with every check of
+//! ([`crate::io::checkpoint::MAGIC`]), or any file named `*.ckpt`, is read as a checkpoint, with every check of
 //! [`Checkpoint::from_bytes`] (a damaged one is an [`Error::Checkpoint`]); anything else must parse as a
 //! [`FinalState`]. A file that is neither is an [`Error::Input`] naming `STATE`.
 //!
@@ -12,10 +12,10 @@
 
 use std::path::Path;
 
-use crate::checkpoint::{Checkpoint, MAGIC};
+use crate::app::run::FinalState;
 use crate::error::{Error, Result};
-use crate::export::validate;
-use crate::run::FinalState;
+use crate::io::checkpoint::{Checkpoint, MAGIC};
+use crate::io::export::validate;
 use crate::state::{mass_for_diameter, GrainSpec, Grains};
 
 /// A state read from a file.
@@ -111,7 +111,7 @@ pub fn grains_from_final_state(fin: &FinalState) -> Result<Grains> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::run::GrainRecord;
+    use crate::app::run::GrainRecord;
 
     fn rec(id: u32, x: f64, radius: f64, fixed: bool) -> GrainRecord {
         GrainRecord {

@@ -3,7 +3,7 @@
 //! [`run`] is the library entry point (the CLI, the tests and the benches call it). It records a time series
 //! every `outputs.series_every` steps (and at the first and the last step), removes the free grains that fell
 //! below `remove_below` (checked every [`REMOVAL_CHECK_EVERY`] steps at most), then writes, each atomically
-//! through [`crate::fsio`]:
+//! through [`crate::io::fsio`]:
 //! - `series.csv`: `step,t,kinetic_energy,contacts,max_overlap`;
 //! - `summary.json`: [`Summary`];
 //! - `final_state.json`: [`FinalState`] (unless `outputs.final_state` is false).
@@ -20,7 +20,7 @@ use granpile_hooks::ModeBound;
 
 use crate::engine::{self, ContactRecord, Engine, EngineKind, Precision, StageTimes};
 use crate::error::Result;
-use crate::fsio;
+use crate::io::fsio;
 use crate::scenario::Scenario;
 use crate::state::GrainId;
 
@@ -341,7 +341,7 @@ pub fn write_outputs(dir: &Path, scenario: &Scenario, report: &RunReport) -> Res
         .map(|r| (r.t, r.kinetic_energy))
         .collect();
     if energy.iter().any(|&(_, e)| e > 0.0) {
-        crate::plot::time_series(
+        crate::io::plot::time_series(
             &dir.join(ENERGY_PLOT_FILE),
             &format!("{}: kinetic energy", scenario.name),
             "t (sqrt(d/g))",

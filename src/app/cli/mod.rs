@@ -5,7 +5,7 @@
 //! - `run`, `bench`: a scenario for its duration; the engine benchmark;
 //! - `deposit`, `discharge`: the study's protocol ([`crate::protocol`]);
 //! - `render`, `export`: pictures and files for other tools from a checkpoint or a `final_state.json`
-//!   ([`crate::state_file`]).
+//!   ([`crate::io::state_file`]).
 
 use std::collections::HashSet;
 use std::io::Write;
@@ -16,20 +16,22 @@ use clap::{Args, Parser, Subcommand};
 use granpile_hooks::rolling::{ContactLengthRule, RollingConfig};
 use granpile_hooks::LawConfig;
 
-use crate::bench::{self, BenchOptions};
-use crate::checkpoint::Checkpoint;
+use crate::app::bench::{self, BenchOptions};
+use crate::app::run::{
+    self, RunOptions, ENERGY_PLOT_FILE, FINAL_STATE_FILE, SERIES_FILE, SUMMARY_FILE,
+};
 use crate::engine::{EngineKind, Precision};
 use crate::error::{Error, Result};
-use crate::export::{self, ExportFormat};
+use crate::io::checkpoint::Checkpoint;
+use crate::io::export::{self, ExportFormat};
+use crate::io::render::{self, ColourBy, RenderOptions};
+use crate::io::state_file;
 use crate::protocol::discharge::orifice;
 use crate::protocol::{
     self, DepositionEnd, DepositionReport, DepositionScenario, DischargeConfig, DischargeResult,
     Model,
 };
-use crate::render::{self, ColourBy, RenderOptions};
-use crate::run::{self, RunOptions, ENERGY_PLOT_FILE, FINAL_STATE_FILE, SERIES_FILE, SUMMARY_FILE};
 use crate::scenario::Scenario;
-use crate::state_file;
 
 /// granpile: two-dimensional granular piles with rolling resistance.
 #[derive(Debug, Parser)]

@@ -9,7 +9,7 @@
 //! ```
 //! a = F/m + g for free grains; fixed grains are never touched (they occupy the slots after `n_free`).
 //!
-//! [`step`] strings the stages together for any engine that provides the two engine-specific ones through
+//! [`velocity_verlet`] strings the stages together for any engine that provides the two engine-specific ones through
 //! [`Stages`], and keeps the clock and the stage timers in one place.
 
 use std::time::Instant;
@@ -43,7 +43,7 @@ impl Clock {
     }
 }
 
-/// The engine-specific stages of a step; everything else is [`step`].
+/// The engine-specific stages of a step; everything else is [`velocity_verlet`].
 pub trait Stages {
     /// The grain state, the predicted velocities and the clock.
     fn parts(&mut self) -> (&mut Grains, &mut Predicted, &mut Clock);
@@ -55,7 +55,7 @@ pub trait Stages {
 }
 
 /// One velocity-Verlet step: `half_kick → drift → predict → detect → forces → half_kick`.
-pub fn step<S: Stages>(engine: &mut S) {
+pub fn velocity_verlet<S: Stages>(engine: &mut S) {
     let t0 = Instant::now();
     let (g, pred, clock) = engine.parts();
     let (dt, gravity) = (clock.dt, clock.gravity);

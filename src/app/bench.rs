@@ -13,9 +13,9 @@ use std::time::Instant;
 
 use serde::Serialize;
 
+use crate::app::run::{StageSeconds, REMOVAL_CHECK_EVERY};
 use crate::engine::{self, EngineKind, Precision};
 use crate::error::{Error, Result};
-use crate::run::{StageSeconds, REMOVAL_CHECK_EVERY};
 use crate::scenario::{GrainSet, Scenario, BENCH_SCENARIO, MAX_GRAINS};
 
 /// What to benchmark.

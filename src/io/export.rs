@@ -10,7 +10,7 @@ use std::fmt::Write as _;
 use std::path::Path;
 
 use crate::error::{Error, Result};
-use crate::fsio::atomic_write;
+use crate::io::fsio::atomic_write;
 use crate::state::Grains;
 
 /// Output format of [`export`].

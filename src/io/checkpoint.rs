@@ -16,7 +16,7 @@
 //! The checksum is the CRC-32 (IEEE, `crc32fast`) of the payload bytes. The payload is JSON because it is
 //! self-describing and diffable; floats round-trip exactly (serde_json's shortest representation on output
 //! and its `float_roundtrip` parser on input), which the bit-identical restart relies on. Files are written
-//! with [`crate::fsio::atomic_write`]. Loading checks, in order: the magic line, the format version, the
+//! with [`crate::io::fsio::atomic_write`]. Loading checks, in order: the magic line, the format version, the
 //! payload length (truncation), the checksum (corruption), the JSON, and the consistency of the state; each
 //! failure is an [`Error::Checkpoint`] that says which.
 //!
@@ -31,11 +31,11 @@ use std::path::Path;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
-use granpile_hooks::{ContactLaws, LawConfig};
+use granpile_hooks::ContactLaws;
 
-use crate::engine::{self, ContactRecord, Engine, EngineKind, Precision, Setup};
+use crate::engine::{ContactRecord, Engine, EngineKind, EngineSettings, Precision};
 use crate::error::{Error, Result};
-use crate::fsio;
+use crate::io::fsio;
 use crate::state::Grains;
 
 /// First line of every checkpoint file.
@@ -43,42 +43,6 @@ pub const MAGIC: &str = "granpile checkpoint";
 
 /// Version of the format this build writes and reads.
 pub const FORMAT_VERSION: u32 = 1;
-
-/// How an engine was set up: what a checkpoint needs besides the state to rebuild it.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct EngineSettings {
-    /// Engine kind.
-    pub engine: EngineKind,
-    /// Kernel precision.
-    pub precision: Precision,
-    /// Time step.
-    pub dt: f64,
-    /// Gravity vector.
-    pub gravity: [f64; 2],
-    /// Verlet skin.
-    pub skin: f64,
-    /// Contact laws, as configured.
-    pub laws: LawConfig,
-}
-
-impl EngineSettings {
-    /// Builds an engine of these settings on `grains`.
-    pub fn build(&self, grains: Grains) -> Result<Box<dyn Engine>> {
-        let laws = ContactLaws::compile(&self.laws)?;
-        Ok(engine::build(
-            self.engine,
-            self.precision,
-            Setup {
-                grains,
-                laws,
-                dt: self.dt,
-                gravity: self.gravity,
-                skin: self.skin,
-            },
-        ))
-    }
-}
 
 /// The full state of a run.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]

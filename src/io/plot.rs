@@ -12,8 +12,8 @@ use plotters::coord::ranged1d::{AsRangedCoord, ValueFormatter};
 use plotters::prelude::*;
 
 use crate::error::{Error, Result};
-use crate::export::extension;
-use crate::fsio::atomic_write;
+use crate::io::export::extension;
+use crate::io::fsio::atomic_write;
 
 /// Picture size in pixels.
 const SIZE: (u32, u32) = (1000, 600);

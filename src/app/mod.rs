@@ -1,0 +1,5 @@
+//! The application layer: the command line, the `run` command and its outputs, and the engine benchmark.
+
+pub mod bench;
+pub mod cli;
+pub mod run;

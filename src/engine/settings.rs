@@ -1,0 +1,45 @@
+//! How an engine is set up from its settings: the one engine factory that runs, protocols and checkpoints use.
+
+use serde::{Deserialize, Serialize};
+
+use granpile_hooks::{ContactLaws, LawConfig};
+
+use super::{build, Engine, EngineKind, Precision, Setup};
+use crate::error::Result;
+use crate::state::Grains;
+
+/// How an engine was set up: what a checkpoint needs besides the state to rebuild it.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct EngineSettings {
+    /// Engine kind.
+    pub engine: EngineKind,
+    /// Kernel precision.
+    pub precision: Precision,
+    /// Time step.
+    pub dt: f64,
+    /// Gravity vector.
+    pub gravity: [f64; 2],
+    /// Verlet skin.
+    pub skin: f64,
+    /// Contact laws, as configured.
+    pub laws: LawConfig,
+}
+
+impl EngineSettings {
+    /// Builds an engine of these settings on `grains`.
+    pub fn build(&self, grains: Grains) -> Result<Box<dyn Engine>> {
+        let laws = ContactLaws::compile(&self.laws)?;
+        Ok(build(
+            self.engine,
+            self.precision,
+            Setup {
+                grains,
+                laws,
+                dt: self.dt,
+                gravity: self.gravity,
+                skin: self.skin,
+            },
+        ))
+    }
+}
