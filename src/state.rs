@@ -113,6 +113,39 @@ impl Grains {
         Self::default()
     }
 
+    /// A 64-bit fingerprint of the dynamic state, bit for bit: ids, the free/fixed split, positions,
+    /// velocities, angles and the forces of the last evaluation, in slot order (XXH3 over the IEEE bits).
+    /// Two runs that should agree bit for bit (two engines, two thread counts, a resumed and an uninterrupted
+    /// run) agree on this number; it is printed as 16 hex digits in `summary.json` and the protocol reports.
+    pub fn state_hash(&self) -> u64 {
+        let mut h = xxhash_rust::xxh3::Xxh3::new();
+        h.update(&(self.n_free as u64).to_le_bytes());
+        for id in &self.id {
+            h.update(&id.to_le_bytes());
+        }
+        for column in [
+            &self.x,
+            &self.y,
+            &self.vx,
+            &self.vy,
+            &self.angle,
+            &self.omega,
+            &self.fx,
+            &self.fy,
+            &self.torque,
+        ] {
+            for v in column {
+                h.update(&v.to_bits().to_le_bytes());
+            }
+        }
+        h.digest()
+    }
+
+    /// [`Self::state_hash`] as 16 hex digits, the form the reports use.
+    pub fn state_hash_hex(&self) -> String {
+        format!("{:016x}", self.state_hash())
+    }
+
     /// Number of grains, free and fixed.
     pub fn len(&self) -> usize {
         self.id.len()
