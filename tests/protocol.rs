@@ -61,7 +61,9 @@ fn deposits_to_equilibrium(engine: EngineKind) {
     let n = c.len();
     assert!(n > 21 && (c[n - 1] as f64 - c[n - 21] as f64).abs() < 0.01 * c[n - 1] as f64);
     assert_eq!(r.grains_in_pile, r.free_grains);
-    assert!(r.free_grains > 50, "{}", r.free_grains);
+    // The count is chaotic in the rain's details: fixed-l_c piles of L = 20 measured 46–65 grains over seeds
+    // 1, 11, 12 (seed 1 went from 52 to 46 when the onset correction's sliding first step was fixed, issue #6).
+    assert!(r.free_grains > 40, "{}", r.free_grains);
     assert!(r.h0 > 2.0);
     assert_eq!(r.leaks, 0, "a grain got through the intact substrate");
     // Weight is carried by the substrate alone: the reaction is the weight.

@@ -6,7 +6,7 @@
 //! The arithmetic lives in the stateless kernels of [`crate::normal`], [`crate::slider`] and
 //! [`crate::rolling`]; [`ContactLaws::evaluate`] strings them together.
 //!
-//! ## Which velocities the kernel sees (SPEC §4)
+//! ## Which velocities the kernel sees (SPEC §4, docs/MODEL.md §4)
 //! Engines integrate with velocity Verlet. When forces are evaluated at x(t) the engine has the half-step
 //! velocities v(t − dt/2). The kernel takes two sets of relative motion:
 //! - `half`: v(t − dt/2), ω(t − dt/2), used to advance the spring histories ξ and δ_r. Positions advance by
@@ -15,14 +15,27 @@
 //! - `now`: the predicted v(t) = v(t − dt/2) + (dt/2) a(t − dt), used by the dashpots. Using the half-step
 //!   velocity there lags the dashpot by dt/2 and makes every damped contact first-order accurate.
 //!
-//! ## Contact onset (`onset_correction`)
+//! ## Contact onset (`onset_correction`, docs/MODEL.md §4)
 //! The dashpot force jumps from 0 to −γ v_n when a contact appears, and an explicit step samples that jump once:
 //! the impulse it applies is off by up to γ v_n dt/2, a first-order error in the restitution (2.6% at
 //! dt = t_c/100 for ζ = 0.5). With the correction on, a contact's first evaluation estimates how long ago it
-//! began, τ = δ/(−v_n) ∈ [0, dt], weights its dashpots by (1/2 + τ/dt) — the fraction of the kick interval
+//! began, τ = δ/(−v_n) ∈ [0, dt], weights its dashpots by w = 1/2 + τ/dt — the fraction of the kick interval
 //! [t − dt/2, t + dt/2] plus the missed part of the previous one that the contact really covered — and advances
 //! the springs over τ instead of dt. The error becomes second order. The switch is a scenario field so that the
 //! plain (LAMMPS-like) scheme stays available for comparison.
+//!
+//! The weight corrects the *impulse* of that one kick; it is not part of the contact's state. So the first
+//! evaluation returns the weighted law (normal force with w γ_n, tangential trial −k_t ξ − w γ_t v_t capped at
+//! μ times that normal force, rolling likewise with w γ_r), but the histories it stores are the plain law's
+//! (w = 1) at time t: ξ is rescaled only when the plain trial −k_t ξ − γ_t v_t exceeds the plain cap
+//! μ max(0, k_n δ − γ_n v_n), and then onto that cap — the unweighted dashpot and the unweighted cap
+//! (docs/MODEL.md §3.2; [`crate::slider`]); δ_r likewise. The next evaluation, with w = 1, then finds the spring
+//! the plain law would hold.
+//! Storing the weighted rescale instead (as before issue #6) left (w − 1) γ_t v_t / k_t in ξ, which reversed
+//! the friction of an impact sliding from its first step for ~2 μ f_n / (k_t |v_t|) whatever dt (17% in the
+//! spin of a 70° impact); rescaling with the unweighted dashpot but the weighted cap still stuck such contacts
+//! for several steps when w < 1 (1.6e-2 in the spin of 0.39 at 30°). `tests/oblique_impact.rs` checks oblique
+//! impacts over sticking, mixed and sliding angles and onset phases against a fine-step reference.
 
 use serde::{Deserialize, Serialize};
 
@@ -31,7 +44,7 @@ use crate::geometry::ContactGeometry;
 use crate::normal::{spring_dashpot, NormalConfig};
 use crate::real::Real;
 use crate::rolling::{self, ContactLength, RollingConfig};
-use crate::slider::capped_spring;
+use crate::slider::{capped_spring, OnsetWeight};
 use crate::tangential::{self, TangentialConfig};
 
 /// Scenario section `laws`. `Default` is the paper's law set with the onset correction on, the same as an
@@ -338,21 +351,32 @@ impl<F: Real> ContactLaws<F> {
 
         // Onset (module docs): span over which histories advance and weight of the dashpots.
         let (span, weight) = if advance.dt == F::zero() {
-            (F::zero(), F::one())
+            (F::zero(), None)
         } else if advance.fresh && self.onset_correction {
             let tau = if v_n < F::zero() {
                 (g.overlap / -v_n).min(advance.dt)
             } else {
                 advance.dt
             };
-            (tau, half + tau / advance.dt)
+            (tau, Some(half + tau / advance.dt))
         } else {
-            (advance.dt, F::one())
+            (advance.dt, None)
         };
 
-        // Normal (SPEC §3.1).
+        // Normal (SPEC §3.1). `f_n` is the force of this evaluation (weighted dashpot at onset); `f_n_plain`,
+        // the plain law's, sets the cap against which the springs are stored (see `slider`).
         let gamma_n = self.gamma_n(m_eff);
-        let (f_el, f_n) = spring_dashpot(self.k_n, gamma_n, g.overlap, v_n, weight);
+        let (f_el, f_n) = spring_dashpot(
+            self.k_n,
+            gamma_n,
+            g.overlap,
+            v_n,
+            weight.unwrap_or(F::one()),
+        );
+        let f_n_plain = match weight {
+            Some(_) => spring_dashpot(self.k_n, gamma_n, g.overlap, v_n, F::one()).1,
+            None => f_n,
+        };
         let mut out = ContactResponse {
             f_n,
             f_el,
@@ -368,10 +392,13 @@ impl<F: Real> ContactLaws<F> {
             let s = capped_spring(
                 tan.k_t,
                 tan.gamma_ratio * gamma_n,
-                tan.mu * f_n,
+                tan.mu * f_n_plain,
                 xi,
                 v_t_now,
-                weight,
+                weight.map(|w| OnsetWeight {
+                    weight: w,
+                    cap: tan.mu * f_n,
+                }),
             );
             out.f_t = s.value;
             out.friction_cap = tan.mu * f_n;
@@ -391,16 +418,18 @@ impl<F: Real> ContactLaws<F> {
             };
             let dr = &mut history[roll.slot];
             *dr = *dr + (kin.half.w_i - kin.half.w_j) * span;
+            // The rolling cap μ_r f_el has no dashpot: the weighted law shares it.
+            let cap = mu_r * f_el;
             let s = capped_spring(
                 k_r,
                 roll.gamma_r,
-                mu_r * f_el,
+                cap,
                 dr,
                 kin.now.w_i - kin.now.w_j,
-                weight,
+                weight.map(|w| OnsetWeight { weight: w, cap }),
             );
             out.rolling_moment = s.value;
-            out.rolling_cap = mu_r * f_el;
+            out.rolling_cap = cap;
             out.rolling_at_cap = s.at_cap;
             out.torque_i = out.torque_i + s.value;
             out.torque_j = out.torque_j - s.value;
@@ -456,6 +485,121 @@ mod tests {
                 len: 2
             }
         );
+    }
+
+    /// Two d = 1 disks touching along n = (1, 0) with overlap `overlap`.
+    fn touching(overlap: f64) -> ContactGeometry<f64> {
+        ContactGeometry::from_separation([1.0 - overlap, 0.0], 0.5, 0.5).unwrap()
+    }
+
+    fn close(a: f64, b: f64) -> bool {
+        (a - b).abs() <= 1e-9 * b.abs().max(1e-300)
+    }
+
+    /// Issue #6: a 70° impact (gross sliding) whose first evaluation comes τ after the touch. The first force
+    /// is the weighted law's, at its cap; the stored ξ is the plain law's spring, at the plain cap; and the
+    /// next (ordinary) step is still at the cap, opposing the slip. Rescaling ξ with the weighted dashpot left
+    /// (w − 1) γ_t v_t / k_t in it: for τ = 0.95 dt (w = 1.45) the next force came out at +1.93 against a cap
+    /// of 1.99, with the slip instead of against it.
+    #[test]
+    fn a_contact_sliding_from_its_first_step_stores_the_plain_laws_spring() {
+        let laws = ContactLaws::compile(&LawConfig::default()).unwrap();
+        let sum = laws.summary().clone();
+        let (k_n, mu, k_t) = (sum.k_n, sum.mu.unwrap(), sum.k_t.unwrap());
+        assert_eq!(sum.gamma_t_ratio, Some(1.0));
+        let (m_eff, dt) = (0.5, 1e-4);
+        let gamma = laws.gamma_n(m_eff);
+        let theta = 70.0_f64.to_radians();
+        let (v_n, v_t) = (-theta.cos(), theta.sin());
+        let motion = RelativeMotion {
+            dv: [v_n, v_t],
+            w_i: 0.0,
+            w_j: 0.0,
+        };
+        let kin = Kinematics {
+            half: motion,
+            now: motion,
+        };
+        for tau_over_dt in [0.95, 0.65, 0.35, 0.05] {
+            let g = touching(-v_n * tau_over_dt * dt);
+            let tau = g.overlap / -v_n;
+            let w = 0.5 + tau / dt;
+            let mut history = vec![0.0; laws.history_len()];
+            let first = laws.evaluate(&g, m_eff, &kin, &mut history, Advance { dt, fresh: true });
+            let f_n_weighted = k_n * g.overlap - w * gamma * v_n;
+            assert!(close(first.f_n, f_n_weighted), "τ/dt = {tau_over_dt}");
+            assert!(first.sliding);
+            assert!(close(first.f_t, -mu * f_n_weighted), "τ/dt = {tau_over_dt}");
+            // ξ: the plain law at this time, −k_t ξ − γ_t v_t = −μ (k_n δ − γ_n v_n).
+            let f_n_plain = k_n * g.overlap - gamma * v_n;
+            let xi = (mu * f_n_plain - gamma * v_t) / k_t;
+            assert!(
+                close(history[0], xi),
+                "τ/dt = {tau_over_dt}: ξ = {:e}, plain law {xi:e}",
+                history[0]
+            );
+
+            let g2 = touching(g.overlap - v_n * dt);
+            let second =
+                laws.evaluate(&g2, m_eff, &kin, &mut history, Advance { dt, fresh: false });
+            assert!(second.sliding, "τ/dt = {tau_over_dt}");
+            assert!(
+                second.f_t < 0.0 && close(second.f_t, -mu * second.f_n),
+                "τ/dt = {tau_over_dt}: f_t = {:e}, μ f_n = {:e}",
+                second.f_t,
+                mu * second.f_n
+            );
+        }
+    }
+
+    /// The same rule for the rolling spring, with rolling damping: relative rotation ω_i − ω_j = 4 without
+    /// slip, at the cap μ_r f_el from the first step. The spring (k_r (ω_i − ω_j) dt = 1e-3 a step) outgrows
+    /// the cap (μ_r k_n |v_n| dt = 2.5e-4 a step), so the plain law stays at the cap on the second step.
+    #[test]
+    fn rolling_at_the_cap_from_the_first_step_stores_the_plain_laws_displacement() {
+        let (l_c, gamma_r) = (0.05, 0.1);
+        let cfg = LawConfig {
+            rolling: RollingConfig::Fixed { l_c, gamma_r },
+            ..Default::default()
+        };
+        let laws = ContactLaws::compile(&cfg).unwrap();
+        let slot = laws.layout().rolling.unwrap();
+        let sum = laws.summary().clone();
+        let (k_r, mu_r) = (sum.k_n * l_c * l_c, sum.mu.unwrap() * l_c);
+        let (m_eff, dt, v_n, rate) = (0.5, 1e-4, -0.1, 4.0);
+        // Counter-rotation ω_i = −ω_j: no tangential slip.
+        let motion = RelativeMotion {
+            dv: [v_n, 0.0],
+            w_i: 0.5 * rate,
+            w_j: -0.5 * rate,
+        };
+        let kin = Kinematics {
+            half: motion,
+            now: motion,
+        };
+        for tau_over_dt in [0.95, 0.05] {
+            let g = touching(-v_n * tau_over_dt * dt);
+            let w = 0.5 + (g.overlap / -v_n) / dt;
+            let mut history = vec![0.0; laws.history_len()];
+            let first = laws.evaluate(&g, m_eff, &kin, &mut history, Advance { dt, fresh: true });
+            let cap = mu_r * sum.k_n * g.overlap;
+            assert!(first.rolling_at_cap && w * gamma_r * rate > cap);
+            assert!(close(first.rolling_moment, -cap));
+            // −k_r δ_r − γ_r (ω_i − ω_j) = −cap with the unweighted dashpot.
+            let dr = (cap - gamma_r * rate) / k_r;
+            assert!(close(history[slot], dr), "τ/dt = {tau_over_dt}");
+
+            let g2 = touching(g.overlap - v_n * dt);
+            let second =
+                laws.evaluate(&g2, m_eff, &kin, &mut history, Advance { dt, fresh: false });
+            assert!(second.rolling_at_cap, "τ/dt = {tau_over_dt}");
+            assert!(
+                close(second.rolling_moment, -second.rolling_cap),
+                "τ/dt = {tau_over_dt}: moment {:e}, cap {:e}",
+                second.rolling_moment,
+                second.rolling_cap
+            );
+        }
     }
 
     #[test]
