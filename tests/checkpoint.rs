@@ -239,9 +239,9 @@ fn an_inconsistent_state_is_refused() {
 /// A small, quick deposition scene: L = 12 d, rows every 1.45, rolling resistance on (so every history
 /// slot is exercised).
 fn small_scene(engine: EngineKind) -> DepositionScenario {
-    let mut s = DepositionScenario::preset(Model::Fixed, 12.0, engine, 3);
-    s.deposition.release_height = Some(6.0);
-    s
+    DepositionScenario::preset(Model::Fixed, 12.0, engine, 3)
+        .and_then(|s| s.edit(|s| s.deposition.release_height = Some(6.0)))
+        .unwrap()
 }
 
 /// Run 2T straight vs T, save to a file, load, run T: every bit of the state is the same. Mid-rain, so the

@@ -112,7 +112,7 @@ fn check_run(engine: &str, precision: &str) {
     assert!((rows[0][2] - 0.25).abs() < 1e-12, "{:?}", rows[0]);
     // Some row sees the contact (contact from t = 0.2 for ≈ 0.07 ≈ 45 steps, rows every 7 steps).
     assert!(rows.iter().any(|r| r[3] == 1.0 && r[4] > 0.0));
-    // After the impact the kinetic energy is e_n² of the initial one (head-on, no spin: SPEC §3.1).
+    // After the impact the kinetic energy is e_n² of the initial one (head-on, no spin: MODEL §3.1).
     let ke_end = num(&s, "final_kinetic_energy");
     assert!(
         (ke_end / 0.25 - 0.25).abs() < 0.01,

@@ -398,7 +398,7 @@ fn render_draws_checkpoints_and_final_states() {
             "--by",
             "force",
             "--ticks",
-            "--width",
+            "--px",
             "800",
             "--title",
             "a pile",
@@ -649,11 +649,24 @@ fn bad_render_and_export_arguments_are_refused() {
             ckpt,
             "--out",
             p(&dir.path().join("x.png")),
-            "--width",
+            "--px",
             "50",
         ],
-        "--width: ",
+        "--px: ",
         &["200 to 16384"],
+    );
+    // `--width` is the orifice of `discharge`; render's picture width is `--px`.
+    refused(
+        &[
+            "render",
+            ckpt,
+            "--out",
+            p(&dir.path().join("x.png")),
+            "--width",
+            "800",
+        ],
+        "--width: ",
+        &["--px 800", "discharge"],
     );
     let junk = dir.path().join("notes.txt");
     std::fs::write(&junk, "hello\n").unwrap();

@@ -18,9 +18,9 @@ use granpile::protocol::{
 };
 
 fn scene(model: Model, length: f64, engine: EngineKind, seed: u64) -> DepositionScenario {
-    let mut s = DepositionScenario::preset(model, length, engine, seed);
-    s.deposition.release_height = Some(12.0f64.min(length));
-    s
+    DepositionScenario::preset(model, length, engine, seed)
+        .and_then(|s| s.edit(|s| s.deposition.release_height = Some(12.0f64.min(length))))
+        .unwrap()
 }
 
 fn run(s: &DepositionScenario) -> DepositionOutcome {
@@ -239,8 +239,9 @@ fn discharge_from_file_matches_memory() {
 /// Reaching a phase's time limit is an outcome, never equilibrium; such a pile cannot be discharged.
 #[test]
 fn time_limits_are_outcomes() {
-    let mut s = scene(Model::None, 12.0, EngineKind::Native, 2);
-    s.deposition.max_time = 4.0;
+    let s = scene(Model::None, 12.0, EngineKind::Native, 2)
+        .edit(|s| s.deposition.max_time = 4.0)
+        .unwrap();
     let out = run(&s);
     assert_eq!(out.report.outcome, DepositionEnd::TimeLimit);
     assert_eq!(
@@ -376,7 +377,7 @@ fn measure_protocol() {
     for &engine in &engines {
         for &length in &lengths {
             for model in Model::ALL {
-                let s = DepositionScenario::preset(model, length, engine, 1);
+                let s = DepositionScenario::preset(model, length, engine, 1).unwrap();
                 let t = Instant::now();
                 let out = run(&s);
                 let dep_wall = t.elapsed().as_secs_f64();

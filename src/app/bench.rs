@@ -92,7 +92,7 @@ pub fn bench_scenario(grains: usize) -> Result<Scenario> {
             format!("must be in 1..={MAX_GRAINS}, got {grains}"),
         ));
     }
-    let mut s = Scenario::from_json_str(BENCH_SCENARIO)?;
+    let mut s = Scenario::from_json_str(BENCH_SCENARIO)?.into_spec();
     let GrainSet::Lattice(lattice) = &mut s.grains else {
         unreachable!("bench-heap.json is a lattice");
     };
@@ -112,8 +112,7 @@ pub fn bench_scenario(grains: usize) -> Result<Scenario> {
             }
         }
     }
-    s.validate()?;
-    Ok(s)
+    Scenario::new(s)
 }
 
 fn median(xs: &[f64]) -> f64 {
@@ -134,9 +133,10 @@ pub fn bench_engine(
     precision: Precision,
     opts: &BenchOptions,
 ) -> Result<EngineBench> {
-    let mut s = scenario.clone();
-    s.engine = kind;
-    s.precision = precision;
+    let s = scenario.clone().edit(|s| {
+        s.engine = kind;
+        s.precision = precision;
+    })?;
     let prepared = s.prepare()?;
     let mut e = engine::build(kind, precision, prepared.setup);
     // Warm-up, removing grains that spill past the substrate (the timed blocks remove none, so that every

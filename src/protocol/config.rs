@@ -1,5 +1,5 @@
-//! Protocol configuration: every parameter of the deposition (SPEC §5.1), the discharge (§5.2), the
-//! equilibrium detector (§5.3) and the surface measurement, with the SPEC defaults.
+//! Protocol configuration: every parameter of the deposition (MODEL §5.1), the discharge (§5.2), the
+//! equilibrium detector (§5.3) and the surface measurement, with the defaults of MODEL §5.
 //!
 //! All sections are serde structs with `deny_unknown_fields`, so a misspelt field is an error, not a silent
 //! default. [`DepositionConfig::validate`] and [`DischargeConfig::validate`] name the field at fault.
@@ -8,48 +8,48 @@ use serde::{Deserialize, Serialize};
 
 use granpile_hooks::{ContactLaws, GrainExtremes};
 
-use crate::check::{non_negative, positive};
+use crate::check::{self, non_negative, positive};
 use crate::engine::Precision;
 use crate::error::{Error, Result};
 use crate::state::mass_for_diameter;
 
-/// Gravity in the protocol's units (SPEC §1: g = 1 along −y).
+/// Gravity in the protocol's units (MODEL §1: g = 1 along −y).
 pub const GRAVITY: [f64; 2] = [0.0, -1.0];
 
-/// Scenario section `deposition` (SPEC §5.1).
+/// Scenario section `deposition` (MODEL §5.1).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct DepositionConfig {
-    /// Substrate length L in d (required; the SPEC grid is 25, 50, 100, 200).
+    /// Substrate length L in d (required; the study's grid is 25, 50, 100, 200).
     pub length: f64,
-    /// Substrate disk diameter d_s (SPEC §2: 0.1 d). L/d_s must be an integer: the substrate is L/d_s touching
+    /// Substrate disk diameter d_s (MODEL §2: 0.1 d). L/d_s must be an integer: the substrate is L/d_s touching
     /// disks whose surfaces span exactly [−L/2, L/2].
     #[serde(default = "default_substrate_diameter")]
     pub substrate_diameter: f64,
     /// Height of the release line (the centre line of every new row) above the substrate; default L
-    /// (choice: SPEC "at height L" read as the row's centre line).
+    /// (MODEL §5.1: "at height L", read as the row's centre line).
     #[serde(default)]
     pub release_height: Option<f64>,
-    /// Filling ratio of a row: sum of diameters / L (SPEC: 0.5).
+    /// Filling ratio of a row: sum of diameters / L (MODEL: 0.5).
     #[serde(default = "default_filling")]
     pub filling: f64,
-    /// Smallest free-grain diameter (SPEC §2: 0.95 d).
+    /// Smallest free-grain diameter (MODEL §2: 0.95 d).
     #[serde(default = "default_d_min")]
     pub d_min: f64,
-    /// Largest free-grain diameter (SPEC §2: 1.05 d); the heaviest grain has mass 1.
+    /// Largest free-grain diameter (MODEL §2: 1.05 d); the heaviest grain has mass 1.
     #[serde(default = "default_d_max")]
     pub d_max: f64,
-    /// Time between rows; default sqrt(2 d_max / g), the time a row takes to fall d_max from rest (SPEC §5.1).
+    /// Time between rows; default sqrt(2 d_max / g), the time a row takes to fall d_max from rest (MODEL §5.1).
     #[serde(default)]
     pub row_interval: Option<f64>,
-    /// Free grains whose centre is below y = −removal_depth leave the system (SPEC §5.1 choice: 1 d).
+    /// Free grains whose centre is below y = −removal_depth leave the system (MODEL §5.1 choice: 1 d).
     #[serde(default = "default_removal_depth")]
     pub removal_depth: f64,
     /// The rain stops once the pile count changed by less than this fraction over the last
-    /// `stationary_rows` rows (SPEC §5.1 choice: 1%).
+    /// `stationary_rows` rows (MODEL §5.1 choice: 1%).
     #[serde(default = "default_stationary_tolerance")]
     pub stationary_tolerance: f64,
-    /// Number of rows over which stationarity is judged (SPEC §5.1 choice: 20).
+    /// Number of rows over which stationarity is judged (MODEL §5.1 choice: 20).
     #[serde(default = "default_stationary_rows")]
     pub stationary_rows: usize,
     /// Longest simulated time of the rain phase (sqrt(d/g)); reaching it ends the run as `time_limit`.
@@ -62,13 +62,13 @@ pub struct DepositionConfig {
     /// thousands of time units, where most piles relax in under 100.
     #[serde(default = "default_relax_max_time")]
     pub relax_max_time: f64,
-    /// Mechanical equilibrium criteria (SPEC §5.3).
+    /// Mechanical equilibrium criteria (MODEL §5.3).
     #[serde(default)]
     pub equilibrium: EquilibriumConfig,
     /// Free-surface measurement.
     #[serde(default)]
     pub surface: SurfaceConfig,
-    /// Time step; default the laws' default (SPEC §4: t_c(min)/50 or smaller). Checked against every
+    /// Time step; default the laws' default (MODEL §4: t_c(min)/50 or smaller). Checked against every
     /// stability bound.
     #[serde(default)]
     pub dt: Option<f64>,
@@ -121,26 +121,26 @@ fn default_stability_overlap() -> f64 {
     0.05
 }
 
-/// Criteria of mechanical equilibrium (SPEC §5.3). Each threshold is a scenario field.
+/// Criteria of mechanical equilibrium (MODEL §5.3). Each threshold is a scenario field.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct EquilibriumConfig {
     /// Steps between two checks (removal of fallen grains happens at the same cadence).
     #[serde(default = "default_check_every")]
     pub check_every: u64,
-    /// Kinetic energy per free grain, in m_max g d (SPEC: 1e-8).
+    /// Kinetic energy per free grain, in m_max g d (MODEL: 1e-8).
     #[serde(default = "default_kinetic_energy")]
     pub kinetic_energy: f64,
-    /// Net force on each grain (contacts + weight), in its own weight m_i g (SPEC: 1e-4).
+    /// Net force on each grain (contacts + weight), in its own weight m_i g (MODEL: 1e-4).
     #[serde(default = "default_force")]
     pub force: f64,
-    /// Net torque on each grain, in m_max g d (SPEC: 1e-4).
+    /// Net torque on each grain, in m_max g d (MODEL: 1e-4).
     #[serde(default = "default_torque")]
     pub torque: f64,
-    /// |vertical substrate reaction − total weight| / total weight (SPEC: 1e-3).
+    /// |vertical substrate reaction − total weight| / total weight (MODEL: 1e-3).
     #[serde(default = "default_substrate")]
     pub substrate_vertical: f64,
-    /// |horizontal substrate reaction| / total weight (SPEC "≈ 0"; choice 1e-3).
+    /// |horizontal substrate reaction| / total weight (MODEL "≈ 0"; choice 1e-3).
     #[serde(default = "default_substrate")]
     pub substrate_horizontal: f64,
 }
@@ -244,7 +244,7 @@ impl SurfaceConfig {
 }
 
 impl DepositionConfig {
-    /// The SPEC defaults for a substrate of length `length`.
+    /// The defaults of MODEL §5 for a substrate of length `length`.
     pub fn new(length: f64) -> Self {
         Self {
             length,
@@ -297,29 +297,10 @@ impl DepositionConfig {
         }
     }
 
-    /// The time step: the configured one if it passes every stability bound, else the laws' default.
+    /// The time step: the configured one if it passes every stability bound ([`check::time_step`]), else the
+    /// laws' default.
     pub fn time_step(&self, laws: &ContactLaws<f64>) -> Result<f64> {
-        let ext = self.extremes();
-        match self.dt {
-            None => Ok(laws.default_dt(&ext)),
-            Some(dt) => {
-                positive("deposition.dt", dt)?;
-                laws.check_dt(dt, &ext).map_err(|b| {
-                    Error::input(
-                        "deposition.dt",
-                        format!(
-                            "{dt} is beyond the stability bound of the {} mode (ω = {:.4}, dt must be < {:.6}); \
-                             leave dt out for the default {:.6}",
-                            b.mode,
-                            b.omega,
-                            b.dt_max,
-                            laws.default_dt(&ext)
-                        ),
-                    )
-                })?;
-                Ok(dt)
-            }
-        }
+        check::time_step("deposition.dt", self.dt, laws, &self.extremes())
     }
 
     /// Checks every field and names the one at fault.
@@ -402,7 +383,7 @@ impl DepositionConfig {
     }
 }
 
-/// Scenario section `discharge` (SPEC §5.2).
+/// Scenario section `discharge` (MODEL §5.2).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct DischargeConfig {
@@ -416,7 +397,7 @@ pub struct DischargeConfig {
     /// a single instant without a grain over the orifice can happen inside a flow.
     #[serde(default = "default_empty_hold")]
     pub empty_hold: f64,
-    /// Mechanical equilibrium criteria (SPEC §5.3) for the clogged state.
+    /// Mechanical equilibrium criteria (MODEL §5.3) for the clogged state.
     #[serde(default)]
     pub equilibrium: EquilibriumConfig,
     /// Run the discharge with another engine than the one that deposited the pile.
@@ -471,7 +452,7 @@ mod tests {
     use super::*;
 
     #[test]
-    fn defaults_follow_the_spec() {
+    fn defaults_follow_the_model() {
         let c: DepositionConfig = serde_json::from_str(r#"{"length": 25}"#).unwrap();
         assert_eq!(c, DepositionConfig::new(25.0));
         assert_eq!(c.substrate_count(), 250);
@@ -513,6 +494,9 @@ mod tests {
         assert!(dt > 0.0);
         c.dt = Some(1.0);
         let e = c.time_step(&laws).unwrap_err().to_string();
-        assert!(e.contains("deposition.dt") && e.contains("mode"), "{e}");
+        assert!(
+            e.starts_with("deposition.dt: 1 exceeds the normal stability bound"),
+            "{e}"
+        );
     }
 }

@@ -18,6 +18,7 @@ pub mod equilibrium;
 pub mod measure;
 
 use std::io::IsTerminal;
+use std::ops::Deref;
 use std::path::{Path, PathBuf};
 use std::str::FromStr;
 
@@ -30,6 +31,7 @@ use granpile_hooks::LawConfig;
 use crate::engine::EngineKind;
 use crate::error::{Error, Result};
 use crate::io::checkpoint::Checkpoint;
+use crate::scenario::{parse, DEFAULT_ENGINE};
 
 pub use config::{DepositionConfig, DischargeConfig, EquilibriumConfig, SurfaceConfig};
 pub use deposit::{Deposition, DepositionEnd, DepositionOutcome, DepositionReport};
@@ -60,52 +62,30 @@ pub(crate) fn spinner(show: bool, prefix: &str) -> ProgressBar {
     bar
 }
 
-/// A deposition scenario file: `{"deposition": {...}, "laws": {...}, "engine": "native", "seed": 1}`.
+/// A deposition scenario as written, `{"deposition": {...}, "laws": {...}, "engine": "native", "seed": 1}`.
+/// Not checked; [`DepositionScenario::new`] checks it.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
-pub struct DepositionScenario {
+pub struct DepositionSpec {
     /// The rain and relaxation.
     pub deposition: DepositionConfig,
     /// Contact laws (default: the paper's normal and tangential laws, no rolling resistance).
     #[serde(default)]
     pub laws: LawConfig,
-    /// Engine (default rapier).
-    #[serde(default)]
+    /// Engine (default [`DEFAULT_ENGINE`], as for every command).
+    #[serde(default = "default_engine")]
     pub engine: EngineKind,
     /// Seed of the rain's random generator.
     #[serde(default)]
     pub seed: u64,
 }
 
-impl DepositionScenario {
-    /// Reads a scenario file; unknown fields are errors.
-    pub fn load(path: &Path) -> Result<Self> {
-        let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
-        Self::from_json(&text).map_err(|e| match e {
-            Error::Input { field, message } => Error::Input {
-                field: format!("{}: {field}", path.display()),
-                message,
-            },
-            e => e,
-        })
-    }
+fn default_engine() -> EngineKind {
+    DEFAULT_ENGINE
+}
 
-    /// Parses a scenario; the error names the field (serde's path) and the problem.
-    pub fn from_json(text: &str) -> Result<Self> {
-        let de = &mut serde_json::Deserializer::from_str(text);
-        let s: Self = serde_path_to_error::deserialize(de).map_err(|e| {
-            let path = e.path().to_string();
-            Error::input(
-                if path == "." { "scenario".into() } else { path },
-                e.into_inner().to_string(),
-            )
-        })?;
-        s.deposition.validate()?;
-        granpile_hooks::ContactLaws::compile(&s.laws)?;
-        Ok(s)
-    }
-
-    /// A scenario with the SPEC defaults for a model and length.
+impl DepositionSpec {
+    /// The defaults of MODEL §5 for a model and length.
     pub fn preset(model: Model, length: f64, engine: EngineKind, seed: u64) -> Self {
         Self {
             deposition: DepositionConfig::new(length),
@@ -114,9 +94,86 @@ impl DepositionScenario {
             seed,
         }
     }
+
+    /// Checks every field, the time step against the laws' stability bounds included; the error names the
+    /// field.
+    pub fn validate(&self) -> Result<()> {
+        self.deposition.validate()?;
+        let laws = granpile_hooks::ContactLaws::compile(&self.laws)?;
+        self.deposition.time_step(&laws).map(|_| ())
+    }
 }
 
-/// The three rolling-resistance models of the study (SPEC §3.3).
+/// A deposition scenario that passed [`DepositionSpec::validate`]; it reads as its spec (`Deref`). A checkpoint
+/// stores it as its spec and is checked again when read back.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(try_from = "DepositionSpec", into = "DepositionSpec")]
+pub struct DepositionScenario(DepositionSpec);
+
+impl Deref for DepositionScenario {
+    type Target = DepositionSpec;
+    fn deref(&self) -> &DepositionSpec {
+        &self.0
+    }
+}
+
+impl TryFrom<DepositionSpec> for DepositionScenario {
+    type Error = Error;
+    fn try_from(spec: DepositionSpec) -> Result<Self> {
+        Self::new(spec)
+    }
+}
+
+impl From<DepositionScenario> for DepositionSpec {
+    fn from(s: DepositionScenario) -> Self {
+        s.0
+    }
+}
+
+impl DepositionScenario {
+    /// Checks `spec` ([`DepositionSpec::validate`]).
+    pub fn new(spec: DepositionSpec) -> Result<Self> {
+        spec.validate()?;
+        Ok(Self(spec))
+    }
+
+    /// Reads, parses and checks a scenario file; the error's field starts with the file's path.
+    pub fn load(path: &Path) -> Result<Self> {
+        Self::from_json(&parse::read(path)?).map_err(|e| match e {
+            Error::Input { field, message } => Error::Input {
+                field: format!("{}: {field}", path.display()),
+                message,
+            },
+            e => e,
+        })
+    }
+
+    /// Parses and checks a scenario; the error names the field path, and the line and column of a JSON
+    /// error ([`parse`]).
+    pub fn from_json(text: &str) -> Result<Self> {
+        Self::new(parse::from_json(text)?)
+    }
+
+    /// [`DepositionSpec::preset`], checked.
+    pub fn preset(model: Model, length: f64, engine: EngineKind, seed: u64) -> Result<Self> {
+        Self::new(DepositionSpec::preset(model, length, engine, seed))
+    }
+
+    /// This scenario with `change` applied, checked again.
+    pub fn edit(self, change: impl FnOnce(&mut DepositionSpec)) -> Result<Self> {
+        let mut spec = self.0;
+        change(&mut spec);
+        Self::new(spec)
+    }
+
+    /// The spec, to change freely (then [`DepositionScenario::new`] checks it again).
+    pub fn into_spec(self) -> DepositionSpec {
+        self.0
+    }
+}
+
+/// The three rolling-resistance models of the study (MODEL §3.3). On the command line and in file names
+/// `contact-length`; `contact_length`, the spelling of `laws.rolling.model` in JSON, is accepted too.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize, clap::ValueEnum)]
 #[serde(rename_all = "kebab-case")]
 pub enum Model {
@@ -125,6 +182,8 @@ pub enum Model {
     /// l_c = 0.05 d for every contact.
     Fixed,
     /// l_c = the overlap chord of the contact.
+    #[serde(alias = "contact_length")]
+    #[value(alias = "contact_length")]
     ContactLength,
 }
 
@@ -165,7 +224,7 @@ impl FromStr for Model {
     fn from_str(s: &str) -> Result<Self> {
         Model::ALL
             .into_iter()
-            .find(|m| m.name() == s)
+            .find(|m| m.name() == s || m.name().replace('-', "_") == s)
             .ok_or_else(|| {
                 Error::input(
                     "model",
@@ -190,12 +249,12 @@ pub fn deposit(
     opts: &RunOptions,
 ) -> Result<DepositionOutcome> {
     deposit_scenario(
-        &DepositionScenario {
+        &DepositionScenario::new(DepositionSpec {
             deposition: cfg.clone(),
             laws: laws.clone(),
             engine,
             seed,
-        },
+        })?,
         opts,
     )
 }

@@ -1,7 +1,7 @@
 //! The `grains` and `substrate` sections of a scenario: what they say, how they are checked, how they become
 //! [`Grains`].
 //!
-//! Masses follow SPEC §2: m_i = (d_i/d_max)², with d_max the largest free diameter of a `list`, or the upper
+//! Masses follow MODEL §2: m_i = (d_i/d_max)², with d_max the largest free diameter of a `list`, or the upper
 //! bound of the diameter range of `random` and `lattice` (so that a sample's masses do not depend on which
 //! diameters it happened to draw); I = m d²/8 ([`GrainSpec::inertia`]).
 
@@ -100,7 +100,7 @@ pub struct LatticeGrains {
     pub velocity: f64,
 }
 
-/// Scenario section `substrate` (SPEC §2): fixed disks of diameter `diameter`, touching (pitch = diameter),
+/// Scenario section `substrate` (MODEL §2.2): fixed disks of diameter `diameter`, touching (pitch = diameter),
 /// centres on y = `y`, spanning x ∈ [−length/2, length/2].
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -114,7 +114,7 @@ pub struct Substrate {
     #[serde(default)]
     pub y: f64,
     /// Optional side walls: a column of touching fixed disks just beyond each end of the substrate, making
-    /// it a container (default none: an open pile, SPEC §5).
+    /// it a container (MODEL §2.3; default none: an open pile, MODEL §5).
     #[serde(default)]
     pub walls: Option<Walls>,
 }
@@ -252,7 +252,17 @@ impl GrainSet {
         Ok(())
     }
 
-    /// d_max of SPEC §2: the largest free diameter of a list, or the upper bound of a range.
+    /// Number of grains the section makes.
+    fn count(&self) -> usize {
+        match self {
+            GrainSet::List(l) => l.len(),
+            GrainSet::Random(r) => r.count,
+            // Checked against overflow by `validate`.
+            GrainSet::Lattice(l) => l.columns.saturating_mul(l.rows),
+        }
+    }
+
+    /// d_max of MODEL §2: the largest free diameter of a list, or the upper bound of a range.
     pub fn d_max(&self) -> f64 {
         match self {
             GrainSet::List(list) => list
@@ -382,8 +392,18 @@ fn place_random(
 }
 
 impl Substrate {
-    /// Number of disks, L / d_s, after checking the section.
-    pub fn disk_count(&self) -> Result<usize> {
+    /// Checks the section, walls included, and returns the number of fixed disks it makes.
+    pub fn validate(&self) -> Result<usize> {
+        let disks = self.disk_count()?;
+        let walls = match &self.walls {
+            Some(w) => 2 * w.per_wall()?,
+            None => 0,
+        };
+        count_cap("substrate", disks.checked_add(walls))
+    }
+
+    /// Number of substrate disks, L / d_s, after checking `length`, `diameter` and `y`.
+    fn disk_count(&self) -> Result<usize> {
         positive("substrate.length", self.length)?;
         positive("substrate.diameter", self.diameter)?;
         finite("substrate.y", self.y)?;
@@ -402,43 +422,58 @@ impl Substrate {
         count_cap("substrate.length", Some(whole as usize))
     }
 
-    /// The fixed disks, centres at −L/2 + d_s/2 + k d_s, then the walls' disks if any.
-    pub fn specs(&self) -> Result<Vec<GrainSpec>> {
-        let n = self.disk_count()?;
+    /// The fixed disks of a validated section, centres at −L/2 + d_s/2 + k d_s, then the walls' disks if any.
+    fn specs(&self) -> Vec<GrainSpec> {
+        let n = (self.length / self.diameter).round() as usize;
         let start = -0.5 * self.length + 0.5 * self.diameter;
         let disk = |x: f64, y: f64, d: f64| GrainSpec::at_rest([x, y], 0.5 * d, 0.0, true);
         let mut out: Vec<GrainSpec> = (0..n)
             .map(|k| disk(start + k as f64 * self.diameter, self.y, self.diameter))
             .collect();
         if let Some(w) = self.walls {
-            positive("substrate.walls.height", w.height)?;
-            positive("substrate.walls.diameter", w.diameter)?;
-            let per_wall = (w.height / w.diameter).ceil() as usize;
-            count_cap("substrate.walls", per_wall.checked_mul(2))?;
             let x = 0.5 * self.length + 0.5 * w.diameter;
-            for k in 0..per_wall {
+            for k in 0..(w.height / w.diameter).ceil() as usize {
                 let y = self.y + (k as f64 + 0.5) * w.diameter;
                 out.push(disk(-x, y, w.diameter));
                 out.push(disk(x, y, w.diameter));
             }
         }
-        Ok(out)
+        out
     }
 }
 
-/// Builds the grains of a scene: the `grains` section first (ids 0, 1, …), then the substrate.
-pub fn build(set: &GrainSet, substrate: Option<&Substrate>, seed: u64) -> Result<Grains> {
+impl Walls {
+    /// Disks in each wall, after checking `height` and `diameter`.
+    fn per_wall(&self) -> Result<usize> {
+        positive("substrate.walls.height", self.height)?;
+        positive("substrate.walls.diameter", self.diameter)?;
+        let per_wall = (self.height / self.diameter).ceil();
+        // Twice: both walls must fit under the cap (a float this large would saturate the cast).
+        if per_wall > (MAX_GRAINS / 2) as f64 {
+            return Err(Error::input(
+                "substrate.walls.height",
+                format!(
+                    "{} / diameter {} asks for more than {MAX_GRAINS} wall disks; lower the height or raise \
+                     substrate.walls.diameter",
+                    self.height, self.diameter
+                ),
+            ));
+        }
+        Ok(per_wall as usize)
+    }
+}
+
+/// Checks the `grains` and `substrate` sections together: each one, then their total against [`MAX_GRAINS`].
+pub(super) fn validate(set: &GrainSet, substrate: Option<&Substrate>) -> Result<()> {
     set.validate()?;
-    let fixed = match substrate {
-        Some(s) => s.specs()?,
-        None => Vec::new(),
-    };
-    let total = match set {
-        GrainSet::List(l) => l.len(),
-        GrainSet::Random(r) => r.count,
-        GrainSet::Lattice(l) => l.columns * l.rows,
-    } + fixed.len();
-    count_cap("grains", Some(total))?;
+    let fixed = substrate.map_or(Ok(0), Substrate::validate)?;
+    count_cap("grains", set.count().checked_add(fixed)).map(|_| ())
+}
+
+/// Builds the grains of a validated scene ([`validate`]): the `grains` section first (ids 0, 1, …), then the
+/// substrate. Fails only when random placement finds no room.
+pub(super) fn build(set: &GrainSet, substrate: Option<&Substrate>, seed: u64) -> Result<Grains> {
+    let fixed = substrate.map(Substrate::specs).unwrap_or_default();
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let specs = set.specs(&mut rng, &fixed)?;
     let mut grains = Grains::new();
@@ -469,13 +504,14 @@ mod tests {
             y: 0.0,
             walls: None,
         };
-        let d = s.specs().unwrap();
+        assert_eq!(s.validate().unwrap(), 200);
+        let d = s.specs();
         assert_eq!(d.len(), 200);
         assert!((d[0].position[0] - (-10.0 + 0.05)).abs() < 1e-12);
         assert!((d[199].position[0] - (10.0 - 0.05)).abs() < 1e-9);
         assert!(d.iter().all(|g| g.fixed && g.radius == 0.05));
         let bad = Substrate { length: 20.05, ..s };
-        assert!(bad.disk_count().is_err());
+        assert!(bad.validate().is_err());
     }
 
     #[test]
@@ -489,7 +525,8 @@ mod tests {
                 diameter: 1.0,
             }),
         };
-        let d = s.specs().unwrap();
+        assert_eq!(s.validate().unwrap(), 210);
+        let d = s.specs();
         let walls: Vec<_> = d.iter().filter(|g| g.radius == 0.5).collect();
         assert_eq!(walls.len(), 10);
         // Inner surfaces at x = ±L/2, bottom disk resting on the substrate's centre line, touching columns.
@@ -502,6 +539,26 @@ mod tests {
             .fold(f64::INFINITY, f64::min);
         let highest = walls.iter().map(|g| g.position[1]).fold(0.0, f64::max);
         assert_eq!((lowest, highest), (0.5, 4.5));
+    }
+
+    #[test]
+    fn walls_are_checked_with_the_substrate() {
+        let field = |walls: Walls| match (Substrate {
+            length: 20.0,
+            diameter: 0.1,
+            y: 0.0,
+            walls: Some(walls),
+        })
+        .validate()
+        {
+            Err(Error::Input { field, .. }) => field,
+            other => panic!("{other:?}"),
+        };
+        let w = |height, diameter| Walls { height, diameter };
+        assert_eq!(field(w(0.0, 1.0)), "substrate.walls.height");
+        assert_eq!(field(w(f64::NAN, 1.0)), "substrate.walls.height");
+        assert_eq!(field(w(5.0, -1.0)), "substrate.walls.diameter");
+        assert_eq!(field(w(1e300, 1.0)), "substrate.walls.height");
     }
 
     #[test]
@@ -535,7 +592,7 @@ mod tests {
                 );
             }
         }
-        // Masses against the upper diameter bound (SPEC §2).
+        // Masses against the upper diameter bound (MODEL §2).
         for i in 0..a.n_free {
             let d = 2.0 * a.radius[i];
             assert!((a.mass(i) - (d / 1.05).powi(2)).abs() < 1e-12);

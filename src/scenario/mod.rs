@@ -1,14 +1,17 @@
 //! Scenarios: a JSON description of one scene, checked field by field, turned into an engine [`Setup`].
 //!
-//! Every section refuses unknown fields. A parse or type error names the field path
-//! (`grains.list[3].d: invalid type: …`, see [`parse`]), and every value is checked before anything runs
-//! ([`Scenario::validate`], then [`Scenario::setup`] for what needs the grains: placement and the stability
-//! bounds of SPEC §4). The format with every default is documented in the README; the sections are
-//! [`Scenario`], [`GrainSet`], [`Substrate`], [`Outputs`] and the hooks' [`LawConfig`].
+//! A [`ScenarioSpec`] is what a file says; a [`Scenario`] is a spec that passed every check that needs no grains
+//! ([`ScenarioSpec::validate`]), and the only way to one is through that check ([`Scenario::new`],
+//! [`Scenario::from_json_str`], [`Scenario::load`], [`Scenario::edit`]). Every section refuses unknown fields. A
+//! parse or type error names the field path and the line and column (`grains.list[3].d: invalid type: …`, see
+//! [`parse`]). What needs the grains, placement and the stability bounds of MODEL §4, is checked by
+//! [`Scenario::prepare`]. The format with every default is documented in the README; the sections are
+//! [`ScenarioSpec`], [`GrainSet`], [`Substrate`], [`Outputs`] and the hooks' [`LawConfig`].
 
 mod grains;
 pub mod parse;
 
+use std::ops::Deref;
 use std::path::Path;
 
 use serde::{Deserialize, Serialize};
@@ -16,10 +19,11 @@ use serde::{Deserialize, Serialize};
 use granpile_hooks::{ContactLaws, GrainExtremes, LawConfig, ModeBound};
 
 pub use grains::{
-    GrainEntry, GrainSet, LatticeGrains, RandomGrains, Substrate, MAX_GRAINS, PLACEMENT_ATTEMPTS,
+    GrainEntry, GrainSet, LatticeGrains, RandomGrains, Substrate, Walls, MAX_GRAINS,
+    PLACEMENT_ATTEMPTS,
 };
 
-use crate::check::positive;
+use crate::check::{self, positive};
 use crate::engine::{EngineKind, Precision, Setup};
 use crate::error::{Error, Result};
 use crate::state::Grains;
@@ -33,17 +37,21 @@ pub const BENCH_SCENARIO: &str = include_str!("../../scenarios/bench-heap.json")
 /// Largest number of steps a run may take (duration / dt); beyond it the scenario is surely a typo.
 pub const MAX_STEPS: f64 = 1e12;
 
-/// One scene: grains, laws, time stepping and outputs.
+/// The engine of a scenario that names none, for `run` and `deposit` alike: native, the faster of the two (see
+/// `granpile bench`); both engines step the same contact laws.
+pub const DEFAULT_ENGINE: EngineKind = EngineKind::Native;
+
+/// One scene as written: grains, laws, time stepping and outputs. Not checked; [`Scenario::new`] checks it.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
-pub struct Scenario {
+pub struct ScenarioSpec {
     /// Name (letters, digits, `-`, `_`, `.`); the default output folder is `out/<name>`.
     pub name: String,
     /// Free text.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub description: Option<String>,
-    /// Engine (default rapier).
-    #[serde(default)]
+    /// Engine (default [`DEFAULT_ENGINE`]).
+    #[serde(default = "default_engine")]
     pub engine: EngineKind,
     /// Kernel precision (default f64; f32 only with the native engine).
     #[serde(default)]
@@ -51,13 +59,13 @@ pub struct Scenario {
     /// Seed of every random draw of the scene (ChaCha8).
     #[serde(default)]
     pub seed: u64,
-    /// Contact laws (default: the paper's, SPEC §3, without rolling resistance).
-    #[serde(default = "default_laws")]
+    /// Contact laws (default: the paper's, MODEL §3, without rolling resistance).
+    #[serde(default)]
     pub laws: LawConfig,
     /// Gravity vector (default [0, −1]).
     #[serde(default = "default_gravity")]
     pub gravity: [f64; 2],
-    /// Time step; default: the laws' default (SPEC §4, t_c(min)/50 or the fastest mode's equivalent).
+    /// Time step; default: the laws' default (MODEL §4, t_c(min)/50 or the fastest mode's equivalent).
     #[serde(default)]
     pub dt: Option<f64>,
     /// Simulated time to run (> 0).
@@ -74,7 +82,7 @@ pub struct Scenario {
     /// Optional substrate of fixed disks.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub substrate: Option<Substrate>,
-    /// Free grains whose centre falls below this height leave the system (SPEC §5.1 uses −d: grains that
+    /// Free grains whose centre falls below this height leave the system (MODEL §5.1 uses −d: grains that
     /// fall past the substrate's ends). Default: none are removed.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub remove_below: Option<f64>,
@@ -104,9 +112,8 @@ impl Default for Outputs {
     }
 }
 
-/// The laws an empty `laws` section means: the paper's, with the onset correction on.
-pub fn default_laws() -> LawConfig {
-    LawConfig::default()
+fn default_engine() -> EngineKind {
+    DEFAULT_ENGINE
 }
 fn default_gravity() -> [f64; 2] {
     [0.0, -1.0]
@@ -124,40 +131,8 @@ fn default_true() -> bool {
     true
 }
 
-/// Significant-figure rounding *down*, so that a suggested "use dt < X" is itself below the bound.
-fn round_down(x: f64, digits: i32) -> f64 {
-    if x <= 0.0 || !x.is_finite() {
-        return x;
-    }
-    let scale = 10f64.powi(digits - 1 - x.log10().floor() as i32);
-    (x * scale).floor() / scale
-}
-
-/// Formats a number with 4 significant figures.
-fn sig(x: f64) -> String {
-    format!("{}", round_down(x, 4))
-}
-
-impl Scenario {
-    /// Parses a scenario from JSON text and validates every field (errors name the field path).
-    pub fn from_json_str(text: &str) -> Result<Self> {
-        let s: Scenario = parse::from_json(text)?;
-        s.validate()?;
-        Ok(s)
-    }
-
-    /// Reads and parses a scenario file.
-    pub fn load(path: &Path) -> Result<Self> {
-        let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
-        Self::from_json_str(&text)
-    }
-
-    /// The embedded default scenario (scenarios/small-heap.json).
-    pub fn default_scenario() -> Self {
-        Self::from_json_str(DEFAULT_SCENARIO).expect("the embedded default scenario is valid")
-    }
-
-    /// Checks every field that can be checked without building the grains.
+impl ScenarioSpec {
+    /// Checks every field that can be checked without building the grains; the error names the field.
     pub fn validate(&self) -> Result<()> {
         if self.name.is_empty()
             || self.name.starts_with('.')
@@ -184,23 +159,13 @@ impl Scenario {
         }
         ContactLaws::compile(&self.laws)?;
         for (k, g) in self.gravity.iter().enumerate() {
-            if !g.is_finite() {
-                return Err(Error::input(
-                    format!("gravity[{k}]"),
-                    format!("must be a finite number, got {g}"),
-                ));
-            }
+            check::finite(&format!("gravity[{k}]"), *g)?;
         }
         if let Some(dt) = self.dt {
             positive("dt", dt)?;
         }
         if let Some(y) = self.remove_below {
-            if !y.is_finite() {
-                return Err(Error::input(
-                    "remove_below",
-                    format!("must be a finite height, got {y}"),
-                ));
-            }
+            check::finite("remove_below", y)?;
         }
         positive("duration", self.duration)?;
         if !(self.skin.is_finite() && self.skin > 0.0 && self.skin < 1.0) {
@@ -228,11 +193,69 @@ impl Scenario {
                 "must be at least 1 step",
             ));
         }
-        self.grains.validate()?;
-        if let Some(s) = &self.substrate {
-            s.disk_count()?;
-        }
-        Ok(())
+        grains::validate(&self.grains, self.substrate.as_ref())
+    }
+}
+
+/// A scenario that passed [`ScenarioSpec::validate`]; it reads as its spec (`Deref`). To change one, [`edit`]
+/// it: the result is checked again.
+///
+/// [`edit`]: Scenario::edit
+#[derive(Clone, Debug, PartialEq)]
+pub struct Scenario(ScenarioSpec);
+
+impl Deref for Scenario {
+    type Target = ScenarioSpec;
+    fn deref(&self) -> &ScenarioSpec {
+        &self.0
+    }
+}
+
+impl TryFrom<ScenarioSpec> for Scenario {
+    type Error = Error;
+    fn try_from(spec: ScenarioSpec) -> Result<Self> {
+        Self::new(spec)
+    }
+}
+
+impl From<Scenario> for ScenarioSpec {
+    fn from(s: Scenario) -> Self {
+        s.0
+    }
+}
+
+impl Scenario {
+    /// Checks `spec` ([`ScenarioSpec::validate`]).
+    pub fn new(spec: ScenarioSpec) -> Result<Self> {
+        spec.validate()?;
+        Ok(Self(spec))
+    }
+
+    /// Parses a scenario from JSON text and checks every field (errors name the field path, [`parse`]).
+    pub fn from_json_str(text: &str) -> Result<Self> {
+        Self::new(parse::from_json(text)?)
+    }
+
+    /// Reads, parses and checks a scenario file.
+    pub fn load(path: &Path) -> Result<Self> {
+        Self::from_json_str(&parse::read(path)?)
+    }
+
+    /// The embedded default scenario (scenarios/small-heap.json).
+    pub fn default_scenario() -> Self {
+        Self::from_json_str(DEFAULT_SCENARIO).expect("the embedded default scenario is valid")
+    }
+
+    /// This scenario with `change` applied, checked again.
+    pub fn edit(self, change: impl FnOnce(&mut ScenarioSpec)) -> Result<Self> {
+        let mut spec = self.0;
+        change(&mut spec);
+        Self::new(spec)
+    }
+
+    /// The spec, to change freely (then [`Scenario::new`] checks it again).
+    pub fn into_spec(self) -> ScenarioSpec {
+        self.0
     }
 
     /// Builds the grains: the `grains` section (ids 0, 1, …), then the substrate.
@@ -240,13 +263,8 @@ impl Scenario {
         grains::build(&self.grains, self.substrate.as_ref(), self.seed)
     }
 
-    /// The compiled contact laws.
-    pub fn compile_laws(&self) -> Result<ContactLaws<f64>> {
-        Ok(ContactLaws::compile(&self.laws)?)
-    }
-
     /// What the stability bounds need to know about these grains.
-    pub fn extremes(&self, grains: &Grains) -> GrainExtremes {
+    fn extremes(&self, grains: &Grains) -> GrainExtremes {
         let free = 0..grains.n_free;
         GrainExtremes {
             m_min: free
@@ -268,11 +286,10 @@ impl Scenario {
         Ok(self.prepare()?.setup)
     }
 
-    /// [`Self::setup`] together with the stability bounds it checked.
+    /// [`Self::setup`] together with the stability bounds it checked and the number of steps.
     pub fn prepare(&self) -> Result<Prepared> {
-        self.validate()?;
         let grains = self.build_grains()?;
-        let laws = self.compile_laws()?;
+        let laws = ContactLaws::compile(&self.laws)?;
         let ext = self.extremes(&grains);
         if laws.has_rolling() && self.stability_overlap >= 2.0 * ext.r_max {
             return Err(Error::input(
@@ -285,31 +302,7 @@ impl Scenario {
             ));
         }
         let bounds = laws.stability_bounds(&ext);
-        let dt = match self.dt {
-            Some(dt) => {
-                if let Err(b) = laws.check_dt(dt, &ext) {
-                    let suffix = match b.mode {
-                        "normal" => "0",
-                        "tangential" => "t",
-                        _ => "r",
-                    };
-                    return Err(Error::input(
-                        "dt",
-                        format!(
-                            "{dt} exceeds the {} stability bound {} (ω_{suffix} = {} for the worst pair); use \
-                             dt < {}, or omit dt for the default {}",
-                            b.mode,
-                            sig(b.dt_max),
-                            sig(b.omega),
-                            sig(round_down(b.dt_max, 2)),
-                            sig(laws.default_dt(&ext)),
-                        ),
-                    ));
-                }
-                dt
-            }
-            None => laws.default_dt(&ext),
-        };
+        let dt = check::time_step("dt", self.dt, &laws, &ext)?;
         let steps = (self.duration / dt - 1e-9).ceil().max(1.0);
         if steps > MAX_STEPS {
             return Err(Error::input(
@@ -339,7 +332,7 @@ impl Scenario {
 pub struct Prepared {
     /// The engine input.
     pub setup: Setup,
-    /// The stability bound of every active mode (SPEC §4).
+    /// The stability bound of every active mode (MODEL §4).
     pub bounds: Vec<ModeBound>,
     /// Steps that cover the scenario's duration: ceil(duration / dt).
     pub steps: u64,
@@ -362,15 +355,15 @@ mod tests {
     #[test]
     fn defaults_are_the_documented_ones() {
         let s = Scenario::from_json_str(TWO).unwrap();
-        assert_eq!(s.engine, EngineKind::Rapier);
+        assert_eq!(s.engine, EngineKind::Native);
         assert_eq!(s.precision, Precision::F64);
         assert_eq!(s.seed, 0);
         assert_eq!(s.skin, 0.1);
         assert_eq!(s.stability_overlap, 0.05);
         assert_eq!(s.outputs, Outputs::default());
-        assert_eq!(s.laws, default_laws());
+        assert_eq!(s.laws, LawConfig::default());
         assert!(s.laws.onset_correction);
-        let laws = s.compile_laws().unwrap();
+        let laws = ContactLaws::compile(&s.laws).unwrap();
         assert_eq!(laws.summary().k_n, 1000.0);
         assert_eq!(laws.summary().mu, Some(0.5));
         assert_eq!(laws.summary().rolling, "none");
@@ -392,22 +385,14 @@ mod tests {
         assert!(msg.starts_with("dt: 0.05 exceeds the"), "{msg}");
         assert!(msg.contains("use dt <"), "{msg}");
         // The bound quoted is the one the hooks compute.
-        let laws = s.compile_laws().unwrap();
+        let laws = ContactLaws::compile(&s.laws).unwrap();
         let grains = s.build_grains().unwrap();
         let b = laws.check_dt(0.05, &s.extremes(&grains)).unwrap_err();
         assert!(
             msg.contains(&format!("the {} stability bound", b.mode)),
             "{msg}"
         );
-        assert!(msg.contains(&sig(b.dt_max)), "{msg}");
-    }
-
-    #[test]
-    fn round_down_stays_below() {
-        for x in [0.0063254, 1.99999, 123.456, 7e-5] {
-            let r = round_down(x, 2);
-            assert!(r <= x && r > 0.85 * x, "{x} {r}");
-        }
+        assert!(msg.contains(&check::sig(b.dt_max)), "{msg}");
     }
 
     #[test]
@@ -427,6 +412,17 @@ mod tests {
                 "outputs.series_every",
             ),
             (r#""d": 1}, {"#, r#""d": -1}, {"#, "grains.list[0].d"),
+            (
+                r#""duration": 1"#,
+                r#""duration": 1, "substrate": {"length": 4, "walls": {"height": 0}}"#,
+                "substrate.walls.height",
+            ),
+            (
+                r#""duration": 1"#,
+                r#""duration": 1, "substrate": {"length": 1.5e5, "diameter": 0.01,
+                    "walls": {"height": 3e6}}"#,
+                "substrate",
+            ),
         ];
         for (from, to, field) in cases {
             let text = TWO.replacen(from, to, 1);

@@ -4,12 +4,19 @@
 //! `grains.list[3].d: invalid type: string "a", expected f64`. Two serde messages name a field the path does
 //! not yet contain (`missing field`, `unknown field`); that field is appended so the path points at it.
 
+use std::path::Path;
+
 use serde::de::DeserializeOwned;
 
 use crate::error::{Error, Result};
 
 /// Field name used when an error has no better path (a syntax error before the first field, an empty file).
 pub const ROOT_FIELD: &str = "scenario";
+
+/// Reads an input file as text; failing that, an I/O error naming the file.
+pub fn read(path: &Path) -> Result<String> {
+    std::fs::read_to_string(path).map_err(|e| Error::io(path, e))
+}
 
 /// Deserialises `text` as JSON into `T`, mapping every failure to [`Error::Input`] with the field path.
 pub fn from_json<T: DeserializeOwned>(text: &str) -> Result<T> {

@@ -1,0 +1,70 @@
+//! `granpile bench`: particle-steps per second of the engines on the benchmark heap.
+
+use clap::Args;
+
+use super::{say, say_json, whole};
+use crate::app::bench::{self, BenchOptions};
+use crate::engine::{EngineKind, Precision};
+use crate::error::{Error, Result};
+use crate::scenario::MAX_GRAINS;
+
+/// `granpile bench`.
+#[derive(Debug, Args)]
+pub struct BenchArgs {
+    /// Engine to measure (default: both, native first).
+    #[arg(long, value_enum)]
+    pub engine: Option<EngineKind>,
+    /// Approximate number of free grains of the heap (rounded up to whole lattice rows).
+    #[arg(long, default_value_t = 2000, allow_negative_numbers = true, value_parser = whole(1, MAX_GRAINS as u64))]
+    pub grains: u64,
+    /// Timed steps per repeat.
+    #[arg(long, default_value_t = 1000, allow_negative_numbers = true, value_parser = whole(1, u64::MAX))]
+    pub steps: u64,
+    /// Timed repeats; the median is reported.
+    #[arg(long, default_value_t = 3, allow_negative_numbers = true, value_parser = whole(1, 1000))]
+    pub repeats: u64,
+    /// Untimed warm-up steps: the lattice falls and settles into a dense pile (10 000 steps of dt = 2e-3 = 20 time units,
+    /// as the LAMMPS reference deposition); grains spilling past the substrate are removed meanwhile.
+    #[arg(long, default_value_t = 10_000, allow_negative_numbers = true, value_parser = whole(0, u64::MAX))]
+    pub warmup: u64,
+    /// Kernel precision of the native engine (the rapier engine is always f64).
+    #[arg(long, value_enum, default_value_t = Precision::F64)]
+    pub precision: Precision,
+    /// Print exactly one JSON object on stdout instead of a table.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// Runs `granpile bench`.
+pub fn execute(a: BenchArgs) -> Result<()> {
+    if a.engine == Some(EngineKind::Rapier) && a.precision == Precision::F32 {
+        return Err(Error::input(
+            "--precision",
+            "f32 is available with the native engine only; use --engine native or drop --precision",
+        ));
+    }
+    let opts = BenchOptions {
+        engines: match a.engine {
+            Some(e) => vec![e],
+            None => vec![EngineKind::Native, EngineKind::Rapier],
+        },
+        grains: a.grains as usize,
+        steps: a.steps,
+        repeats: a.repeats as usize,
+        warmup: a.warmup,
+        native_precision: a.precision,
+    };
+    let report = bench::bench(&opts)?;
+    if a.json {
+        say_json(&report);
+    } else {
+        say(&format!(
+            "benchmark heap: {} warm-up steps, then {} × {} timed steps (median reported)\n{}",
+            opts.warmup,
+            opts.repeats,
+            opts.steps,
+            bench::table(&report)
+        ));
+    }
+    Ok(())
+}

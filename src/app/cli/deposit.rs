@@ -1,0 +1,254 @@
+//! `granpile deposit`: one pile by the dense rain, relaxed to equilibrium, written as a checkpoint.
+
+use std::fmt;
+use std::path::PathBuf;
+
+use clap::Args;
+
+use granpile_hooks::rolling::{ContactLengthRule, RollingConfig};
+use granpile_hooks::LawConfig;
+
+use super::{check_out_file, check_picture, precision_name, say, say_json, whole};
+use crate::check;
+use crate::engine::EngineKind;
+use crate::error::{Error, Result};
+use crate::io::render::{self, RenderOptions};
+use crate::protocol::deposit::Phase;
+use crate::protocol::equilibrium::Criterion;
+use crate::protocol::{
+    self, DepositionEnd, DepositionReport, DepositionScenario, DepositionSpec, Model,
+};
+use crate::scenario::DEFAULT_ENGINE;
+
+/// `granpile deposit`.
+#[derive(Debug, Args)]
+pub struct DepositArgs {
+    /// Rolling-resistance model (required without --scenario; with one, replaces its `laws.rolling`).
+    #[arg(long, value_enum)]
+    pub model: Option<Model>,
+    /// Substrate length L in d, a whole number of substrate diameters (required without --scenario).
+    #[arg(long, value_name = "L", allow_negative_numbers = true)]
+    pub length: Option<f64>,
+    /// Seed of the rain, a whole number ≥ 0 (required without --scenario).
+    #[arg(long, value_name = "S", allow_negative_numbers = true, value_parser = whole(0, u64::MAX))]
+    pub seed: Option<u64>,
+    /// Engine (default: the scenario's, else native, the faster; both give the same pile bit for bit).
+    #[arg(long, value_enum)]
+    pub engine: Option<EngineKind>,
+    /// A deposition scenario (scenarios/deposition/*.json); --model, --length, --seed and --engine given
+    /// explicitly override it.
+    #[arg(long, value_name = "FILE")]
+    pub scenario: Option<PathBuf>,
+    /// Checkpoint file to write the final pile to (atomically).
+    #[arg(long, value_name = "FILE")]
+    pub out: PathBuf,
+    /// Also draw the final pile (.png or .svg).
+    #[arg(long, value_name = "FILE")]
+    pub picture: Option<PathBuf>,
+    /// Print exactly one JSON object (the deposition report) on stdout instead of a summary.
+    #[arg(long)]
+    pub json: bool,
+    /// No progress display.
+    #[arg(long)]
+    pub quiet: bool,
+}
+
+/// Runs `granpile deposit`.
+pub fn execute(a: DepositArgs) -> Result<()> {
+    check_out_file("--out", &a.out)?;
+    if let Some(p) = &a.picture {
+        check_picture("--picture", p)?;
+    }
+    let scenario = scenario(&a)?;
+    let outcome = protocol::deposit_scenario(
+        &scenario,
+        &protocol::RunOptions {
+            progress: !a.quiet,
+            checkpoint: Some(a.out.clone()),
+        },
+    )?;
+    let r = &outcome.report;
+    if let Some(p) = &a.picture {
+        let opts = RenderOptions {
+            k_n: scenario.laws.normal.k_n,
+            title: Some(format!(
+                "L = {}, seed {}, {}",
+                r.length,
+                r.seed,
+                Rolling(&scenario.laws)
+            )),
+            ..RenderOptions::default()
+        };
+        render::render(&outcome.checkpoint.grains, &opts, p)?;
+    }
+    if r.outcome == DepositionEnd::TimeLimit {
+        eprintln!(
+            "warning: the deposition reached its time limit before equilibrium ({}); the checkpoint {} is \
+             written but `granpile discharge` refuses it: raise deposition.max_time / relax_max_time",
+            r.equilibrium.summary(),
+            a.out.display()
+        );
+    }
+    if a.json {
+        say_json(r);
+    } else {
+        let mut text = format!("{}wrote {}", Report(&scenario.laws, r), a.out.display());
+        if let Some(p) = &a.picture {
+            text += &format!(" and {}", p.display());
+        }
+        text.push('\n');
+        say(&text);
+    }
+    Ok(())
+}
+
+/// The deposition scenario of the command line: the file (if any) with the flags given laid over it, checked
+/// once as a whole.
+fn scenario(a: &DepositArgs) -> Result<DepositionScenario> {
+    let missing = |flag: &str, what: &str| {
+        Error::input(
+            flag,
+            format!("is required without --scenario ({what}); or give --scenario FILE"),
+        )
+    };
+    if let Some(l) = a.length {
+        check::positive("--length", l)?;
+    }
+    let mut spec = match &a.scenario {
+        Some(path) => DepositionScenario::load(path)?.into_spec(),
+        None => DepositionSpec::preset(
+            a.model
+                .ok_or_else(|| missing("--model", "none, fixed or contact-length"))?,
+            a.length
+                .ok_or_else(|| missing("--length", "the substrate length L in d"))?,
+            a.engine.unwrap_or(DEFAULT_ENGINE),
+            a.seed
+                .ok_or_else(|| missing("--seed", "the seed of the rain"))?,
+        ),
+    };
+    if let Some(m) = a.model {
+        // A model is a rolling-resistance law: the scenario's normal and tangential laws stay.
+        spec.laws.rolling = m.laws().rolling;
+    }
+    if let Some(l) = a.length {
+        spec.deposition.length = l;
+    }
+    if let Some(seed) = a.seed {
+        spec.seed = seed;
+    }
+    if let Some(e) = a.engine {
+        spec.engine = e;
+    }
+    // Name the flag where the value at fault came from one.
+    DepositionScenario::new(spec).map_err(|e| match e {
+        Error::Input { field, message } if field == "deposition.length" && a.length.is_some() => {
+            Error::Input {
+                field: "--length".into(),
+                message,
+            }
+        }
+        e => e,
+    })
+}
+
+/// The rolling-resistance part of a law set, in words.
+// Belongs as a `Display` of `RollingConfig` in the hooks crate (hooks/src/rolling.rs).
+struct Rolling<'a>(&'a LawConfig);
+
+impl fmt::Display for Rolling<'_> {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self.0.rolling {
+            RollingConfig::None => f.write_str("no rolling resistance"),
+            RollingConfig::Fixed { l_c, .. } => write!(f, "fixed rolling resistance, l_c = {l_c}"),
+            RollingConfig::ContactLength { rule, .. } => write!(
+                f,
+                "contact-length rolling resistance, l_c = {}",
+                match rule {
+                    ContactLengthRule::Chord => "chord",
+                    ContactLengthRule::Overlap => "overlap",
+                }
+            ),
+        }
+    }
+}
+
+/// The human summary of a deposition, one line per aspect.
+// Belongs as `impl Display for DepositionReport` in src/protocol/deposit.rs (not this engineer's file); the
+// report would then need the laws' rolling model, which it does not record today.
+struct Report<'a>(&'a LawConfig, &'a DepositionReport);
+
+impl fmt::Display for Report<'_> {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        let r = self.1;
+        writeln!(
+            f,
+            "deposition: L = {}, seed {}, {}, {} engine ({}), dt = {:.4e}",
+            r.length,
+            r.seed,
+            Rolling(self.0),
+            r.engine,
+            precision_name(r.precision),
+            r.dt
+        )?;
+        match r.outcome {
+            DepositionEnd::Equilibrium => writeln!(f, "outcome: equilibrium")?,
+            DepositionEnd::TimeLimit => writeln!(
+                f,
+                "outcome: time_limit in the {} phase (NOT at equilibrium; `discharge` refuses this pile)",
+                match r.time_limit_phase {
+                    Some(Phase::Rain) => "rain",
+                    Some(Phase::Relax) => "relaxation",
+                    _ => "last",
+                }
+            )?,
+        }
+        write!(
+            f,
+            "pile: {} grains in the pile ({} free), h0 = {:.4}, ",
+            r.grains_in_pile, r.free_grains, r.h0
+        )?;
+        match &r.surface {
+            Some(a) => writeln!(
+                f,
+                "free-surface angle {:.2}° (left {}, right {}; {} columns, rms {:.3})",
+                a.angle_deg,
+                a.left_deg.map_or("-".into(), |v| format!("{v:.2}°")),
+                a.right_deg.map_or("-".into(), |v| format!("{v:.2}°")),
+                a.columns,
+                a.rms
+            )?,
+            None => writeln!(f, "free-surface angle: not measurable (too few columns)")?,
+        }
+        writeln!(
+            f,
+            "rain: {} rows, {} grains released, {} removed below the substrate",
+            r.rows, r.released, r.removed
+        )?;
+        writeln!(
+            f,
+            "time: {:.2} simulated (rain {:.2}, relaxation {:.2}), {} steps, {:.2} s wall",
+            r.simulated_time, r.rain_time, r.relax_time, r.steps, r.wall_time_s
+        )?;
+        let e = &r.equilibrium;
+        let c = |k: &Criterion| {
+            format!(
+                "{:.2e} {} {:.0e}",
+                k.value,
+                if k.holds { "<" } else { "≥" },
+                k.threshold
+            )
+        };
+        writeln!(
+            f,
+            "equilibrium criteria: KE/grain {}, force {}, torque {}, sliding {}, at rolling cap {}, \
+             substrate vertical {}, horizontal {}",
+            c(&e.kinetic_energy),
+            c(&e.force),
+            c(&e.torque),
+            e.sliding,
+            e.rolling_at_cap,
+            c(&e.substrate_vertical),
+            c(&e.substrate_horizontal)
+        )
+    }
+}

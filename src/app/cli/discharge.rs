@@ -1,0 +1,157 @@
+//! `granpile discharge`: one deposited pile, an orifice of each width given, h for each.
+
+use std::collections::HashSet;
+use std::fmt;
+use std::path::{Path, PathBuf};
+
+use clap::Args;
+
+use super::{check_out_dir, say, say_json};
+use crate::check;
+use crate::error::{Error, Result};
+use crate::io::checkpoint::Checkpoint;
+use crate::protocol::discharge::orifice;
+use crate::protocol::{self, DischargeConfig, DischargeEnd, DischargeResult};
+
+/// `granpile discharge`.
+#[derive(Debug, Args)]
+pub struct DischargeArgs {
+    /// Checkpoint of an equilibrium pile written by `granpile deposit`.
+    #[arg(value_name = "CHECKPOINT")]
+    pub checkpoint: PathBuf,
+    /// Orifice width w in d (repeat, or separate by commas, for several; each runs on a fresh copy of the pile).
+    #[arg(
+        long = "width",
+        value_name = "W",
+        required = true,
+        allow_negative_numbers = true,
+        value_delimiter = ','
+    )]
+    pub widths: Vec<f64>,
+    /// Print exactly one JSON array, one object per width in the order given, instead of a table.
+    #[arg(long)]
+    pub json: bool,
+    /// No progress display.
+    #[arg(long)]
+    pub quiet: bool,
+    /// Write each remaining pile as `DIR/w<W>.ckpt`.
+    #[arg(long, value_name = "DIR")]
+    pub keep: Option<PathBuf>,
+}
+
+/// Runs `granpile discharge`.
+pub fn execute(a: DischargeArgs) -> Result<()> {
+    if let Some(dir) = &a.keep {
+        check_out_dir("--keep", dir, "piles")?;
+    }
+    let source = Checkpoint::load(&a.checkpoint)?;
+    // Every width is checked before the first discharge runs.
+    let mut seen = HashSet::new();
+    for &w in &a.widths {
+        check::positive("--width", w)?;
+        if !seen.insert(w.to_bits()) {
+            return Err(Error::input(
+                "--width",
+                format!("{w} is given twice; give each width once"),
+            ));
+        }
+        if orifice(&source.grains, w).gap.is_none() {
+            return Err(Error::input(
+                "--width",
+                format!(
+                    "{w} removes every substrate disk on a side; the widest orifice this pile's substrate \
+                     allows is {}",
+                    widest_orifice(&source.grains)
+                ),
+            ));
+        }
+    }
+    let cfg = DischargeConfig::default();
+    let mut results: Vec<DischargeResult> = Vec::with_capacity(a.widths.len());
+    for &w in &a.widths {
+        let opts = protocol::RunOptions {
+            progress: !a.quiet,
+            checkpoint: a.keep.as_ref().map(|d| d.join(kept_name(w))),
+        };
+        results.push(protocol::discharge(&source, w, &cfg, &opts)?.result);
+    }
+    if a.json {
+        say_json(&results);
+        return Ok(());
+    }
+    let mut text = Table(&a.checkpoint, &results).to_string();
+    if let Some(dir) = &a.keep {
+        text += &format!("kept the remaining piles in {}\n", dir.display());
+    }
+    say(&text);
+    Ok(())
+}
+
+/// The file name of a kept pile for width `w`: `w<W>.ckpt` with W in Rust's shortest form (`w2.ckpt`,
+/// `w1.25.ckpt`).
+fn kept_name(w: f64) -> String {
+    format!("w{w}.ckpt")
+}
+
+/// The largest width that leaves a substrate disk on each side: twice the smaller of the two outermost disks'
+/// inner rims (see [`orifice`]).
+// Substrate geometry: belongs next to `orifice` in src/protocol/discharge.rs (whose owner provides the one
+// orifice function); left here until then.
+fn widest_orifice(g: &crate::state::Grains) -> f64 {
+    let (mut left, mut right) = (0.0f64, 0.0f64);
+    for s in g.n_free..g.len() {
+        let inner = g.x[s].abs() - g.radius[s];
+        if g.x[s] < 0.0 {
+            left = left.max(inner);
+        } else {
+            right = right.max(inner);
+        }
+    }
+    2.0 * left.min(right)
+}
+
+/// The table of a command's discharges: the pile, then one row per width.
+// Belongs as a `Display` of the results in src/protocol/discharge.rs, next to `DischargeResult` (not this
+// engineer's file); `DischargeEnd` would then have a `Display` too, as `DepositionEnd` has.
+struct Table<'a>(&'a Path, &'a [DischargeResult]);
+
+impl fmt::Display for Table<'_> {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        let Some(first) = self.1.first() else {
+            return Ok(());
+        };
+        writeln!(
+            f,
+            "{}: L = {}, seed {}, h0 = {:.4}, {} free grains, {} engine",
+            self.0.display(),
+            first.length,
+            first.seed,
+            first.h0,
+            first.grains_before,
+            first.engine,
+        )?;
+        writeln!(
+            f,
+            "{:>8} {:>8} {:>9} {:>10} {:>10} {:>12} {:>9}",
+            "w", "gap", "h", "outcome", "discharged", "sim. time", "wall s"
+        )?;
+        for r in self.1 {
+            writeln!(
+                f,
+                "{:>8} {:>8} {:>9.4} {:>10} {:>10} {:>12.2} {:>9.2}",
+                r.width,
+                r.gap.map_or("-".into(), |g| format!("{g:.4}")),
+                r.h,
+                match r.outcome {
+                    DischargeEnd::Clogged => "clogged",
+                    DischargeEnd::Emptied => "emptied",
+                    DischargeEnd::TimeLimit => "time_limit",
+                },
+                r.discharged,
+                r.simulated_time,
+                r.wall_time_s
+            )?;
+        }
+        Ok(())
+    }
+}

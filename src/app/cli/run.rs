@@ -1,0 +1,104 @@
+//! `granpile run`: a scenario for its duration, its outputs in a folder.
+
+use std::fmt;
+use std::path::PathBuf;
+
+use clap::Args;
+
+use super::{check_out_dir, precision_name, say};
+use crate::app::run::{
+    self, RunOptions, Summary, ENERGY_PLOT_FILE, FINAL_STATE_FILE, SERIES_FILE, SUMMARY_FILE,
+};
+use crate::engine::{EngineKind, Precision};
+use crate::error::Result;
+use crate::scenario::Scenario;
+
+/// `granpile run`.
+#[derive(Debug, Args)]
+pub struct RunArgs {
+    /// Scenario file (JSON). Without it, the embedded default scenarios/small-heap.json runs.
+    pub scenario: Option<PathBuf>,
+    /// Engine, overriding the scenario's. A scenario without `engine` runs on native, the faster of the two;
+    /// both step the same contact laws.
+    #[arg(long, value_enum)]
+    pub engine: Option<EngineKind>,
+    /// Kernel precision, overriding the scenario's (f32 needs the native engine).
+    #[arg(long, value_enum)]
+    pub precision: Option<Precision>,
+    /// Output folder (default `out/<scenario name>`).
+    #[arg(long, value_name = "DIR")]
+    pub out: Option<PathBuf>,
+    /// No progress bar.
+    #[arg(long)]
+    pub quiet: bool,
+}
+
+/// Runs `granpile run`.
+pub fn execute(a: RunArgs) -> Result<()> {
+    let scenario = match &a.scenario {
+        Some(path) => Scenario::load(path)?,
+        None => Scenario::default_scenario(),
+    };
+    let scenario = if a.engine.is_some() || a.precision.is_some() {
+        scenario.edit(|s| {
+            s.engine = a.engine.unwrap_or(s.engine);
+            s.precision = a.precision.unwrap_or(s.precision);
+        })?
+    } else {
+        scenario
+    };
+    let out = a
+        .out
+        .clone()
+        .unwrap_or_else(|| PathBuf::from("out").join(&scenario.name));
+    check_out_dir("--out", &out, "outputs")?;
+    let report = run::run(
+        &scenario,
+        &RunOptions {
+            out_dir: Some(out.clone()),
+            progress: !a.quiet,
+        },
+    )?;
+    let mut files = vec![SERIES_FILE, SUMMARY_FILE];
+    if out.join(ENERGY_PLOT_FILE).exists() {
+        files.push(ENERGY_PLOT_FILE);
+    }
+    if scenario.outputs.final_state {
+        files.push(FINAL_STATE_FILE);
+    }
+    say(&format!(
+        "{}\nwrote {} in {}\n",
+        SummaryText(&report.summary),
+        files.join(", "),
+        out.display()
+    ));
+    Ok(())
+}
+
+/// The two lines a run prints about itself.
+// Belongs as `impl Display for Summary` in src/app/run.rs, next to the type (not this engineer's file).
+struct SummaryText<'a>(&'a Summary);
+
+impl fmt::Display for SummaryText<'_> {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        let s = self.0;
+        write!(
+            f,
+            "{}: {} engine ({}), {} grains ({} free), {} steps of dt = {:.4e} (t = {:.4}) in {:.2} s \
+             ({:.3e} particle-steps/s)\nfinal: kinetic energy {:.4e}, {} contacts, max overlap {:.3e}",
+            s.scenario,
+            s.engine,
+            precision_name(s.precision),
+            s.grains,
+            s.free_grains,
+            s.steps,
+            s.dt,
+            s.simulated_time,
+            s.wall_time_s,
+            s.particle_steps_per_s,
+            s.final_kinetic_energy,
+            s.contacts,
+            s.max_overlap,
+        )
+    }
+}
