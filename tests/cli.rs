@@ -166,6 +166,15 @@ fn final_state_can_be_switched_off() {
 }
 
 #[test]
+fn a_scenario_without_engine_runs_on_native() {
+    // One default engine for every command: native (`deposit` has always defaulted to it).
+    let text = IMPACT.replace(r#""engine": "native","#, "");
+    assert!(!text.contains("engine"));
+    let (s, _, _) = run_impact(&text, &[]);
+    assert_eq!(s["engine"], "native");
+}
+
+#[test]
 fn a_contact_survives_into_the_final_state() {
     // A grain resting on a fixed one under gravity keeps its contact and history.
     let text = r#"{

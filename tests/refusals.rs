@@ -1,4 +1,7 @@
-//! Bad scenarios are refused by the real binary: exit code 2, `error: <field path>: …` on stderr, no panic.
+//! Bad inputs are refused by the real binary: exit code 2, `error: <field path>: …` on stderr, one line, no
+//! panic, no output written. Each case is one bad input against its expected error: scenarios for `run`,
+//! deposition scenarios for `deposit --scenario` (whose errors start with the file's path), and command-line
+//! values.
 //!
 //! Every case is refused before an engine is built, so these tests need no engine.
 
@@ -400,4 +403,251 @@ fn load_on_a_fixed_grain() {
         r#"{ "x": 0.6, "y": 0, "d": 1, "vx": -0.5 }, { "x": 3, "y": 0, "d": 1, "fixed": true, "torque": 1 }"#,
     );
     refuse(&text, &[], "grains.list[2].fixed", &["load", "free"]);
+}
+
+#[test]
+fn walls_are_refused_at_parse_time() {
+    // Refused by the parser, before any grain is built (the in-process check), and by the binary.
+    let text = with(r#""substrate": {"length": 4, "walls": {"height": 0}}"#);
+    let e = granpile::scenario::Scenario::from_json_str(&text).unwrap_err();
+    assert!(e.to_string().starts_with("substrate.walls.height: "), "{e}");
+    refuse(&text, &[], "substrate.walls.height", &["> 0", "got 0"]);
+}
+
+#[test]
+fn walls_of_negative_diameter() {
+    refuse(
+        &with(r#""substrate": {"length": 4, "walls": {"height": 3, "diameter": -1}}"#),
+        &[],
+        "substrate.walls.diameter",
+        &["> 0", "-1"],
+    );
+}
+
+#[test]
+fn walls_beyond_the_grain_cap() {
+    refuse(
+        &with(r#""substrate": {"length": 4, "walls": {"height": 1e12}}"#),
+        &[],
+        "substrate.walls.height",
+        &["more than", "wall disks"],
+    );
+}
+
+#[test]
+fn unknown_wall_field() {
+    refuse(
+        &with(r#""substrate": {"length": 4, "walls": {"height": 3, "thickness": 1}}"#),
+        &[],
+        "substrate.walls.thickness",
+        &["unknown field", "line"],
+    );
+}
+
+#[test]
+fn too_many_grains_with_the_substrate() {
+    // Each part is under the cap, both together are not: counted before anything is built.
+    refuse(
+        &with(r#""substrate": {"length": 1.5e5, "diameter": 0.01, "walls": {"height": 3e6}}"#),
+        &[],
+        "substrate",
+        &["more than 20000000"],
+    );
+}
+
+/// A deposition scenario file refused by `granpile deposit --scenario FILE`: exit 2, one line
+/// `error: <FILE>: <field>: …` with `needles`, no checkpoint written.
+fn refuse_deposition(text: &str, field: &str, needles: &[&str]) {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("deposition.json");
+    std::fs::write(&path, text).unwrap();
+    let ckpt = dir.path().join("pile.ckpt");
+    let out = Command::new(BIN)
+        .arg("deposit")
+        .arg("--scenario")
+        .arg(&path)
+        .arg("--out")
+        .arg(&ckpt)
+        .arg("--quiet")
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "stderr: {stderr}");
+    let prefix = format!("error: {}: {field}: ", path.display());
+    assert!(
+        stderr.starts_with(&prefix),
+        "expected {prefix:?}, got: {stderr}"
+    );
+    for n in needles {
+        assert!(stderr.contains(n), "expected {n:?} in: {stderr}");
+    }
+    assert!(!stderr.contains("panicked"), "{stderr}");
+    assert_eq!(stderr.trim_end().lines().count(), 1, "one line: {stderr}");
+    assert!(!ckpt.exists(), "a refused deposition wrote a checkpoint");
+}
+
+/// A valid deposition scenario, one field per line so that line numbers are easy to read off.
+const DEPOSITION: &str = r#"{
+  "deposition": {
+    "length": 12
+  },
+  "engine": "native",
+  "seed": 1
+}"#;
+
+#[test]
+fn the_base_deposition_scenario_is_valid() {
+    granpile::protocol::DepositionScenario::from_json(DEPOSITION).unwrap();
+}
+
+#[test]
+fn deposition_type_error_names_the_path_and_the_line() {
+    refuse_deposition(
+        &DEPOSITION.replace(r#""length": 12"#, r#""length": "twelve""#),
+        "deposition.length",
+        &[
+            r#"invalid type: string "twelve", expected f64"#,
+            "(line 3, column",
+        ],
+    );
+}
+
+#[test]
+fn deposition_nested_type_error_names_the_path() {
+    refuse_deposition(
+        &DEPOSITION.replace(
+            r#""length": 12"#,
+            r#""length": 12, "equilibrium": {"check_every": -5}"#,
+        ),
+        "deposition.equilibrium.check_every",
+        &["invalid value", "(line 3, column"],
+    );
+}
+
+#[test]
+fn deposition_unknown_field_names_the_path_and_the_line() {
+    refuse_deposition(
+        &DEPOSITION.replace(r#""seed": 1"#, r#""seed": 1, "sede": 2"#),
+        "sede",
+        &["unknown field `sede`", "(line 6, column"],
+    );
+}
+
+#[test]
+fn deposition_unknown_rolling_model() {
+    refuse_deposition(
+        &DEPOSITION.replace(
+            r#""seed": 1"#,
+            r#""seed": 1, "laws": {"rolling": {"model": "jiang"}}"#,
+        ),
+        "laws.rolling.model",
+        &["unknown variant `jiang`", "contact_length", "line 6"],
+    );
+}
+
+#[test]
+fn deposition_malformed_json() {
+    refuse_deposition(
+        &DEPOSITION.replace(r#""engine": "native","#, r#""engine": "native""#),
+        "scenario",
+        &["expected", "(line 6, column"],
+    );
+}
+
+#[test]
+fn deposition_negative_seed() {
+    refuse_deposition(
+        &DEPOSITION.replace(r#""seed": 1"#, r#""seed": -1"#),
+        "seed",
+        &["invalid value: integer `-1`", "(line 6, column"],
+    );
+}
+
+#[test]
+fn deposition_bad_value_names_the_field() {
+    refuse_deposition(
+        &DEPOSITION.replace(r#""length": 12"#, r#""length": 12.05"#),
+        "deposition.length",
+        &["whole number"],
+    );
+}
+
+#[test]
+fn deposition_dt_beyond_the_stability_bound_is_refused_at_parse_time() {
+    // Same check and wording as a scenario's dt, naming the deposition's field.
+    refuse_deposition(
+        &DEPOSITION.replace(r#""length": 12"#, r#""length": 12, "dt": 0.5"#),
+        "deposition.dt",
+        &[
+            "0.5 exceeds the normal stability bound",
+            "use deposition.dt <",
+            "omit deposition.dt for the default",
+        ],
+    );
+}
+
+/// A command line refused by clap or by the command: exit 2, `error: ` with `needles`, no panic.
+fn refuse_flags(args: &[&str], needles: &[&str]) {
+    let out = Command::new(BIN).args(args).output().unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{args:?}: {stderr}");
+    assert!(stderr.starts_with("error: "), "{args:?}: {stderr}");
+    for n in needles {
+        assert!(stderr.contains(n), "{args:?}: expected {n:?} in: {stderr}");
+    }
+    assert!(!stderr.contains("unexpected argument"), "{stderr}");
+    assert!(!stderr.contains("panicked"), "{stderr}");
+}
+
+#[test]
+fn negative_seed_names_the_flag() {
+    let dir = tempfile::tempdir().unwrap();
+    let ckpt = dir.path().join("pile.ckpt");
+    refuse_flags(
+        &[
+            "deposit",
+            "--model",
+            "fixed",
+            "--length",
+            "12",
+            "--seed",
+            "-1",
+            "--out",
+            ckpt.to_str().unwrap(),
+        ],
+        &["--seed", "must be a whole number ≥ 0, got -1"],
+    );
+    assert!(!ckpt.exists());
+}
+
+#[test]
+fn negative_bench_counts_name_the_flag() {
+    refuse_flags(
+        &["bench", "--steps", "-3"],
+        &["--steps", "must be a whole number ≥ 1, got -3"],
+    );
+    refuse_flags(
+        &["bench", "--repeats", "0"],
+        &["--repeats", "must be a whole number from 1 to 1000, got 0"],
+    );
+}
+
+#[test]
+fn a_negative_length_on_the_command_line_names_the_flag() {
+    let dir = tempfile::tempdir().unwrap();
+    let ckpt = dir.path().join("pile.ckpt");
+    refuse_flags(
+        &[
+            "deposit",
+            "--model",
+            "none",
+            "--length",
+            "-12",
+            "--seed",
+            "1",
+            "--out",
+            ckpt.to_str().unwrap(),
+        ],
+        &["error: --length: must be a finite number > 0, got -12"],
+    );
 }

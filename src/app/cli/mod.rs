@@ -173,4 +173,31 @@ mod tests {
         );
         assert_eq!(precision_name(Precision::F32), "f32");
     }
+
+    #[test]
+    fn the_json_spelling_of_a_rolling_model_is_accepted() {
+        for spelling in ["contact-length", "contact_length"] {
+            let cli = Cli::try_parse_from([
+                "granpile", "deposit", "--model", spelling, "--length", "12", "--seed", "1",
+                "--out", "x.ckpt",
+            ])
+            .unwrap();
+            let Command::Deposit(a) = cli.command else {
+                panic!("not deposit");
+            };
+            assert_eq!(a.model, Some(crate::protocol::Model::ContactLength));
+        }
+    }
+
+    #[test]
+    fn render_takes_its_picture_width_as_px() {
+        let cli = Cli::try_parse_from([
+            "granpile", "render", "s.ckpt", "--out", "x.png", "--px", "800",
+        ])
+        .unwrap();
+        let Command::Render(a) = cli.command else {
+            panic!("not render");
+        };
+        assert_eq!((a.px, a.width), (800, None));
+    }
 }
