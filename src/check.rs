@@ -86,7 +86,7 @@ fn round_down(x: f64, digits: i32) -> f64 {
 }
 
 /// A number with 4 significant figures, rounded down.
-pub(crate) fn sig(x: f64) -> String {
+fn sig(x: f64) -> String {
     format!("{}", round_down(x, 4))
 }
 

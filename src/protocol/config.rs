@@ -286,7 +286,7 @@ impl DepositionConfig {
     }
 
     /// Extremes of the free-grain population for the stability bounds: the lightest grain has diameter d_min.
-    pub fn extremes(&self) -> GrainExtremes {
+    fn extremes(&self) -> GrainExtremes {
         let m_min = mass_for_diameter(self.d_min, self.d_max);
         GrainExtremes {
             m_min,

@@ -263,7 +263,7 @@ impl GrainSet {
     }
 
     /// d_max of MODEL §2: the largest free diameter of a list, or the upper bound of a range.
-    pub fn d_max(&self) -> f64 {
+    fn d_max(&self) -> f64 {
         match self {
             GrainSet::List(list) => list
                 .iter()

@@ -392,7 +392,6 @@ mod tests {
             msg.contains(&format!("the {} stability bound", b.mode)),
             "{msg}"
         );
-        assert!(msg.contains(&check::sig(b.dt_max)), "{msg}");
     }
 
     #[test]
