@@ -5,8 +5,14 @@
 //! walks one contiguous range and never tests a flag. Every grain also has a stable [`GrainId`] that survives
 //! insertions and removals; contact history and outputs refer to grains by id, engines by slot.
 //!
+//! The per-slot columns are listed once, in [`Grains::columns`]: insertion, swaps, removal, the file checks,
+//! the fingerprint and the test comparisons all go through that list, so a new column cannot be forgotten in
+//! one of them (the list destructures [`Grains`] exhaustively: a new field does not compile until it is
+//! placed there).
+//!
 //! Masses follow SPEC §2: m_i = d_i² / d_max² (equal density, heaviest grain of mass 1) and I_i = m_i d_i² / 8.
 
+use granpile_hooks::GrainExtremes;
 use serde::{Deserialize, Serialize};
 
 /// Stable identity of a grain for its whole life.
@@ -107,33 +113,82 @@ pub struct Loads {
     pub torque: Vec<f64>,
 }
 
+/// The per-slot f64 columns of a [`Grains`] (a `&Grains` or a `&mut Grains`), named as in the files, then the
+/// load columns when the state has loads; `$opt` is `iter` or `iter_mut` to match. The one list of them.
+macro_rules! columns {
+    ($grains:expr, $opt:ident) => {{
+        // Exhaustive on purpose: a new field must be placed here, as a column or as not one.
+        let Grains {
+            id: _,
+            n_free: _,
+            slot_of: _,
+            x,
+            y,
+            vx,
+            vy,
+            angle,
+            omega,
+            radius,
+            inv_mass,
+            inv_inertia,
+            fx,
+            fy,
+            torque,
+            loads,
+        } = $grains;
+        [
+            ("x", x),
+            ("y", y),
+            ("vx", vx),
+            ("vy", vy),
+            ("angle", angle),
+            ("omega", omega),
+            ("radius", radius),
+            ("inv_mass", inv_mass),
+            ("inv_inertia", inv_inertia),
+            ("fx", fx),
+            ("fy", fy),
+            ("torque", torque),
+        ]
+        .into_iter()
+        .chain(loads.$opt().flat_map(|l| {
+            let Loads { fx, fy, torque } = l;
+            [("loads.fx", fx), ("loads.fy", fy), ("loads.torque", torque)]
+        }))
+    }};
+}
+
 impl Grains {
     /// An empty state.
     pub fn new() -> Self {
         Self::default()
     }
 
-    /// A 64-bit fingerprint of the dynamic state, bit for bit: ids, the free/fixed split, positions,
-    /// velocities, angles and the forces of the last evaluation, in slot order (XXH3 over the IEEE bits).
-    /// Two runs that should agree bit for bit (two engines, two thread counts, a resumed and an uninterrupted
-    /// run) agree on this number; it is printed as 16 hex digits in `summary.json` and the protocol reports.
+    /// Every per-slot f64 column with its name (`x`, `y`, `vx`, `vy`, `angle`, `omega`, `radius`, `inv_mass`,
+    /// `inv_inertia`, `fx`, `fy`, `torque`, then `loads.fx`, `loads.fy`, `loads.torque` when the state has
+    /// loads), in that order. The `id` column is the only per-slot array not listed (it is not f64).
+    pub fn columns(&self) -> impl Iterator<Item = (&'static str, &[f64])> + '_ {
+        columns!(self, iter).map(|(name, c)| (name, c.as_slice()))
+    }
+
+    /// [`Self::columns`], to change them all alike (push, swap, pop).
+    fn columns_mut(&mut self) -> impl Iterator<Item = (&'static str, &mut Vec<f64>)> + '_ {
+        columns!(self, iter_mut)
+    }
+
+    /// A 64-bit fingerprint of the whole state, bit for bit: the free/fixed split, the ids and every column
+    /// of [`Self::columns`] (positions, velocities, angles, radii, masses, the forces of the last evaluation,
+    /// loads), in slot order (XXH3 over the IEEE bits). Two runs that should agree bit for bit (two engines,
+    /// two thread counts, a resumed and an uninterrupted run) agree on this number.
     pub fn state_hash(&self) -> u64 {
         let mut h = xxhash_rust::xxh3::Xxh3::new();
         h.update(&(self.n_free as u64).to_le_bytes());
         for id in &self.id {
             h.update(&id.to_le_bytes());
         }
-        for column in [
-            &self.x,
-            &self.y,
-            &self.vx,
-            &self.vy,
-            &self.angle,
-            &self.omega,
-            &self.fx,
-            &self.fy,
-            &self.torque,
-        ] {
+        for (name, column) in self.columns() {
+            // The name separates the columns, so that a state with loads never hashes like one without.
+            h.update(name.as_bytes());
             for v in column {
                 h.update(&v.to_bits().to_le_bytes());
             }
@@ -209,25 +264,20 @@ impl Grains {
             (g.velocity, g.omega)
         };
         let slot = self.len();
+        // Every column gets a zero (angle, forces, loads start at 0), then the spec fills its own.
         self.id.push(id);
-        self.x.push(g.position[0]);
-        self.y.push(g.position[1]);
-        self.vx.push(v[0]);
-        self.vy.push(v[1]);
-        self.angle.push(0.0);
-        self.omega.push(w);
-        self.radius.push(g.radius);
-        self.inv_mass.push(inv_m);
-        self.inv_inertia.push(inv_i);
-        self.fx.push(0.0);
-        self.fy.push(0.0);
-        self.torque.push(0.0);
-        self.slot_of[id as usize] = slot as u32;
-        if let Some(l) = &mut self.loads {
-            l.fx.push(0.0);
-            l.fy.push(0.0);
-            l.torque.push(0.0);
+        for (_, c) in self.columns_mut() {
+            c.push(0.0);
         }
+        self.x[slot] = g.position[0];
+        self.y[slot] = g.position[1];
+        self.vx[slot] = v[0];
+        self.vy[slot] = v[1];
+        self.omega[slot] = w;
+        self.radius[slot] = g.radius;
+        self.inv_mass[slot] = inv_m;
+        self.inv_inertia[slot] = inv_i;
+        self.slot_of[id as usize] = slot as u32;
         if !g.fixed {
             if slot != self.n_free {
                 self.swap_slots(slot, self.n_free);
@@ -253,22 +303,10 @@ impl Grains {
             self.swap_slots(slot, last);
         }
         self.slot_of[id as usize] = NO_SLOT;
-        macro_rules! pop { ($($f:ident),*) => { $( self.$f.pop(); )* } }
-        pop!(
-            id,
-            x,
-            y,
-            vx,
-            vy,
-            angle,
-            omega,
-            radius,
-            inv_mass,
-            inv_inertia,
-            fx,
-            fy,
-            torque
-        );
+        self.id.pop();
+        for (_, c) in self.columns_mut() {
+            c.pop();
+        }
         true
     }
 
@@ -276,22 +314,10 @@ impl Grains {
         if a == b {
             return;
         }
-        macro_rules! swap { ($($f:ident),*) => { $( self.$f.swap(a, b); )* } }
-        swap!(
-            id,
-            x,
-            y,
-            vx,
-            vy,
-            angle,
-            omega,
-            radius,
-            inv_mass,
-            inv_inertia,
-            fx,
-            fy,
-            torque
-        );
+        self.id.swap(a, b);
+        for (_, c) in self.columns_mut() {
+            c.swap(a, b);
+        }
         self.slot_of[self.id[a] as usize] = a as u32;
         self.slot_of[self.id[b] as usize] = b as u32;
     }
@@ -344,6 +370,27 @@ impl Grains {
             .sum()
     }
 
+    /// What the stability bounds (SPEC §4) need to know about these grains: the lightest free mass and
+    /// inertia, the largest free radius, whether two free grains can touch; `overlap_for_bound` is the overlap
+    /// (in d) at which a contact-length rolling stiffness is evaluated. Scenarios and checkpoints check dt
+    /// with it.
+    pub fn stability_extremes(&self, overlap_for_bound: f64) -> GrainExtremes {
+        let free = 0..self.n_free;
+        GrainExtremes {
+            m_min: free
+                .clone()
+                .map(|i| self.mass(i))
+                .fold(f64::INFINITY, f64::min),
+            i_min: free
+                .clone()
+                .map(|i| 1.0 / self.inv_inertia[i])
+                .fold(f64::INFINITY, f64::min),
+            r_max: free.map(|i| self.radius[i]).fold(0.0, f64::max),
+            free_pairs: self.n_free >= 2,
+            overlap_for_bound,
+        }
+    }
+
     /// Ids of the free grains whose centre is below `y`.
     pub fn free_below(&self, y: f64) -> Vec<GrainId> {
         (0..self.n_free)
@@ -370,22 +417,17 @@ impl Grains {
     }
 }
 
-/// Asserts that two states agree to the last bit in every per-slot array (engine tests).
+/// Asserts that two states agree to the last bit in every per-slot array (engine tests), naming the first
+/// column and slot that differ.
 #[cfg(test)]
 pub(crate) fn assert_bit_identical(a: &Grains, b: &Grains, what: &str) {
+    assert_eq!(a.n_free, b.n_free, "{what}: n_free");
     assert_eq!(a.id, b.id, "{what}: ids");
-    for (name, u, v) in [
-        ("x", &a.x, &b.x),
-        ("y", &a.y, &b.y),
-        ("vx", &a.vx, &b.vx),
-        ("vy", &a.vy, &b.vy),
-        ("omega", &a.omega, &b.omega),
-        ("angle", &a.angle, &b.angle),
-        ("fx", &a.fx, &b.fx),
-        ("fy", &a.fy, &b.fy),
-        ("torque", &a.torque, &b.torque),
-    ] {
-        for (s, (p, q)) in u.iter().zip(v.iter()).enumerate() {
+    let names = |g: &Grains| g.columns().map(|(n, _)| n).collect::<Vec<_>>();
+    assert_eq!(names(a), names(b), "{what}: columns");
+    for ((name, u), (_, v)) in a.columns().zip(b.columns()) {
+        assert_eq!(u.len(), v.len(), "{what}: {name} lengths");
+        for (s, (p, q)) in u.iter().zip(v).enumerate() {
             assert_eq!(p.to_bits(), q.to_bits(), "{what}: {name}[{s}] {p} vs {q}");
         }
     }
@@ -440,6 +482,81 @@ mod tests {
             "new ids continue after the highest saved one"
         );
         assert_eq!(g.n_free, 2);
+    }
+
+    /// The load of every live grain, by id.
+    fn loads_by_id(g: &Grains) -> Vec<(GrainId, [f64; 3])> {
+        let l = g.loads.as_ref().expect("loads allocated");
+        assert_eq!(
+            (l.fx.len(), l.fy.len(), l.torque.len()),
+            (g.len(), g.len(), g.len()),
+            "one load per slot"
+        );
+        let mut v: Vec<_> = (0..g.len())
+            .map(|s| (g.id[s], [l.fx[s], l.fy[s], l.torque[s]]))
+            .collect();
+        v.sort_by_key(|&(id, _)| id);
+        v
+    }
+
+    #[test]
+    fn loads_follow_their_grain_through_insertions_and_removals() {
+        let mut g = Grains::new();
+        let s0 = g.push(&fixed(-1.0));
+        let ids: Vec<GrainId> = (0..5).map(|k| g.push(&free(k as f64))).collect();
+        let load = |id: GrainId| [id as f64, -(id as f64), 0.5 * id as f64];
+        for &id in &ids[1..] {
+            let [fx, fy, t] = load(id);
+            assert!(g.set_load(id, [fx, fy], t));
+        }
+        // A free grain pushed behind a fixed one swaps slots with it.
+        let late = g.push(&free(9.0));
+        assert!(g.set_load(late, [7.0, 8.0], 9.0));
+        let s1 = g.push(&fixed(-2.0));
+        // A removal in the middle of the free range reshuffles slots.
+        assert!(g.remove(ids[2]));
+        assert!(g.remove(s0));
+        let mut want: Vec<(GrainId, [f64; 3])> = vec![(ids[0], [0.0; 3]), (s1, [0.0; 3])];
+        want.extend([1, 3, 4].map(|k| (ids[k], load(ids[k]))));
+        want.push((late, [7.0, 8.0, 9.0]));
+        want.sort_by_key(|&(id, _)| id);
+        assert_eq!(loads_by_id(&g), want);
+    }
+
+    /// A loaded grain keeps its load when another one is removed from under it in a running engine: in zero
+    /// net force (its load cancels gravity) it stays put while the unloaded grain falls.
+    #[test]
+    fn an_engine_keeps_each_load_on_its_grain_after_a_removal() {
+        use crate::engine::{build, EngineKind, Precision, Setup};
+        use granpile_hooks::{ContactLaws, LawConfig};
+        for kind in [EngineKind::Native, EngineKind::Rapier] {
+            let mut g = Grains::new();
+            let below = g.push(&free(-10.0)); // y = 0, under the removal line
+            let falling = g.push(&GrainSpec::at_rest([0.0, 10.0], 0.5, 1.0, false));
+            let held = g.push(&GrainSpec::at_rest([10.0, 10.0], 0.5, 1.0, false));
+            assert!(g.set_load(held, [0.0, 1.0], 0.0));
+            let setup = Setup {
+                grains: g,
+                laws: ContactLaws::compile(&LawConfig::default()).unwrap(),
+                dt: 1e-3,
+                gravity: [0.0, -1.0],
+                skin: 0.1,
+            };
+            let mut e = build(kind, Precision::F64, setup);
+            e.step();
+            let gone = e.grains().free_below(1.0);
+            assert_eq!(gone, vec![below]);
+            e.remove_grains(&gone);
+            e.run(1000);
+            let g = e.grains();
+            let vy = |id| g.vy[g.slot(id).unwrap()];
+            assert_eq!(vy(held), 0.0, "{kind}: the held grain lost its load");
+            assert!(
+                (vy(falling) + e.time()).abs() < 1e-9,
+                "{kind}: the falling grain got a load: vy = {}",
+                vy(falling)
+            );
+        }
     }
 
     #[test]

@@ -9,6 +9,8 @@ use rand_chacha::ChaCha8Rng;
 use granpile::engine::EngineSettings;
 use granpile::engine::{ContactRecord, EngineKind, Precision};
 use granpile::error::Error;
+use granpile::hooks::rolling::RollingConfig;
+use granpile::hooks::ContactLaws;
 use granpile::io::checkpoint::{Checkpoint, FORMAT_VERSION};
 use granpile::protocol::{Deposition, DepositionScenario, Model, RunOptions};
 use granpile::state::{GrainSpec, Grains};
@@ -234,6 +236,87 @@ fn an_inconsistent_state_is_refused() {
     let mut cp = synthetic();
     cp.settings.dt = -1.0;
     assert!(message(Checkpoint::from_bytes(&cp.to_bytes(), Path::new("x"))).contains("dt"));
+}
+
+/// The file image of `cp` with its JSON payload changed by `edit` and the header (length, CRC-32) recomputed,
+/// so that the file is intact and only the edited value is wrong (the format of `granpile::io::checkpoint`).
+fn edited(cp: &Checkpoint, edit: impl FnOnce(&mut serde_json::Value)) -> Vec<u8> {
+    let bytes = cp.to_bytes();
+    let header_end = bytes
+        .iter()
+        .enumerate()
+        .filter(|(_, &b)| b == b'\n')
+        .nth(2)
+        .unwrap()
+        .0
+        + 1;
+    let mut payload: serde_json::Value = serde_json::from_slice(&bytes[header_end..]).unwrap();
+    edit(&mut payload);
+    let payload = serde_json::to_vec(&payload).unwrap();
+    let mut out = format!(
+        "granpile checkpoint\nformat {FORMAT_VERSION}\npayload json {} crc32 {:08x}\n",
+        payload.len(),
+        crc32fast::hash(&payload)
+    )
+    .into_bytes();
+    out.extend_from_slice(&payload);
+    out
+}
+
+/// A checkpoint whose dt was edited beyond a stability bound is refused as a scenario's dt would be: the
+/// field, the mode, the bound and the fix, exit code 2.
+#[test]
+fn an_unstable_dt_is_refused_naming_the_field_and_the_bound() {
+    let cp = synthetic();
+    let p = Path::new("edited.ckpt");
+    // Re-encoding alone changes nothing: the edit is the only fault.
+    assert_eq!(Checkpoint::from_bytes(&edited(&cp, |_| {}), p).unwrap(), cp);
+    // The paper's l_c = 0.05 leaves the normal mode the fastest; l_c = 1 makes it the rolling mode.
+    for (l_c, mode, omega) in [(0.05, "normal", "ω_0"), (1.0, "rolling", "ω_r")] {
+        let mut cp = cp.clone();
+        cp.settings.laws.rolling = RollingConfig::Fixed { l_c, gamma_r: 0.0 };
+        let laws = ContactLaws::compile(&cp.settings.laws).unwrap();
+        let ext = cp.grains.stability_extremes(0.05);
+        let tightest = laws
+            .stability_bounds(&ext)
+            .into_iter()
+            .min_by(|a, b| a.dt_max.total_cmp(&b.dt_max))
+            .unwrap();
+        assert_eq!(tightest.mode, mode);
+        let dt = 1.01 * tightest.dt_max;
+        let bytes = edited(&cp, |v| v["settings"]["dt"] = dt.into());
+        let m = message(Checkpoint::from_bytes(&bytes, p));
+        // The bound as the scenario quotes it: 4 significant figures, rounded down.
+        let scale = 10f64.powi(3 - tightest.dt_max.log10().floor() as i32);
+        let bound = (tightest.dt_max * scale).floor() / scale;
+        let want = format!(
+            "checkpoint edited.ckpt: settings.dt: {dt} exceeds the {mode} stability bound {bound} ({omega} = "
+        );
+        assert!(m.starts_with(&want), "{m}\nwanted {want}…");
+        assert!(m.contains("for the worst pair); use dt < "), "{m}");
+        // Just below the bound it loads.
+        let dt = 0.99 * tightest.dt_max;
+        let bytes = edited(&cp, |v| v["settings"]["dt"] = dt.into());
+        assert_eq!(Checkpoint::from_bytes(&bytes, p).unwrap().settings.dt, dt);
+    }
+    // The value checks of a scenario (granpile::check), with their wording.
+    for (field, value, want) in [
+        (
+            "dt",
+            -1.0,
+            "settings.dt: must be a finite number > 0, got -1",
+        ),
+        ("dt", 0.0, "settings.dt: must be a finite number > 0, got 0"),
+        (
+            "skin",
+            -0.5,
+            "settings.skin: must be a finite number ≥ 0, got -0.5",
+        ),
+    ] {
+        let bytes = edited(&cp, |v| v["settings"][field] = value.into());
+        let m = message(Checkpoint::from_bytes(&bytes, p));
+        assert_eq!(m, format!("checkpoint edited.ckpt: {want}"));
+    }
 }
 
 /// A small, quick deposition scene: L = 12 d, rows every 1.45, rolling resistance on (so every history

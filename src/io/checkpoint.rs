@@ -17,8 +17,9 @@
 //! self-describing and diffable; floats round-trip exactly (serde_json's shortest representation on output
 //! and its `float_roundtrip` parser on input), which the bit-identical restart relies on. Files are written
 //! with [`crate::io::fsio::atomic_write`]. Loading checks, in order: the magic line, the format version, the
-//! payload length (truncation), the checksum (corruption), the JSON, and the consistency of the state; each
-//! failure is an [`Error::Checkpoint`] that says which.
+//! payload length (truncation), the checksum (corruption), the JSON, and the values and consistency of the
+//! state, dt against every stability bound included, as a scenario's are checked ([`crate::check`]); each
+//! failure is an [`Error::Checkpoint`] that says which (exit code 2), naming the field.
 //!
 //! ## Restore
 //! [`Checkpoint::restore`] builds the engine from the saved grains, laws and dt, then calls
@@ -33,6 +34,7 @@ use serde::{Deserialize, Serialize};
 
 use granpile_hooks::ContactLaws;
 
+use crate::check;
 use crate::engine::{ContactRecord, Engine, EngineKind, EngineSettings, Precision};
 use crate::error::{Error, Result};
 use crate::io::fsio;
@@ -237,105 +239,141 @@ impl Checkpoint {
         }
         let mut cp: Checkpoint = serde_json::from_slice(rest)
             .map_err(|e| bad(path, format!("the payload does not decode: {e}")))?;
-        cp.validate().map_err(|m| bad(path, m))?;
+        cp.validate().map_err(|e| match e {
+            Error::Input { .. } => bad(path, e.to_string()),
+            other => other,
+        })?;
         Ok(cp)
     }
 
-    /// Consistency of a decoded state (a file written by another tool or edited by hand).
-    fn validate(&mut self) -> std::result::Result<(), String> {
+    /// Consistency of a decoded state (a file written by another tool or edited by hand, or an old one): the
+    /// value checks and the stability check of a scenario ([`crate::check`], with their wording, fields named
+    /// by their path in the payload), then the grains and the contacts. Rebuilds the id → slot map.
+    fn validate(&mut self) -> Result<()> {
         let s = &self.settings;
-        if !(s.dt.is_finite() && s.dt > 0.0) {
-            return Err(format!(
-                "settings.dt must be finite and > 0, found {}",
-                s.dt
-            ));
+        check::positive("settings.dt", s.dt)?;
+        check::non_negative("settings.skin", s.skin)?;
+        for (k, &g) in s.gravity.iter().enumerate() {
+            check::finite(&format!("settings.gravity[{k}]"), g)?;
         }
-        if !(s.skin.is_finite() && s.skin >= 0.0) {
-            return Err(format!(
-                "settings.skin must be finite and ≥ 0, found {}",
-                s.skin
-            ));
-        }
-        if !self.time.is_finite() {
-            return Err(format!("time must be finite, found {}", self.time));
-        }
+        check::finite("time", self.time)?;
         let laws = ContactLaws::compile(&s.laws)
-            .map_err(|e| format!("settings.laws: {}: {}", e.field, e.message))?;
+            .map_err(|e| Error::input(format!("settings.{}", e.field), e.message))?;
         let g = &mut self.grains;
         let n = g.id.len();
-        let lens = [
-            ("x", g.x.len()),
-            ("y", g.y.len()),
-            ("vx", g.vx.len()),
-            ("vy", g.vy.len()),
-            ("angle", g.angle.len()),
-            ("omega", g.omega.len()),
-            ("radius", g.radius.len()),
-            ("inv_mass", g.inv_mass.len()),
-            ("inv_inertia", g.inv_inertia.len()),
-            ("fx", g.fx.len()),
-            ("fy", g.fy.len()),
-            ("torque", g.torque.len()),
-        ];
-        if let Some((name, l)) = lens.iter().find(|(_, l)| *l != n) {
-            return Err(format!("grains.{name} has {l} entries, grains.id has {n}"));
+        for (name, column) in g.columns() {
+            if column.len() != n {
+                return Err(Error::input(
+                    format!("grains.{name}"),
+                    format!("has {} entries, grains.id has {n}", column.len()),
+                ));
+            }
         }
         if g.n_free > n {
-            return Err(format!(
-                "grains.n_free = {} exceeds the {n} grains",
-                g.n_free
+            return Err(Error::input(
+                "grains.n_free",
+                format!("is {} but there are {n} grains", g.n_free),
             ));
         }
         let mut seen = HashSet::with_capacity(n);
         if let Some(id) = g.id.iter().find(|&&id| !seen.insert(id)) {
-            return Err(format!("grain id {id} appears twice"));
+            return Err(Error::input(
+                "grains.id",
+                format!("grain id {id} appears twice"),
+            ));
+        }
+        for (name, column) in g.columns() {
+            for (s, &v) in column.iter().enumerate() {
+                check::finite(&format!("grains.{name}[{s}] (grain id {})", g.id[s]), v)?;
+            }
         }
         for s in 0..n {
             let free = s < g.n_free;
             let ok = g.radius[s] > 0.0
-                && g.radius[s].is_finite()
                 && if free {
                     g.inv_mass[s] > 0.0 && g.inv_inertia[s] > 0.0
                 } else {
                     g.inv_mass[s] == 0.0 && g.inv_inertia[s] == 0.0
                 };
             if !ok {
-                return Err(format!(
-                    "grain {} (slot {s}) has radius {} and 1/m {}: not a valid {} grain",
-                    g.id[s],
-                    g.radius[s],
-                    g.inv_mass[s],
-                    if free { "free" } else { "fixed" }
+                return Err(Error::input(
+                    format!("grains[{s}]"),
+                    format!(
+                        "grain {} has radius {}, 1/m {} and 1/I {}: not a valid {} grain",
+                        g.id[s],
+                        g.radius[s],
+                        g.inv_mass[s],
+                        g.inv_inertia[s],
+                        if free { "free" } else { "fixed" }
+                    ),
                 ));
             }
         }
+        // The bound of the grains the file holds, as a scenario's is of the grains it builds.
+        let (field, overlap) = stability_overlap(&self.scenario);
+        check::positive(field, overlap)?;
+        check::stable_dt(
+            "settings.dt",
+            s.dt,
+            &laws,
+            &g.stability_extremes(overlap),
+            "such as the default",
+        )?;
         let issued = g.ids_issued();
         g.reindex(issued);
         for c in &self.contacts {
             let (Some(a), Some(b)) = (g.slot(c.i), g.slot(c.j)) else {
-                return Err(format!(
-                    "contact ({}, {}) refers to a grain that is not in the state",
-                    c.i, c.j
+                return Err(Error::input(
+                    "contacts",
+                    format!(
+                        "contact ({}, {}) refers to a grain that is not in the state",
+                        c.i, c.j
+                    ),
                 ));
             };
             if c.i >= c.j || (!g.is_free(a) && !g.is_free(b)) {
-                return Err(format!(
-                    "contact ({}, {}) is not an ordered pair with a free grain",
-                    c.i, c.j
+                return Err(Error::input(
+                    "contacts",
+                    format!(
+                        "contact ({}, {}) is not an ordered pair with a free grain",
+                        c.i, c.j
+                    ),
                 ));
             }
             if c.history.len() != laws.history_len() {
-                return Err(format!(
-                    "contact ({}, {}) has {} history values, the laws keep {}",
-                    c.i,
-                    c.j,
-                    c.history.len(),
-                    laws.history_len()
+                return Err(Error::input(
+                    "contacts",
+                    format!(
+                        "contact ({}, {}) has {} history values, the laws keep {}",
+                        c.i,
+                        c.j,
+                        c.history.len(),
+                        laws.history_len()
+                    ),
                 ));
             }
         }
         Ok(())
     }
+}
+
+/// Default overlap (in d) at which a contact-length rolling stiffness is bounded: that of scenarios and
+/// depositions.
+const DEFAULT_STABILITY_OVERLAP: f64 = 0.05;
+
+/// The `stability_overlap` of the scenario that produced the run (a deposition's or a run's) and the field it
+/// came from; the default when the scenario has none (settings do not record it).
+fn stability_overlap(scenario: &serde_json::Value) -> (&'static str, f64) {
+    [
+        (
+            "scenario.deposition.stability_overlap",
+            "/deposition/stability_overlap",
+        ),
+        ("scenario.stability_overlap", "/stability_overlap"),
+    ]
+    .into_iter()
+    .find_map(|(field, pointer)| Some((field, scenario.pointer(pointer)?.as_f64()?)))
+    .unwrap_or(("stability_overlap", DEFAULT_STABILITY_OVERLAP))
 }
 
 fn truncate(s: &str) -> String {

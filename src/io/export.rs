@@ -36,21 +36,12 @@ pub struct Overlap {
     pub overlap: f64,
 }
 
-/// Checks that a state can be drawn or exported: consistent array lengths, finite positions and velocities,
-/// positive finite radii. Names the offending grain by id.
+/// Checks that a state can be drawn or exported: one entry per grain in every column, finite positions and
+/// velocities, positive finite radii. Names the offending column, or the grain by id.
 pub fn validate(grains: &Grains) -> Result<()> {
     let n = grains.len();
-    let lens = [
-        ("x", grains.x.len()),
-        ("y", grains.y.len()),
-        ("vx", grains.vx.len()),
-        ("vy", grains.vy.len()),
-        ("angle", grains.angle.len()),
-        ("omega", grains.omega.len()),
-        ("radius", grains.radius.len()),
-        ("inv_mass", grains.inv_mass.len()),
-    ];
-    for (name, len) in lens {
+    for (name, column) in grains.columns() {
+        let len = column.len();
         if len != n {
             return Err(Error::input(
                 format!("state.{name}"),

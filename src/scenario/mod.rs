@@ -19,7 +19,7 @@ pub use grains::{
     GrainEntry, GrainSet, LatticeGrains, RandomGrains, Substrate, MAX_GRAINS, PLACEMENT_ATTEMPTS,
 };
 
-use crate::check::positive;
+use crate::check::{positive, stable_dt};
 use crate::engine::{EngineKind, Precision, Setup};
 use crate::error::{Error, Result};
 use crate::state::Grains;
@@ -122,20 +122,6 @@ fn default_series_every() -> u64 {
 }
 fn default_true() -> bool {
     true
-}
-
-/// Significant-figure rounding *down*, so that a suggested "use dt < X" is itself below the bound.
-fn round_down(x: f64, digits: i32) -> f64 {
-    if x <= 0.0 || !x.is_finite() {
-        return x;
-    }
-    let scale = 10f64.powi(digits - 1 - x.log10().floor() as i32);
-    (x * scale).floor() / scale
-}
-
-/// Formats a number with 4 significant figures.
-fn sig(x: f64) -> String {
-    format!("{}", round_down(x, 4))
 }
 
 impl Scenario {
@@ -247,20 +233,7 @@ impl Scenario {
 
     /// What the stability bounds need to know about these grains.
     pub fn extremes(&self, grains: &Grains) -> GrainExtremes {
-        let free = 0..grains.n_free;
-        GrainExtremes {
-            m_min: free
-                .clone()
-                .map(|i| grains.mass(i))
-                .fold(f64::INFINITY, f64::min),
-            i_min: free
-                .clone()
-                .map(|i| 1.0 / grains.inv_inertia[i])
-                .fold(f64::INFINITY, f64::min),
-            r_max: free.map(|i| grains.radius[i]).fold(0.0, f64::max),
-            free_pairs: grains.n_free >= 2,
-            overlap_for_bound: self.stability_overlap,
-        }
+        grains.stability_extremes(self.stability_overlap)
     }
 
     /// Builds the grains, compiles the laws, resolves dt and checks it against every mode's stability bound.
@@ -287,25 +260,7 @@ impl Scenario {
         let bounds = laws.stability_bounds(&ext);
         let dt = match self.dt {
             Some(dt) => {
-                if let Err(b) = laws.check_dt(dt, &ext) {
-                    let suffix = match b.mode {
-                        "normal" => "0",
-                        "tangential" => "t",
-                        _ => "r",
-                    };
-                    return Err(Error::input(
-                        "dt",
-                        format!(
-                            "{dt} exceeds the {} stability bound {} (ω_{suffix} = {} for the worst pair); use \
-                             dt < {}, or omit dt for the default {}",
-                            b.mode,
-                            sig(b.dt_max),
-                            sig(b.omega),
-                            sig(round_down(b.dt_max, 2)),
-                            sig(laws.default_dt(&ext)),
-                        ),
-                    ));
-                }
+                stable_dt("dt", dt, &laws, &ext, "or omit dt for the default")?;
                 dt
             }
             None => laws.default_dt(&ext),
@@ -399,15 +354,7 @@ mod tests {
             msg.contains(&format!("the {} stability bound", b.mode)),
             "{msg}"
         );
-        assert!(msg.contains(&sig(b.dt_max)), "{msg}");
-    }
-
-    #[test]
-    fn round_down_stays_below() {
-        for x in [0.0063254, 1.99999, 123.456, 7e-5] {
-            let r = round_down(x, 2);
-            assert!(r <= x && r > 0.85 * x, "{x} {r}");
-        }
+        assert!(msg.contains(&crate::check::sig(b.dt_max)), "{msg}");
     }
 
     #[test]
