@@ -361,19 +361,35 @@ fn vtu(g: &Grains, counts: &[u32]) -> String {
     s
 }
 
-/// Areal density m / (π r²) of the free grains (the same for all of them, SPEC §2: m = d²/d_max², so
-/// 4/(π d_max²)); with no free grain, that of unit-diameter grains.
-fn areal_density(g: &Grains) -> f64 {
-    let d_max = (0..g.n_free)
-        .map(|k| 2.0 * g.radius[k])
-        .fold(0.0_f64, f64::max);
-    let d_max = if d_max > 0.0 { d_max } else { 1.0 };
-    4.0 / (std::f64::consts::PI * d_max * d_max)
+/// The areal density m / (π r²) of the free grains, read off the grains themselves: SPEC §2 gives every
+/// grain one density, 4/(π d_max²) with the *configured* d_max, which no grain present need reach (a
+/// deposition's grains are all below its d_max = 1.05), so it cannot be rebuilt from the diameters. `Err`
+/// holds the extremes when the free grains do not share one (to 1e-12, as a state built by hand may not);
+/// with no free grain, that of unit-diameter grains of mass 1.
+fn areal_density(g: &Grains) -> std::result::Result<f64, (f64, f64)> {
+    let density =
+        |k: usize| 1.0 / (g.inv_mass[k] * std::f64::consts::PI * g.radius[k] * g.radius[k]);
+    // The largest grain's, whose rounding is as good as any other's.
+    let Some(largest) = (0..g.n_free).max_by(|&a, &b| g.radius[a].total_cmp(&g.radius[b])) else {
+        return Ok(4.0 / std::f64::consts::PI);
+    };
+    let (lo, hi) = (0..g.n_free)
+        .map(density)
+        .fold((f64::INFINITY, 0.0_f64), |(lo, hi), d| {
+            (lo.min(d), hi.max(d))
+        });
+    if hi - lo <= 1e-12 * hi {
+        Ok(density(largest))
+    } else {
+        Err((lo, hi))
+    }
 }
 
 fn lammps_data(g: &Grains, counts: &[u32]) -> String {
     let n = g.len();
-    let rho2 = areal_density(g);
+    let areal = areal_density(g);
+    // Fixed grains are frozen; they get the mass of a free disk of their size.
+    let fixed_density = areal.unwrap_or_else(|(_, hi)| hi);
     // Box: bounding box of the disks plus a margin of one largest diameter (LAMMPS drops atoms outside it).
     let r_max = g.radius.iter().cloned().fold(0.0_f64, f64::max);
     let margin = 2.0 * r_max.max(0.5);
@@ -395,14 +411,33 @@ fn lammps_data(g: &Grains, counts: &[u32]) -> String {
     s.push_str(
         "# Atom ids are granpile ids + 1 (LAMMPS ids start at 1). Type 1: free grains, type 2: fixed\n\
          # (substrate) grains, to be frozen (fix freeze or exclude from the integrator).\n\
-         # The density column is the 3D density that gives each free disk its granpile mass under LAMMPS's\n\
-         # sphere mass 4/3 pi r^3 rho: rho = m / (4/3 pi r^3). For disc mass and disc inertia instead, run\n",
+         # Masses: the density column is the 3D density that gives each free disk its granpile mass m under\n\
+         # LAMMPS's sphere mass 4/3 pi r^3 rho (which read_data uses in 2D too): rho = m / (4/3 pi r^3).\n\
+         # Inertia: granpile's disks have I = m r^2 / 2, which fix nve/sphere integrates with its `disc`\n\
+         # keyword (without it, the 2/5 m r^2 of a sphere).\n",
     );
-    let _ = writeln!(
-        s,
-        "#   set group all density/disc {}   (areal density m / (pi r^2)) with fix nve/sphere disc.\n\
-         # Column 'contacts' is not a LAMMPS field; geometric contact counts are in the comment of each line.\n",
-        num(rho2)
+    match areal {
+        Ok(rho2) => {
+            let _ = writeln!(
+                s,
+                "# All free grains share the areal density m / (pi r^2) = {}; it gives the same masses (and\n\
+                 # grains added later theirs) with   set group all density/disc {}",
+                num(rho2),
+                num(rho2)
+            );
+        }
+        Err((lo, hi)) => {
+            let _ = writeln!(
+                s,
+                "# The free grains have areal densities m / (pi r^2) from {} to {}: no density/disc value\n\
+                 # gives their masses; keep the density column.",
+                num(lo),
+                num(hi)
+            );
+        }
+    }
+    s.push_str(
+        "# Column 'contacts' is not a LAMMPS field; geometric contact counts are in the comment of each line.\n\n",
     );
     let _ = writeln!(s, "{n} atoms\n2 atom types\n");
     let _ = writeln!(s, "{} {} xlo xhi", num(x0 - margin), num(x1 + margin));
@@ -413,8 +448,7 @@ fn lammps_data(g: &Grains, counts: &[u32]) -> String {
         let m = if g.is_free(k) {
             1.0 / g.inv_mass[k]
         } else {
-            // A fixed grain has no mass; give it that of a free disk of its size (it is frozen anyway).
-            rho2 * std::f64::consts::PI * r * r
+            fixed_density * std::f64::consts::PI * r * r
         };
         let rho3 = m / (4.0 / 3.0 * std::f64::consts::PI * r * r * r);
         let _ = writeln!(

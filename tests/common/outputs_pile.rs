@@ -40,12 +40,6 @@ pub fn pile(gap: bool) -> Grains {
     g
 }
 
-/// Whether the external reader tests must run (CI sets GRANPILE_REQUIRE_READERS=1).
-#[allow(dead_code)]
-pub fn readers_required() -> bool {
-    std::env::var("GRANPILE_REQUIRE_READERS").is_ok_and(|v| v == "1")
-}
-
 /// Copies an output file to the folder GRANPILE_KEEP_OUTPUTS when set, to look at it.
 #[allow(dead_code)]
 pub fn keep(path: &std::path::Path) {
