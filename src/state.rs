@@ -559,6 +559,37 @@ mod tests {
         }
     }
 
+    /// The fingerprint sees every bit of every column, loads included, and the free/fixed split.
+    #[test]
+    fn the_state_hash_sees_every_column() {
+        let mut g = Grains::new();
+        g.push(&fixed(0.0));
+        let a = g.push(&free(1.0));
+        g.push(&free(2.0));
+        let base = g.state_hash();
+        assert_eq!(g.clone().state_hash(), base);
+        let mut loaded = g.clone();
+        loaded.set_load(a, [0.0; 2], 0.0);
+        assert_ne!(loaded.state_hash(), base, "zero loads are still a column");
+        let names: Vec<&str> = loaded.columns().map(|(n, _)| n).collect();
+        for (k, name) in names.iter().enumerate() {
+            for slot in 0..loaded.len() {
+                let mut h = loaded.clone();
+                let c = h.columns_mut().nth(k).unwrap().1;
+                // 0 → −0 flips one bit only.
+                c[slot] = if c[slot] == 0.0 {
+                    -0.0
+                } else {
+                    c[slot] * (1.0 + f64::EPSILON)
+                };
+                assert_ne!(h.state_hash(), loaded.state_hash(), "{name}[{slot}]");
+            }
+        }
+        let mut split = g.clone();
+        split.n_free -= 1;
+        assert_ne!(split.state_hash(), base);
+    }
+
     #[test]
     fn disk_inertia() {
         let g = GrainSpec::at_rest([0.0; 2], 0.5, 2.0, false);

@@ -15,25 +15,30 @@ use granpile::io::checkpoint::{Checkpoint, FORMAT_VERSION};
 use granpile::protocol::{Deposition, DepositionScenario, Model, RunOptions};
 use granpile::state::{GrainSpec, Grains};
 
-/// Every f64 field of the grains as bits, slot by slot.
-fn bits(g: &Grains) -> Vec<u64> {
-    [
-        &g.x,
-        &g.y,
-        &g.vx,
-        &g.vy,
-        &g.angle,
-        &g.omega,
-        &g.radius,
-        &g.inv_mass,
-        &g.inv_inertia,
-        &g.fx,
-        &g.fy,
-        &g.torque,
-    ]
-    .iter()
-    .flat_map(|v| v.iter().map(|x| x.to_bits()))
-    .collect()
+/// The first column and slot where two states differ bit for bit, to say why their hashes differ.
+fn first_difference(a: &Grains, b: &Grains) -> String {
+    if (a.n_free, &a.id) != (b.n_free, &b.id) {
+        return "the ids or the free/fixed split differ".into();
+    }
+    for ((name, u), (other, v)) in a.columns().zip(b.columns()) {
+        if name != other || u.len() != v.len() {
+            return format!("the columns differ: {name} vs {other}");
+        }
+        if let Some(s) = (0..u.len()).find(|&s| u[s].to_bits() != v[s].to_bits()) {
+            return format!("{name}[{s}] (grain id {}): {} vs {}", a.id[s], u[s], v[s]);
+        }
+    }
+    "the columns present differ".into()
+}
+
+/// Two states are the same to the last bit (Grains::state_hash), else the first difference is named.
+fn assert_same_state(a: &Grains, b: &Grains, what: &str) {
+    assert_eq!(
+        a.state_hash(),
+        b.state_hash(),
+        "{what}: {}",
+        first_difference(a, b)
+    );
 }
 
 fn history_bits(c: &[ContactRecord]) -> Vec<(u32, u32, Vec<u64>)> {
@@ -127,11 +132,10 @@ fn every_float_survives_the_file_bit_for_bit() {
     let path = dir.path().join("a.ckpt");
     cp.save(&path).unwrap();
     let back = Checkpoint::load(&path).unwrap();
-    assert_eq!(bits(&back.grains), bits(&cp.grains));
+    assert_same_state(&back.grains, &cp.grains, "after the file");
     assert_eq!(history_bits(&back.contacts), history_bits(&cp.contacts));
     assert_eq!(back.time.to_bits(), cp.time.to_bits());
     assert_eq!(back.settings.dt.to_bits(), cp.settings.dt.to_bits());
-    assert_eq!(back.grains.id, cp.grains.id);
     assert_eq!(back.grains.ids_issued(), cp.grains.ids_issued());
     for id in 0..cp.grains.ids_issued() as u32 {
         assert_eq!(back.grains.slot(id), cp.grains.slot(id));
@@ -355,8 +359,7 @@ fn restart_is_bit_identical(engine: EngineKind) {
     let (a, b) = (straight.engine(), resumed.engine());
     assert_eq!(a.steps(), b.steps());
     assert_eq!(a.time().to_bits(), b.time().to_bits());
-    assert_eq!(a.grains().id, b.grains().id);
-    assert_eq!(bits(a.grains()), bits(b.grains()), "grain state differs");
+    assert_same_state(a.grains(), b.grains(), "resumed vs straight");
     assert_eq!(history_bits(&a.contacts()), history_bits(&b.contacts()));
     // Everything the protocol tracks, except the wall clock.
     let (mut p, mut q) = (straight.progress().clone(), resumed.progress().clone());

@@ -28,12 +28,6 @@ pub struct LoadedState {
 }
 
 /// Reads a checkpoint or a `final_state.json` (module docs): the grains and, for a checkpoint, its k_n.
-pub fn load_state(path: &Path) -> Result<(Grains, Option<f64>)> {
-    let s = load(path)?;
-    Ok((s.grains, s.k_n))
-}
-
-/// [`load_state`] as a struct.
 pub fn load(path: &Path) -> Result<LoadedState> {
     let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
     let magic =
@@ -72,7 +66,7 @@ fn unrecognised(path: &Path, why: &str) -> Error {
 
 /// The grains of a `final_state.json`: free grains first (ascending id), then fixed ones; ids kept; masses
 /// from the diameters (SPEC §2), angles 0 (module docs).
-pub fn grains_from_final_state(fin: &FinalState) -> Result<Grains> {
+fn grains_from_final_state(fin: &FinalState) -> Result<Grains> {
     let mut records: Vec<_> = fin.grains.iter().collect();
     // Stable sort: free grains first, each kind in file order (sorted by id as written).
     records.sort_by_key(|r| r.fixed);
