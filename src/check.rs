@@ -1,5 +1,5 @@
-//! Value checks shared by every input (scenarios, protocol configuration, command-line flags): each failure is
-//! an [`Error::Input`] naming the field and what is allowed.
+//! Value checks shared by every input (scenarios, protocol configuration, checkpoints, command-line flags):
+//! each failure is an [`Error::Input`] naming the field and what is allowed.
 
 use granpile_hooks::{ContactLaws, GrainExtremes};
 
@@ -54,30 +54,51 @@ pub fn time_step(
         return Ok(laws.default_dt(ext));
     };
     positive(field, dt)?;
-    laws.check_dt(dt, ext).map_err(|b| {
-        let suffix = match b.mode {
-            "normal" => "0",
-            "tangential" => "t",
-            _ => "r",
-        };
-        Error::input(
-            field,
-            format!(
-                "{dt} exceeds the {} stability bound {} (ω_{suffix} = {} for the worst pair); use {field} < {}, \
-                 or omit {field} for the default {}",
-                b.mode,
-                sig(b.dt_max),
-                sig(b.omega),
-                sig(round_down(b.dt_max, 2)),
-                sig(laws.default_dt(ext)),
-            ),
-        )
-    })?;
+    stable_dt(
+        field,
+        dt,
+        laws,
+        ext,
+        &format!("or omit {field} for the default"),
+    )?;
     Ok(dt)
 }
 
+/// `dt` must be below the stability bound of every active mode (MODEL §4.6) for grains with extremes `ext`.
+/// The refusal names the mode, its bound and the worst pair's ω, and suggests a dt below the bound and the
+/// laws' default, introduced by `default_hint` (a scenario says `or omit dt for the default`, a checkpoint
+/// `such as the default`). The one wording of every dt refusal.
+pub fn stable_dt(
+    field: &str,
+    dt: f64,
+    laws: &ContactLaws<f64>,
+    ext: &GrainExtremes,
+    default_hint: &str,
+) -> Result<()> {
+    let Err(b) = laws.check_dt(dt, ext) else {
+        return Ok(());
+    };
+    let suffix = match b.mode {
+        "normal" => "0",
+        "tangential" => "t",
+        _ => "r",
+    };
+    Err(Error::input(
+        field,
+        format!(
+            "{dt} exceeds the {} stability bound {} (ω_{suffix} = {} for the worst pair); use {field} < {}, \
+             {default_hint} {}",
+            b.mode,
+            sig(b.dt_max),
+            sig(b.omega),
+            sig(round_down(b.dt_max, 2)),
+            sig(laws.default_dt(ext)),
+        ),
+    ))
+}
+
 /// Significant-figure rounding *down*, so that a suggested "use dt < X" is itself below the bound.
-fn round_down(x: f64, digits: i32) -> f64 {
+pub(crate) fn round_down(x: f64, digits: i32) -> f64 {
     if x <= 0.0 || !x.is_finite() {
         return x;
     }
@@ -86,7 +107,7 @@ fn round_down(x: f64, digits: i32) -> f64 {
 }
 
 /// A number with 4 significant figures, rounded down.
-fn sig(x: f64) -> String {
+pub(crate) fn sig(x: f64) -> String {
     format!("{}", round_down(x, 4))
 }
 

@@ -9,29 +9,36 @@ use rand_chacha::ChaCha8Rng;
 use granpile::engine::EngineSettings;
 use granpile::engine::{ContactRecord, EngineKind, Precision};
 use granpile::error::Error;
+use granpile::hooks::rolling::RollingConfig;
+use granpile::hooks::ContactLaws;
 use granpile::io::checkpoint::{Checkpoint, FORMAT_VERSION};
 use granpile::protocol::{Deposition, DepositionScenario, Model, RunOptions};
 use granpile::state::{GrainSpec, Grains};
 
-/// Every f64 field of the grains as bits, slot by slot.
-fn bits(g: &Grains) -> Vec<u64> {
-    [
-        &g.x,
-        &g.y,
-        &g.vx,
-        &g.vy,
-        &g.angle,
-        &g.omega,
-        &g.radius,
-        &g.inv_mass,
-        &g.inv_inertia,
-        &g.fx,
-        &g.fy,
-        &g.torque,
-    ]
-    .iter()
-    .flat_map(|v| v.iter().map(|x| x.to_bits()))
-    .collect()
+/// The first column and slot where two states differ bit for bit, to say why their hashes differ.
+fn first_difference(a: &Grains, b: &Grains) -> String {
+    if (a.n_free, &a.id) != (b.n_free, &b.id) {
+        return "the ids or the free/fixed split differ".into();
+    }
+    for ((name, u), (other, v)) in a.columns().zip(b.columns()) {
+        if name != other || u.len() != v.len() {
+            return format!("the columns differ: {name} vs {other}");
+        }
+        if let Some(s) = (0..u.len()).find(|&s| u[s].to_bits() != v[s].to_bits()) {
+            return format!("{name}[{s}] (grain id {}): {} vs {}", a.id[s], u[s], v[s]);
+        }
+    }
+    "the columns present differ".into()
+}
+
+/// Two states are the same to the last bit (Grains::state_hash), else the first difference is named.
+fn assert_same_state(a: &Grains, b: &Grains, what: &str) {
+    assert_eq!(
+        a.state_hash(),
+        b.state_hash(),
+        "{what}: {}",
+        first_difference(a, b)
+    );
 }
 
 fn history_bits(c: &[ContactRecord]) -> Vec<(u32, u32, Vec<u64>)> {
@@ -125,11 +132,10 @@ fn every_float_survives_the_file_bit_for_bit() {
     let path = dir.path().join("a.ckpt");
     cp.save(&path).unwrap();
     let back = Checkpoint::load(&path).unwrap();
-    assert_eq!(bits(&back.grains), bits(&cp.grains));
+    assert_same_state(&back.grains, &cp.grains, "after the file");
     assert_eq!(history_bits(&back.contacts), history_bits(&cp.contacts));
     assert_eq!(back.time.to_bits(), cp.time.to_bits());
     assert_eq!(back.settings.dt.to_bits(), cp.settings.dt.to_bits());
-    assert_eq!(back.grains.id, cp.grains.id);
     assert_eq!(back.grains.ids_issued(), cp.grains.ids_issued());
     for id in 0..cp.grains.ids_issued() as u32 {
         assert_eq!(back.grains.slot(id), cp.grains.slot(id));
@@ -236,6 +242,87 @@ fn an_inconsistent_state_is_refused() {
     assert!(message(Checkpoint::from_bytes(&cp.to_bytes(), Path::new("x"))).contains("dt"));
 }
 
+/// The file image of `cp` with its JSON payload changed by `edit` and the header (length, CRC-32) recomputed,
+/// so that the file is intact and only the edited value is wrong (the format of `granpile::io::checkpoint`).
+fn edited(cp: &Checkpoint, edit: impl FnOnce(&mut serde_json::Value)) -> Vec<u8> {
+    let bytes = cp.to_bytes();
+    let header_end = bytes
+        .iter()
+        .enumerate()
+        .filter(|(_, &b)| b == b'\n')
+        .nth(2)
+        .unwrap()
+        .0
+        + 1;
+    let mut payload: serde_json::Value = serde_json::from_slice(&bytes[header_end..]).unwrap();
+    edit(&mut payload);
+    let payload = serde_json::to_vec(&payload).unwrap();
+    let mut out = format!(
+        "granpile checkpoint\nformat {FORMAT_VERSION}\npayload json {} crc32 {:08x}\n",
+        payload.len(),
+        crc32fast::hash(&payload)
+    )
+    .into_bytes();
+    out.extend_from_slice(&payload);
+    out
+}
+
+/// A checkpoint whose dt was edited beyond a stability bound is refused as a scenario's dt would be: the
+/// field, the mode, the bound and the fix, exit code 2.
+#[test]
+fn an_unstable_dt_is_refused_naming_the_field_and_the_bound() {
+    let cp = synthetic();
+    let p = Path::new("edited.ckpt");
+    // Re-encoding alone changes nothing: the edit is the only fault.
+    assert_eq!(Checkpoint::from_bytes(&edited(&cp, |_| {}), p).unwrap(), cp);
+    // The paper's l_c = 0.05 leaves the normal mode the fastest; l_c = 1 makes it the rolling mode.
+    for (l_c, mode, omega) in [(0.05, "normal", "ω_0"), (1.0, "rolling", "ω_r")] {
+        let mut cp = cp.clone();
+        cp.settings.laws.rolling = RollingConfig::Fixed { l_c, gamma_r: 0.0 };
+        let laws = ContactLaws::compile(&cp.settings.laws).unwrap();
+        let ext = cp.grains.stability_extremes(0.05);
+        let tightest = laws
+            .stability_bounds(&ext)
+            .into_iter()
+            .min_by(|a, b| a.dt_max.total_cmp(&b.dt_max))
+            .unwrap();
+        assert_eq!(tightest.mode, mode);
+        let dt = 1.01 * tightest.dt_max;
+        let bytes = edited(&cp, |v| v["settings"]["dt"] = dt.into());
+        let m = message(Checkpoint::from_bytes(&bytes, p));
+        // The bound as the scenario quotes it: 4 significant figures, rounded down.
+        let scale = 10f64.powi(3 - tightest.dt_max.log10().floor() as i32);
+        let bound = (tightest.dt_max * scale).floor() / scale;
+        let want = format!(
+            "checkpoint edited.ckpt: settings.dt: {dt} exceeds the {mode} stability bound {bound} ({omega} = "
+        );
+        assert!(m.starts_with(&want), "{m}\nwanted {want}…");
+        assert!(m.contains("for the worst pair); use settings.dt < "), "{m}");
+        // Just below the bound it loads.
+        let dt = 0.99 * tightest.dt_max;
+        let bytes = edited(&cp, |v| v["settings"]["dt"] = dt.into());
+        assert_eq!(Checkpoint::from_bytes(&bytes, p).unwrap().settings.dt, dt);
+    }
+    // The value checks of a scenario (granpile::check), with their wording.
+    for (field, value, want) in [
+        (
+            "dt",
+            -1.0,
+            "settings.dt: must be a finite number > 0, got -1",
+        ),
+        ("dt", 0.0, "settings.dt: must be a finite number > 0, got 0"),
+        (
+            "skin",
+            -0.5,
+            "settings.skin: must be a finite number ≥ 0, got -0.5",
+        ),
+    ] {
+        let bytes = edited(&cp, |v| v["settings"][field] = value.into());
+        let m = message(Checkpoint::from_bytes(&bytes, p));
+        assert_eq!(m, format!("checkpoint edited.ckpt: {want}"));
+    }
+}
+
 /// A small, quick deposition scene: L = 12 d, rows every 1.45, rolling resistance on (so every history
 /// slot is exercised).
 fn small_scene(engine: EngineKind) -> DepositionScenario {
@@ -272,8 +359,7 @@ fn restart_is_bit_identical(engine: EngineKind) {
     let (a, b) = (straight.engine(), resumed.engine());
     assert_eq!(a.steps(), b.steps());
     assert_eq!(a.time().to_bits(), b.time().to_bits());
-    assert_eq!(a.grains().id, b.grains().id);
-    assert_eq!(bits(a.grains()), bits(b.grains()), "grain state differs");
+    assert_same_state(a.grains(), b.grains(), "resumed vs straight");
     assert_eq!(history_bits(&a.contacts()), history_bits(&b.contacts()));
     // Everything the protocol tracks, except the wall clock.
     let (mut p, mut q) = (straight.progress().clone(), resumed.progress().clone());

@@ -265,20 +265,7 @@ impl Scenario {
 
     /// What the stability bounds need to know about these grains.
     fn extremes(&self, grains: &Grains) -> GrainExtremes {
-        let free = 0..grains.n_free;
-        GrainExtremes {
-            m_min: free
-                .clone()
-                .map(|i| grains.mass(i))
-                .fold(f64::INFINITY, f64::min),
-            i_min: free
-                .clone()
-                .map(|i| 1.0 / grains.inv_inertia[i])
-                .fold(f64::INFINITY, f64::min),
-            r_max: free.map(|i| grains.radius[i]).fold(0.0, f64::max),
-            free_pairs: grains.n_free >= 2,
-            overlap_for_bound: self.stability_overlap,
-        }
+        grains.stability_extremes(self.stability_overlap)
     }
 
     /// Builds the grains, compiles the laws, resolves dt and checks it against every mode's stability bound.
@@ -392,6 +379,7 @@ mod tests {
             msg.contains(&format!("the {} stability bound", b.mode)),
             "{msg}"
         );
+        assert!(msg.contains(&crate::check::sig(b.dt_max)), "{msg}");
     }
 
     #[test]
