@@ -18,8 +18,10 @@ pub mod check;
 pub mod engine;
 pub mod error;
 pub mod io;
+pub mod progress;
 pub mod protocol;
 pub mod scenario;
 pub mod state;
+pub mod study;
 
 pub use granpile_hooks as hooks;

@@ -125,6 +125,7 @@ pub enum Model {
     /// l_c = 0.05 d for every contact.
     Fixed,
     /// l_c = the overlap chord of the contact.
+    #[serde(alias = "contact_length")]
     ContactLength,
 }
 

@@ -13,6 +13,8 @@ use std::path::{Path, PathBuf};
 
 use clap::{Args, Parser, Subcommand};
 
+pub mod sweep;
+
 use granpile_hooks::rolling::{ContactLengthRule, RollingConfig};
 use granpile_hooks::LawConfig;
 
@@ -57,6 +59,8 @@ pub enum Command {
     Render(RenderArgs),
     /// Write a pile (checkpoint or final_state.json) as VTK, LAMMPS data or CSV.
     Export(ExportArgs),
+    /// Run a sweep: models × lengths × seeds × widths, each pile deposited once; results as JSON lines.
+    Sweep(sweep::SweepArgs),
 }
 
 /// `granpile run`.
@@ -216,6 +220,7 @@ pub fn execute(cli: Cli) -> Result<()> {
         Command::Discharge(a) => discharge_command(a),
         Command::Render(a) => render_command(a),
         Command::Export(a) => export_command(a),
+        Command::Sweep(a) => sweep::execute(a),
     }
 }
 

@@ -1,0 +1,1304 @@
+//! Sweeps: models × lengths × seeds × widths (× parameter variants), each pile deposited once and its
+//! checkpoint reused for every width (MODEL §5.2, §6).
+//!
+//! ## Tasks and their keys
+//! A *pile* is keyed by (model, contact-length rule, variant, L, seed); a *discharge* by its pile and w. Every
+//! task is a pure function of its key and the sweep file: the rain's seed is the key's seed, a discharge reads
+//! only its pile's checkpoint. So tasks run in any order, on any number of threads or machines, and give the
+//! same lines.
+//!
+//! ## Files in the output folder
+//! - `piles/<pile>.ckpt`: each deposited pile (atomic write; a rerun reuses it after checking that it holds
+//!   the same scenario); `piles/<pile>.json`: its deposition report;
+//! - `results.jsonl` (or `results.shard-K-of-N.jsonl`): one [`DischargeRecord`] per line, each line written
+//!   whole with one `write` and flushed to disk before the next task starts;
+//! - `depositions.jsonl`: one [`PileRecord`] per pile, written the same way.
+//!
+//! ## Crash safety
+//! A rerun reads every result file in the folder, skips the tasks whose lines are there, cuts a torn last
+//! line (a SIGKILL between two writes of one line cannot happen since a line is one `write`, but a full disk
+//! or a killed NFS client can tear it) and appends the rest. A killed and restarted sweep therefore ends with
+//! exactly the lines of an uninterrupted one (`merge` sorts them canonically).
+//!
+//! ## Refinement
+//! With `refine`, once every seed of a (model, variant, L) has its coarse widths, the widths within
+//! `refine.span` of the coarse σ_h peak are added at `refine.step` (MODEL §6: w_t is the σ_h peak). The added
+//! widths depend only on coarse results, which are deterministic, so a refined sweep is deterministic too.
+//! On a cluster, the shards of one pass cannot see each other's peaks until they are all done: the Slurm
+//! script runs the array twice (the second pass, after the first, does only the refinement), then merges.
+
+use std::collections::{BTreeMap, BTreeSet, HashMap};
+use std::fmt;
+use std::fs::{self, File, OpenOptions};
+use std::io::{BufRead, BufReader, Seek, SeekFrom, Write};
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::Instant;
+
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+use granpile_hooks::rolling::{ContactLengthRule, RollingConfig};
+
+use crate::engine::EngineKind;
+use crate::error::{Error, Result};
+use crate::io::checkpoint::Checkpoint;
+use crate::io::fsio;
+use crate::progress::{Progress, ProgressMode};
+use crate::protocol::{
+    self, DepositionEnd, DepositionScenario, DischargeConfig, DischargeEnd, Model, RunOptions,
+};
+
+/// The version written into every record.
+pub const VERSION: &str = env!("CARGO_PKG_VERSION");
+
+/// Name of the unsharded results file, and of the merged one.
+pub const RESULTS_FILE: &str = "results.jsonl";
+/// Name of the pile records file.
+pub const PILES_FILE: &str = "depositions.jsonl";
+
+/// A sweep file (`scenarios/sweeps/*.json`).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SweepConfig {
+    /// Free text.
+    #[serde(default)]
+    pub description: String,
+    /// Rolling-resistance models (MODEL §3.3): `none`, `fixed`, `contact_length`.
+    pub models: Vec<Model>,
+    /// Contact-length readings the `contact_length` model is run with (default: the model's default, chord).
+    #[serde(default = "default_rules")]
+    pub rules: Vec<ContactLengthRule>,
+    /// Substrate lengths L (d).
+    pub lengths: Vec<f64>,
+    /// Seeds of the rain: a list, or `{"first": 1, "count": 16}`.
+    pub seeds: SeedSpec,
+    /// Orifice widths w (d): a list, or `{"from": 1, "to": 9, "step": 0.4}` (both ends included).
+    pub widths: WidthSpec,
+    /// Optional refinement near the σ_h peak.
+    #[serde(default)]
+    pub refine: Option<RefineSpec>,
+    /// Engine of every pile (default native: the faster one; both give bit-identical piles).
+    #[serde(default = "default_engine")]
+    pub engine: EngineKind,
+    /// A JSON merge patch (RFC 7386) applied to every pile's deposition scenario
+    /// (`{"deposition": {...}, "laws": {...}}`), after the model preset.
+    #[serde(default)]
+    pub scenario: Option<serde_json::Value>,
+    /// A JSON merge patch applied to the discharge settings (`max_time`, `equilibrium`, ...).
+    #[serde(default)]
+    pub discharge: Option<serde_json::Value>,
+    /// Run the unmodified protocol too (default true); false runs only the variants.
+    #[serde(default = "default_true")]
+    pub baseline: bool,
+    /// Parameter variations, each run through the whole sweep beside the baseline.
+    #[serde(default)]
+    pub variants: Vec<Variant>,
+}
+
+fn default_rules() -> Vec<ContactLengthRule> {
+    vec![ContactLengthRule::default()]
+}
+fn default_engine() -> EngineKind {
+    EngineKind::Native
+}
+fn default_true() -> bool {
+    true
+}
+
+/// Seeds of a sweep.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(untagged)]
+pub enum SeedSpec {
+    /// Explicit seeds.
+    List(Vec<u64>),
+    /// `first, first + 1, ..., first + count − 1`.
+    Range {
+        /// First seed.
+        first: u64,
+        /// Number of seeds.
+        count: u64,
+    },
+}
+
+/// Widths of a sweep.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(untagged)]
+pub enum WidthSpec {
+    /// Explicit widths.
+    List(Vec<f64>),
+    /// `from, from + step, ...` up to `to` (included when on the grid).
+    Range {
+        /// First width.
+        from: f64,
+        /// Last width.
+        to: f64,
+        /// Spacing.
+        step: f64,
+    },
+}
+
+/// Refinement near the σ_h peak.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RefineSpec {
+    /// Spacing of the added widths (d).
+    pub step: f64,
+    /// Half-width of the refined window around the coarse peak (d).
+    pub span: f64,
+}
+
+/// A named parameter variation.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Variant {
+    /// Name, used in file names and records (letters, digits, `-`, `_`, `.`).
+    pub name: String,
+    /// Free text.
+    #[serde(default)]
+    pub description: String,
+    /// Merge patch over the pile's deposition scenario (after the sweep's own `scenario` patch).
+    #[serde(default)]
+    pub scenario: Option<serde_json::Value>,
+    /// Merge patch over the discharge settings (after the sweep's own `discharge` patch).
+    #[serde(default)]
+    pub discharge: Option<serde_json::Value>,
+}
+
+/// Rounds a width to the 1e-9 grid, so that widths computed as `from + i step` compare and key exactly.
+fn snap(w: f64) -> f64 {
+    (w * 1e9).round() / 1e9
+}
+
+impl SeedSpec {
+    fn seeds(&self) -> Vec<u64> {
+        match self {
+            SeedSpec::List(v) => v.clone(),
+            SeedSpec::Range { first, count } => (*first..first + count).collect(),
+        }
+    }
+}
+
+impl WidthSpec {
+    fn widths(&self) -> Vec<f64> {
+        match self {
+            WidthSpec::List(v) => v.iter().map(|&w| snap(w)).collect(),
+            WidthSpec::Range { from, to, step } => {
+                let n = ((to - from) / step + 1e-9).floor() as usize;
+                (0..=n).map(|i| snap(from + i as f64 * step)).collect()
+            }
+        }
+    }
+}
+
+/// A pile of the sweep: what determines it.
+#[derive(Clone, Debug, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
+pub struct PileKey {
+    /// Model name (`none`, `fixed`, `contact_length`).
+    pub model: String,
+    /// Contact-length reading, for the contact-length model.
+    pub rule: Option<String>,
+    /// Variant name ("" for the baseline).
+    pub variant: String,
+    /// L, as its bits' decimal text (exact, hashable): see [`PileKey::length`].
+    length_text: String,
+    /// Seed.
+    pub seed: u64,
+}
+
+impl PileKey {
+    /// L.
+    pub fn length(&self) -> f64 {
+        self.length_text.parse().expect("written by format!")
+    }
+
+    /// The file stem of the pile: `contact_length-chord-L50-s3`, `fixed+en0.1-L25-s1`.
+    pub fn stem(&self) -> String {
+        let mut s = self.model.clone();
+        if let Some(r) = &self.rule {
+            s.push('-');
+            s.push_str(r);
+        }
+        if !self.variant.is_empty() {
+            s.push('+');
+            s.push_str(&self.variant);
+        }
+        format!("{s}-L{}-s{}", self.length_text, self.seed)
+    }
+
+    /// The (model, rule, variant, L) group the pile belongs to.
+    fn group(&self) -> (String, Option<String>, String, String) {
+        (
+            self.model.clone(),
+            self.rule.clone(),
+            self.variant.clone(),
+            self.length_text.clone(),
+        )
+    }
+}
+
+/// One discharge: the line a sweep appends to its results (MODEL §6).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct DischargeRecord {
+    /// Model name.
+    pub model: String,
+    /// Contact-length reading, or null.
+    pub rule: Option<String>,
+    /// Variant name ("" for the baseline).
+    pub variant: String,
+    /// Substrate length L.
+    pub length: f64,
+    /// Seed of the pile.
+    pub seed: u64,
+    /// Requested orifice width w.
+    pub width: f64,
+    /// Actual free gap.
+    pub gap: Option<f64>,
+    /// Height over the centre before.
+    pub h0: f64,
+    /// Height over the centre after.
+    pub h: f64,
+    /// clogged | emptied | time_limit.
+    pub outcome: DischargeEnd,
+    /// Free grains before.
+    pub grains_before: usize,
+    /// Grains that left through the orifice.
+    pub discharged: usize,
+    /// Grains that fell past the substrate ends.
+    pub fell_off_ends: usize,
+    /// Engine.
+    pub engine: EngineKind,
+    /// granpile version.
+    pub version: String,
+    /// XXH3 of the pile's deposition scenario (16 hex digits).
+    pub scenario_hash: String,
+    /// Simulated time of the discharge.
+    pub simulated_time: f64,
+    /// Wall time of the pile's deposition (s; 0 when the pile was reused from an earlier run).
+    pub deposition_wall_s: f64,
+    /// Wall time of the discharge (s).
+    pub discharge_wall_s: f64,
+}
+
+/// One pile: the line a sweep appends to `depositions.jsonl`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct PileRecord {
+    /// Model name.
+    pub model: String,
+    /// Contact-length reading, or null.
+    pub rule: Option<String>,
+    /// Variant name.
+    pub variant: String,
+    /// L.
+    pub length: f64,
+    /// Seed.
+    pub seed: u64,
+    /// How the deposition ended.
+    pub outcome: DepositionEnd,
+    /// Grains in the pile.
+    pub grains_in_pile: usize,
+    /// h0.
+    pub h0: f64,
+    /// Free-surface angle (degrees), if measured.
+    pub angle_deg: Option<f64>,
+    /// Rows released.
+    pub rows: u64,
+    /// Scenario hash.
+    pub scenario_hash: String,
+    /// Wall time (s).
+    pub wall_s: f64,
+}
+
+/// Fields that identify a discharge line, read back from any results file.
+#[derive(Deserialize)]
+struct LineKey {
+    model: String,
+    rule: Option<String>,
+    #[serde(default)]
+    variant: String,
+    length: f64,
+    seed: u64,
+    width: f64,
+}
+
+type TaskKey = (PileKey, u64);
+
+fn pile_key(model: &str, rule: Option<&str>, variant: &str, length: f64, seed: u64) -> PileKey {
+    PileKey {
+        model: model.to_string(),
+        rule: rule.map(str::to_string),
+        variant: variant.to_string(),
+        length_text: format!("{length}"),
+        seed,
+    }
+}
+
+/// A shard of a sweep: this process runs the piles whose index modulo `count` is `index`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Shard {
+    /// 0-based index.
+    pub index: usize,
+    /// Number of shards.
+    pub count: usize,
+}
+
+impl Shard {
+    /// The whole sweep.
+    pub const ALL: Shard = Shard { index: 0, count: 1 };
+
+    /// Parses `K/N` (0 ≤ K < N).
+    pub fn parse(text: &str) -> Result<Shard> {
+        let bad = || {
+            Error::input(
+                "--shard",
+                format!("expected K/N with 0 <= K < N (e.g. 0/4), got {text:?}"),
+            )
+        };
+        let (k, n) = text.split_once('/').ok_or_else(bad)?;
+        let (index, count) = (
+            k.trim().parse().map_err(|_| bad())?,
+            n.trim().parse().map_err(|_| bad())?,
+        );
+        if count == 0 || index >= count {
+            return Err(bad());
+        }
+        Ok(Shard { index, count })
+    }
+
+    /// The shard of a Slurm array task: SLURM_ARRAY_TASK_ID − SLURM_ARRAY_TASK_MIN of
+    /// SLURM_ARRAY_TASK_COUNT, if those are set.
+    pub fn from_slurm_env() -> Option<Shard> {
+        let var = |k: &str| std::env::var(k).ok()?.parse::<usize>().ok();
+        let (id, count) = (var("SLURM_ARRAY_TASK_ID")?, var("SLURM_ARRAY_TASK_COUNT")?);
+        let index = id.checked_sub(var("SLURM_ARRAY_TASK_MIN").unwrap_or(0))?;
+        (index < count).then_some(Shard { index, count })
+    }
+
+    fn results_file(self) -> String {
+        if self.count == 1 {
+            RESULTS_FILE.to_string()
+        } else {
+            format!("results.shard-{}-of-{}.jsonl", self.index, self.count)
+        }
+    }
+}
+
+/// How a sweep runs.
+#[derive(Clone, Debug)]
+pub struct SweepOptions {
+    /// Output folder.
+    pub out: PathBuf,
+    /// Worker threads (each task is single-threaded).
+    pub jobs: usize,
+    /// Which part of the sweep this process runs.
+    pub shard: Shard,
+    /// Progress display.
+    pub progress: ProgressMode,
+    /// Set to stop at the next task boundary (SIGINT); finished lines are kept.
+    pub cancel: Arc<AtomicBool>,
+}
+
+/// What a sweep did.
+#[derive(Clone, Debug, Default, PartialEq, Serialize)]
+pub struct SweepSummary {
+    /// Piles of this shard.
+    pub piles: usize,
+    /// Piles deposited now (the others were reused).
+    pub deposited: usize,
+    /// Piles whose deposition did not reach equilibrium (their widths are skipped).
+    pub unsettled: usize,
+    /// Discharges run now.
+    pub discharged: usize,
+    /// Discharges already in the results.
+    pub skipped: usize,
+    /// Groups whose refinement waits for other shards.
+    pub refinement_deferred: usize,
+    /// The results file.
+    pub results: PathBuf,
+    /// Wall time (s).
+    pub wall_s: f64,
+    /// Whether the sweep was interrupted.
+    pub interrupted: bool,
+}
+
+impl fmt::Display for SweepSummary {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        writeln!(
+            f,
+            "piles: {} ({} deposited now, {} reused{})",
+            self.piles,
+            self.deposited,
+            self.piles - self.deposited,
+            if self.unsettled > 0 {
+                format!(
+                    ", {} not at equilibrium: their widths skipped",
+                    self.unsettled
+                )
+            } else {
+                String::new()
+            }
+        )?;
+        writeln!(
+            f,
+            "discharges: {} run now, {} already done",
+            self.discharged, self.skipped
+        )?;
+        if self.refinement_deferred > 0 {
+            writeln!(
+                f,
+                "refinement: {} groups wait for other shards (rerun after all shards are done)",
+                self.refinement_deferred
+            )?;
+        }
+        write!(
+            f,
+            "results: {} ({:.1} s){}",
+            self.results.display(),
+            self.wall_s,
+            if self.interrupted {
+                "; interrupted: rerun the same command to continue"
+            } else {
+                ""
+            }
+        )
+    }
+}
+
+/// A prepared pile: its key, validated scenario and hash.
+#[derive(Clone, Debug)]
+struct PilePlan {
+    key: PileKey,
+    scenario: DepositionScenario,
+    scenario_hash: String,
+    discharge: DischargeConfig,
+}
+
+impl SweepConfig {
+    /// Reads and validates a sweep file; errors name the field (with line and column for syntax and type
+    /// errors) and exit with code 2.
+    pub fn load(path: &Path) -> Result<Self> {
+        let text = fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+        Self::from_json(&text).map_err(|e| match e {
+            Error::Input { field, message } => Error::Input {
+                field: format!("{}: {field}", path.display()),
+                message,
+            },
+            e => e,
+        })
+    }
+
+    /// Parses and validates a sweep.
+    pub fn from_json(text: &str) -> Result<Self> {
+        let de = &mut serde_json::Deserializer::from_str(text);
+        let cfg: SweepConfig = serde_path_to_error::deserialize(de).map_err(|e| {
+            let path = e.path().to_string();
+            let inner = e.into_inner();
+            Error::input(
+                if path == "." { "sweep".into() } else { path },
+                format!("{inner} (see scenarios/sweeps/quick.json for an example)"),
+            )
+        })?;
+        cfg.validate()?;
+        Ok(cfg)
+    }
+
+    fn validate(&self) -> Result<()> {
+        let positive = |field: &str, v: f64| -> Result<()> {
+            if v.is_finite() && v > 0.0 {
+                Ok(())
+            } else {
+                Err(Error::input(
+                    field,
+                    format!("must be a finite number > 0 (in d), got {v}"),
+                ))
+            }
+        };
+        if self.models.is_empty() {
+            return Err(Error::input(
+                "models",
+                "give at least one model: none, fixed or contact_length",
+            ));
+        }
+        if self.rules.is_empty() {
+            return Err(Error::input(
+                "rules",
+                "give at least one contact-length reading (chord or overlap), or leave the field out",
+            ));
+        }
+        if self.lengths.is_empty() {
+            return Err(Error::input(
+                "lengths",
+                "give at least one substrate length L",
+            ));
+        }
+        for (i, &l) in self.lengths.iter().enumerate() {
+            positive(&format!("lengths[{i}]"), l)?;
+        }
+        if self.seeds.seeds().is_empty() {
+            return Err(Error::input(
+                "seeds",
+                "give at least one seed (or count ≥ 1)",
+            ));
+        }
+        match &self.widths {
+            WidthSpec::List(v) => {
+                if v.is_empty() {
+                    return Err(Error::input("widths", "give at least one width"));
+                }
+                for (i, &w) in v.iter().enumerate() {
+                    positive(&format!("widths[{i}]"), w)?;
+                }
+            }
+            WidthSpec::Range { from, to, step } => {
+                positive("widths.from", *from)?;
+                positive("widths.step", *step)?;
+                if !(to.is_finite() && to >= from) {
+                    return Err(Error::input(
+                        "widths.to",
+                        format!("must be a finite number ≥ widths.from = {from}, got {to}"),
+                    ));
+                }
+                if (to - from) / step > 10_000.0 {
+                    return Err(Error::input(
+                        "widths.step",
+                        "more than 10000 widths: use a larger step",
+                    ));
+                }
+            }
+        }
+        if let Some(r) = &self.refine {
+            positive("refine.step", r.step)?;
+            positive("refine.span", r.span)?;
+        }
+        if !self.baseline && self.variants.is_empty() {
+            return Err(Error::input(
+                "baseline",
+                "false with no variants leaves nothing to run",
+            ));
+        }
+        let mut names = BTreeSet::new();
+        for (i, v) in self.variants.iter().enumerate() {
+            let ok = !v.name.is_empty()
+                && v.name
+                    .chars()
+                    .all(|c| c.is_ascii_alphanumeric() || "-_.".contains(c));
+            if !ok {
+                return Err(Error::input(
+                    format!("variants[{i}].name"),
+                    format!(
+                        "{:?}: use a non-empty name of letters, digits, '-', '_', '.'",
+                        v.name
+                    ),
+                ));
+            }
+            if !names.insert(&v.name) {
+                return Err(Error::input(
+                    format!("variants[{i}].name"),
+                    format!("{:?} is used twice", v.name),
+                ));
+            }
+        }
+        // Every pile's scenario must be valid: build them all once, before anything runs.
+        self.plans().map(|_| ())
+    }
+
+    /// Every pile of the sweep, in canonical order, with its validated scenario.
+    fn plans(&self) -> Result<Vec<PilePlan>> {
+        let mut variants: Vec<(
+            String,
+            Option<&serde_json::Value>,
+            Option<&serde_json::Value>,
+            String,
+        )> = Vec::new();
+        if self.baseline {
+            variants.push((String::new(), None, None, "scenario".into()));
+        }
+        for (i, v) in self.variants.iter().enumerate() {
+            variants.push((
+                v.name.clone(),
+                v.scenario.as_ref(),
+                v.discharge.as_ref(),
+                format!("variants[{i}]"),
+            ));
+        }
+        let mut plans = Vec::new();
+        for (vname, vscen, vdis, vfield) in &variants {
+            let discharge = patched(
+                &DischargeConfig::default(),
+                [self.discharge.as_ref(), *vdis],
+                &format!("{vfield}.discharge"),
+            )?;
+            for &model in &self.models {
+                let rules: Vec<Option<ContactLengthRule>> = if model == Model::ContactLength {
+                    self.rules.iter().copied().map(Some).collect()
+                } else {
+                    vec![None]
+                };
+                for rule in rules {
+                    for &length in &self.lengths {
+                        for seed in self.seeds.seeds() {
+                            let mut preset =
+                                DepositionScenario::preset(model, length, self.engine, seed);
+                            if let Some(r) = rule {
+                                preset.laws.rolling = RollingConfig::ContactLength {
+                                    rule: r,
+                                    gamma_r: 0.0,
+                                };
+                            }
+                            let scenario: DepositionScenario =
+                                patched(&preset, [self.scenario.as_ref(), *vscen], vfield)?;
+                            // The one scenario parser validates it (fields, bounds, stability).
+                            let text = serde_json::to_string(&scenario).expect("serialisable");
+                            let scenario = DepositionScenario::from_json(&text)
+                                .map_err(|e| prefix_field(e, vfield))?;
+                            let hash =
+                                format!("{:016x}", xxhash_rust::xxh3::xxh3_64(text.as_bytes()));
+                            let (mname, rname) = model_names(&scenario.laws.rolling);
+                            plans.push(PilePlan {
+                                key: pile_key(mname, rname, vname, length, seed),
+                                scenario,
+                                scenario_hash: hash,
+                                discharge: discharge.clone(),
+                            });
+                        }
+                    }
+                }
+            }
+        }
+        let mut seen = BTreeSet::new();
+        for p in &plans {
+            if !seen.insert(p.key.clone()) {
+                return Err(Error::input(
+                    "models",
+                    format!(
+                        "the pile {} appears twice: a model or rule is listed twice",
+                        p.key.stem()
+                    ),
+                ));
+            }
+        }
+        Ok(plans)
+    }
+}
+
+/// The record's model and rule names for a rolling law (a variant may change the model itself).
+fn model_names(r: &RollingConfig) -> (&'static str, Option<&'static str>) {
+    match r {
+        RollingConfig::None => ("none", None),
+        RollingConfig::Fixed { .. } => ("fixed", None),
+        RollingConfig::ContactLength { rule, .. } => (
+            "contact_length",
+            Some(match rule {
+                ContactLengthRule::Chord => "chord",
+                ContactLengthRule::Overlap => "overlap",
+            }),
+        ),
+    }
+}
+
+fn prefix_field(e: Error, prefix: &str) -> Error {
+    match e {
+        Error::Input { field, message } => Error::input(format!("{prefix}: {field}"), message),
+        e => e,
+    }
+}
+
+/// `base` with the merge patches applied in order, read back as a `T`.
+fn patched<'a, T: Serialize + serde::de::DeserializeOwned>(
+    base: &T,
+    patches: impl IntoIterator<Item = Option<&'a serde_json::Value>>,
+    field: &str,
+) -> Result<T> {
+    let mut value = serde_json::to_value(base).expect("serialisable");
+    for p in patches.into_iter().flatten() {
+        json_patch::merge(&mut value, p);
+    }
+    serde_path_to_error::deserialize(value).map_err(|e| {
+        let path = e.path().to_string();
+        Error::input(
+            format!("{field}.{path}"),
+            format!("{} (in the merged settings)", e.into_inner()),
+        )
+    })
+}
+
+/// Appends whole lines to a file, one `write` each, flushed to disk before returning.
+struct LineSink {
+    file: Mutex<File>,
+}
+
+impl LineSink {
+    /// Opens `path` for appending, cutting a torn last line.
+    fn open(path: &Path) -> Result<Self> {
+        let mut file = OpenOptions::new()
+            .create(true)
+            .read(true)
+            .append(true)
+            .open(path)
+            .map_err(|e| Error::io(path, e))?;
+        let len = file.metadata().map_err(|e| Error::io(path, e))?.len();
+        if len > 0 {
+            let text = fs::read(path).map_err(|e| Error::io(path, e))?;
+            let keep = text.iter().rposition(|&b| b == b'\n').map_or(0, |i| i + 1) as u64;
+            if keep < len {
+                file.set_len(keep).map_err(|e| Error::io(path, e))?;
+                file.seek(SeekFrom::End(0))
+                    .map_err(|e| Error::io(path, e))?;
+            }
+        }
+        Ok(Self {
+            file: Mutex::new(file),
+        })
+    }
+
+    fn append<T: Serialize>(&self, record: &T, path: &Path) -> Result<()> {
+        let mut line = serde_json::to_vec(record).expect("serialisable");
+        line.push(b'\n');
+        let mut f = self.file.lock().expect("no panics while holding the sink");
+        f.write_all(&line).map_err(|e| Error::io(path, e))?;
+        f.sync_data().map_err(|e| Error::io(path, e))
+    }
+}
+
+/// Result files in `dir`: `results.jsonl` and every shard's.
+pub fn result_files(dir: &Path) -> Result<Vec<PathBuf>> {
+    let mut files = Vec::new();
+    if let Ok(entries) = fs::read_dir(dir) {
+        for e in entries {
+            let p = e.map_err(|e| Error::io(dir, e))?.path();
+            let name = p.file_name().and_then(|n| n.to_str()).unwrap_or("");
+            if name == RESULTS_FILE
+                || (name.starts_with("results.shard-") && name.ends_with(".jsonl"))
+            {
+                files.push(p);
+            }
+        }
+    }
+    files.sort();
+    Ok(files)
+}
+
+/// Piles recorded in any `depositions*.jsonl` of `dir` whose deposition did not reach equilibrium.
+fn unsettled_piles(dir: &Path) -> Result<BTreeSet<PileKey>> {
+    let mut out = BTreeSet::new();
+    let Ok(entries) = fs::read_dir(dir) else {
+        return Ok(out);
+    };
+    for e in entries {
+        let p = e.map_err(|e| Error::io(dir, e))?.path();
+        let name = p.file_name().and_then(|n| n.to_str()).unwrap_or("");
+        if !(name.starts_with("depositions") && name.ends_with(".jsonl")) {
+            continue;
+        }
+        let text = fs::read_to_string(&p).map_err(|e| Error::io(&p, e))?;
+        for line in text.lines() {
+            if let Ok(r) = serde_json::from_str::<PileRecord>(line) {
+                if r.outcome != DepositionEnd::Equilibrium {
+                    out.insert(pile_key(
+                        &r.model,
+                        r.rule.as_deref(),
+                        &r.variant,
+                        r.length,
+                        r.seed,
+                    ));
+                }
+            }
+        }
+    }
+    Ok(out)
+}
+
+/// Complete lines of the result files (a torn last line is ignored), with their keys.
+fn read_results(dir: &Path) -> Result<Vec<(TaskKey, serde_json::Value)>> {
+    let mut out = Vec::new();
+    for path in result_files(dir)? {
+        let text = fs::read_to_string(&path).map_err(|e| Error::io(&path, e))?;
+        let complete = text.rfind('\n').map_or("", |i| &text[..=i]);
+        for (n, line) in complete.lines().enumerate() {
+            if line.trim().is_empty() {
+                continue;
+            }
+            let bad = |m: String| Error::input(format!("{}:{}", path.display(), n + 1), m);
+            let value: serde_json::Value =
+                serde_json::from_str(line).map_err(|e| bad(format!("not a JSON line: {e}")))?;
+            let k: LineKey = serde_json::from_value(value.clone())
+                .map_err(|e| bad(format!("not a discharge record: {e}")))?;
+            let pile = pile_key(&k.model, k.rule.as_deref(), &k.variant, k.length, k.seed);
+            out.push(((pile, snap(k.width).to_bits()), value));
+        }
+    }
+    Ok(out)
+}
+
+/// Runs (this shard of) a sweep; returns what it did. Finished lines survive any interruption.
+pub fn run(cfg: &SweepConfig, opts: &SweepOptions) -> Result<SweepSummary> {
+    let t0 = Instant::now();
+    let plans: Vec<PilePlan> = cfg
+        .plans()?
+        .into_iter()
+        .enumerate()
+        .filter(|(i, _)| i % opts.shard.count == opts.shard.index)
+        .map(|(_, p)| p)
+        .collect();
+    let piles_dir = opts.out.join("piles");
+    fs::create_dir_all(&piles_dir).map_err(|e| Error::io(&piles_dir, e))?;
+    fsio::write_json(&opts.out.join("sweep.json"), cfg)?;
+    let results_path = opts.out.join(opts.shard.results_file());
+    let sink = LineSink::open(&results_path)?;
+    let piles_path = opts.out.join(if opts.shard.count == 1 {
+        PILES_FILE.to_string()
+    } else {
+        format!(
+            "depositions.shard-{}-of-{}.jsonl",
+            opts.shard.index, opts.shard.count
+        )
+    });
+    let pile_sink = LineSink::open(&piles_path)?;
+
+    let done: BTreeSet<TaskKey> = read_results(&opts.out)?
+        .into_iter()
+        .map(|(k, _)| k)
+        .collect();
+    let coarse = cfg.widths.widths();
+    let mut summary = SweepSummary {
+        piles: plans.len(),
+        results: results_path.clone(),
+        ..Default::default()
+    };
+
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(opts.jobs.max(1))
+        .build()
+        .map_err(|e| Error::input("--jobs", format!("cannot start {} threads: {e}", opts.jobs)))?;
+
+    // Pass 1: the coarse widths; pass 2: the refinement, from every result visible in the folder.
+    let mut pass_widths: HashMap<PileKey, Vec<f64>> = plans
+        .iter()
+        .map(|p| (p.key.clone(), coarse.clone()))
+        .collect();
+    for pass in 0..2 {
+        if pass == 1 {
+            let Some(refine) = &cfg.refine else { break };
+            let (extra, deferred) =
+                refinement(&opts.out, cfg, &plans, &read_results(&opts.out)?, refine)?;
+            summary.refinement_deferred = deferred;
+            pass_widths = extra;
+        }
+        let todo: Vec<(&PilePlan, Vec<f64>)> = plans
+            .iter()
+            .filter_map(|p| {
+                let ws: Vec<f64> = pass_widths
+                    .get(&p.key)?
+                    .iter()
+                    .copied()
+                    .filter(|w| !done.contains(&(p.key.clone(), w.to_bits())))
+                    .collect();
+                summary.skipped += pass_widths[&p.key].len() - ws.len();
+                (!ws.is_empty()).then_some((p, ws))
+            })
+            .collect();
+        if todo.is_empty() {
+            continue;
+        }
+        let total: usize = todo.iter().map(|(_, ws)| ws.len() + 1).sum();
+        let label = if pass == 0 { "sweep" } else { "refine" };
+        let progress = Progress::new(opts.progress, label, total as u64);
+        let counts = Mutex::new((0usize, 0usize, 0usize));
+        let outcome: Result<()> = pool.install(|| {
+            todo.par_iter()
+                .try_for_each(|(plan, widths)| -> Result<()> {
+                    if opts.cancel.load(Ordering::Relaxed) {
+                        return Ok(());
+                    }
+                    let pile = ensure_pile(plan, &piles_dir, &pile_sink, &piles_path)?;
+                    progress.inc(1, &plan.key.stem());
+                    let Some((cp, h0_wall)) = pile else {
+                        counts.lock().unwrap().2 += 1;
+                        progress.inc(widths.len() as u64, "");
+                        return Ok(());
+                    };
+                    if h0_wall > 0.0 {
+                        counts.lock().unwrap().0 += 1;
+                    }
+                    widths.par_iter().try_for_each(|&w| -> Result<()> {
+                        if opts.cancel.load(Ordering::Relaxed) {
+                            return Ok(());
+                        }
+                        let record = discharge_one(plan, &cp, w, h0_wall)?;
+                        sink.append(&record, &results_path)?;
+                        counts.lock().unwrap().1 += 1;
+                        progress.inc(1, &format!("{} w={w}", plan.key.stem()));
+                        Ok(())
+                    })
+                })
+        });
+        progress.finish();
+        outcome?;
+        let (dep, dis, unsettled) = *counts.lock().unwrap();
+        summary.deposited += dep;
+        summary.discharged += dis;
+        summary.unsettled = summary.unsettled.max(unsettled);
+        if opts.cancel.load(Ordering::Relaxed) {
+            summary.interrupted = true;
+            break;
+        }
+    }
+    summary.wall_s = t0.elapsed().as_secs_f64();
+    Ok(summary)
+}
+
+/// The pile's checkpoint, deposited now or reused; `None` if its deposition did not reach equilibrium.
+/// The f64 is the deposition's wall time (0 when reused).
+fn ensure_pile(
+    plan: &PilePlan,
+    dir: &Path,
+    sink: &LineSink,
+    sink_path: &Path,
+) -> Result<Option<(Checkpoint, f64)>> {
+    let path = dir.join(format!("{}.ckpt", plan.key.stem()));
+    let expected = serde_json::to_value(&plan.scenario).expect("serialisable");
+    if path.exists() {
+        let cp = Checkpoint::load(&path)?;
+        if cp.scenario != expected {
+            return Err(Error::input(
+                "--out",
+                format!(
+                    "{} holds a pile of another scenario (the sweep file changed?); use a new --out folder",
+                    path.display()
+                ),
+            ));
+        }
+        return Ok(Some((cp, 0.0)));
+    }
+    let outcome = protocol::deposit_scenario(&plan.scenario, &RunOptions::default())?;
+    let r = &outcome.report;
+    let record = PileRecord {
+        model: plan.key.model.clone(),
+        rule: plan.key.rule.clone(),
+        variant: plan.key.variant.clone(),
+        length: plan.key.length(),
+        seed: plan.key.seed,
+        outcome: r.outcome,
+        grains_in_pile: r.grains_in_pile,
+        h0: r.h0,
+        angle_deg: r.surface.as_ref().map(|s| s.angle_deg),
+        rows: r.rows,
+        scenario_hash: plan.scenario_hash.clone(),
+        wall_s: r.wall_time_s,
+    };
+    fsio::write_json(&dir.join(format!("{}.json", plan.key.stem())), r)?;
+    if r.outcome != DepositionEnd::Equilibrium {
+        sink.append(&record, sink_path)?;
+        return Ok(None);
+    }
+    // The checkpoint is the proof the pile is done: written last, atomically.
+    outcome.checkpoint.save(&path)?;
+    sink.append(&record, sink_path)?;
+    Ok(Some((
+        outcome.checkpoint,
+        r.wall_time_s.max(f64::MIN_POSITIVE),
+    )))
+}
+
+fn discharge_one(
+    plan: &PilePlan,
+    cp: &Checkpoint,
+    width: f64,
+    dep_wall: f64,
+) -> Result<DischargeRecord> {
+    let o = protocol::discharge(cp, width, &plan.discharge, &RunOptions::default())?;
+    let r = o.result;
+    Ok(DischargeRecord {
+        model: plan.key.model.clone(),
+        rule: plan.key.rule.clone(),
+        variant: plan.key.variant.clone(),
+        length: plan.key.length(),
+        seed: plan.key.seed,
+        width,
+        gap: r.gap,
+        h0: r.h0,
+        h: r.h,
+        outcome: r.outcome,
+        grains_before: r.grains_before,
+        discharged: r.discharged,
+        fell_off_ends: r.fell_off_ends,
+        engine: r.engine,
+        version: VERSION.to_string(),
+        scenario_hash: plan.scenario_hash.clone(),
+        simulated_time: r.simulated_time,
+        deposition_wall_s: if dep_wall > f64::MIN_POSITIVE {
+            dep_wall
+        } else {
+            0.0
+        },
+        discharge_wall_s: r.wall_time_s,
+    })
+}
+
+/// The refined widths of each pile, and the number of groups whose coarse results are not all there yet.
+fn refinement(
+    dir: &Path,
+    cfg: &SweepConfig,
+    plans: &[PilePlan],
+    results: &[(TaskKey, serde_json::Value)],
+    refine: &RefineSpec,
+) -> Result<(HashMap<PileKey, Vec<f64>>, usize)> {
+    let coarse = cfg.widths.widths();
+    let seeds = cfg.seeds.seeds();
+    // h per (group, width bits, seed), over time-limit-free coarse results.
+    let mut h: BTreeMap<_, BTreeMap<u64, Vec<f64>>> = BTreeMap::new();
+    let mut have: BTreeMap<_, usize> = BTreeMap::new();
+    let coarse_bits: BTreeSet<u64> = coarse.iter().map(|w| w.to_bits()).collect();
+    for ((pile, wbits), v) in results {
+        if !coarse_bits.contains(wbits) {
+            continue;
+        }
+        *have.entry(pile.group()).or_default() += 1;
+        if v.get("outcome").and_then(|o| o.as_str()) == Some("time_limit") {
+            continue;
+        }
+        let hv = v.get("h").and_then(|x| x.as_f64()).unwrap_or(0.0);
+        h.entry(pile.group())
+            .or_default()
+            .entry(*wbits)
+            .or_default()
+            .push(hv);
+    }
+    let mut unsettled: BTreeMap<_, usize> = BTreeMap::new();
+    for pile in unsettled_piles(dir)? {
+        *unsettled.entry(pile.group()).or_default() += 1;
+    }
+    let mut extra = HashMap::new();
+    let mut deferred = BTreeSet::new();
+    let groups: BTreeSet<_> = plans.iter().map(|p| p.key.group()).collect();
+    let mut peaks = BTreeMap::new();
+    for g in groups {
+        // Piles of the group that did not reach equilibrium have no lines; only the others are awaited.
+        let settled = seeds.len() - unsettled.get(&g).copied().unwrap_or(0);
+        if have.get(&g).copied().unwrap_or(0) < settled * coarse.len() {
+            deferred.insert(g);
+            continue;
+        }
+        let by_w = h.get(&g).cloned().unwrap_or_default();
+        let peak = coarse
+            .iter()
+            .map(|w| {
+                (
+                    *w,
+                    std_dev(by_w.get(&w.to_bits()).map(Vec::as_slice).unwrap_or(&[])),
+                )
+            })
+            .fold((coarse[0], f64::NEG_INFINITY), |a, b| {
+                if b.1 > a.1 {
+                    b
+                } else {
+                    a
+                }
+            })
+            .0;
+        peaks.insert(g, peak);
+    }
+    let n = (refine.span / refine.step + 1e-9).floor() as i64;
+    for p in plans {
+        let Some(&peak) = peaks.get(&p.key.group()) else {
+            continue;
+        };
+        let ws: Vec<f64> = (-n..=n)
+            .map(|k| snap(peak + k as f64 * refine.step))
+            .filter(|w| *w > 0.0 && !coarse_bits.contains(&w.to_bits()))
+            .collect();
+        extra.insert(p.key.clone(), ws);
+    }
+    Ok((extra, deferred.len()))
+}
+
+/// Sample standard deviation (n − 1); 0 for fewer than two values.
+fn std_dev(v: &[f64]) -> f64 {
+    if v.len() < 2 {
+        return 0.0;
+    }
+    let mean = v.iter().sum::<f64>() / v.len() as f64;
+    (v.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (v.len() - 1) as f64).sqrt()
+}
+
+/// Merges every result file in `dir` into one canonical `results.jsonl` (sorted by key, duplicates dropped
+/// when identical but for wall times, refused otherwise); returns the number of lines.
+pub fn merge(dir: &Path) -> Result<usize> {
+    let mut merged: BTreeMap<TaskKey, serde_json::Value> = BTreeMap::new();
+    for (key, value) in read_results(dir)? {
+        match merged.get(&key) {
+            Some(old) if strip_times(old) != strip_times(&value) => {
+                return Err(Error::input(
+                    "results",
+                    format!(
+                        "two different results for {} w = {}: the shards ran different sweeps or versions",
+                        key.0.stem(),
+                        f64::from_bits(key.1)
+                    ),
+                ))
+            }
+            Some(_) => {}
+            None => {
+                merged.insert(key, value);
+            }
+        }
+    }
+    let mut bytes = Vec::new();
+    for v in merged.values() {
+        bytes.extend(serde_json::to_vec(v).expect("serialisable"));
+        bytes.push(b'\n');
+    }
+    fsio::atomic_write(&dir.join(RESULTS_FILE), &bytes)?;
+    Ok(merged.len())
+}
+
+/// A record without its wall times: what must agree between two runs of the same task.
+pub fn strip_times(v: &serde_json::Value) -> serde_json::Value {
+    let mut v = v.clone();
+    if let Some(o) = v.as_object_mut() {
+        o.remove("deposition_wall_s");
+        o.remove("discharge_wall_s");
+    }
+    v
+}
+
+/// Reads a results file's complete lines without their wall times, sorted: what two runs of one sweep must
+/// share. (Used by tests and by `merge`'s users to compare runs.)
+pub fn canonical_lines(path: &Path) -> Result<Vec<String>> {
+    let f = File::open(path).map_err(|e| Error::io(path, e))?;
+    let mut lines = Vec::new();
+    for line in BufReader::new(f).lines() {
+        let line = line.map_err(|e| Error::io(path, e))?;
+        if line.trim().is_empty() {
+            continue;
+        }
+        let v: serde_json::Value = serde_json::from_str(&line)
+            .map_err(|e| Error::input(path.display().to_string(), e.to_string()))?;
+        lines.push(strip_times(&v).to_string());
+    }
+    lines.sort();
+    Ok(lines)
+}
+
+/// Writes a Slurm job-array script (`DIR/slurm/sweep.sbatch`) and its submitter (`DIR/slurm/submit.sh`):
+/// `tasks` array tasks of `cpus` cores, a second array for the refinement if the sweep refines, then a merge.
+pub fn emit_slurm(
+    sweep_file: &Path,
+    cfg: &SweepConfig,
+    out: &Path,
+    tasks: usize,
+    cpus: usize,
+) -> Result<PathBuf> {
+    let exe = std::env::current_exe().map_err(|e| Error::io("granpile", e))?;
+    let sweep = fs::canonicalize(sweep_file).map_err(|e| Error::io(sweep_file, e))?;
+    fs::create_dir_all(out).map_err(|e| Error::io(out, e))?;
+    let out = fs::canonicalize(out).map_err(|e| Error::io(out, e))?;
+    let dir = out.join("slurm");
+    let q = |p: &Path| format!("'{}'", p.display().to_string().replace('\'', "'\\''"));
+    let sbatch = format!(
+        "#!/bin/bash\n\
+         # granpile sweep as a Slurm job array: task K of N runs every pile whose index mod N is K.\n\
+         #SBATCH --job-name=granpile-sweep\n\
+         #SBATCH --array=0-{last}\n\
+         #SBATCH --cpus-per-task={cpus}\n\
+         #SBATCH --output={log}/%A_%a.out\n\
+         set -euo pipefail\n\
+         exec {exe} sweep {sweep} --out {out} --jobs \"${{SLURM_CPUS_PER_TASK:-{cpus}}}\" --progress never\n",
+        last = tasks - 1,
+        log = q(&dir),
+        exe = q(&exe),
+        sweep = q(&sweep),
+        out = q(&out),
+    );
+    let refine = if cfg.refine.is_some() {
+        "# The refinement needs every coarse result: a second pass of the array after the first.\n\
+         jid=$(sbatch --parsable --dependency=afterok:$jid \"$here/sweep.sbatch\")\n"
+    } else {
+        ""
+    };
+    let submit = format!(
+        "#!/bin/bash\n\
+         # Submits the sweep array{r}, then merges the shards into results.jsonl. Prints the merge job's id.\n\
+         set -euo pipefail\n\
+         here=$(cd \"$(dirname \"$0\")\" && pwd)\n\
+         jid=$(sbatch --parsable \"$here/sweep.sbatch\")\n\
+         {refine}\
+         sbatch --parsable --dependency=afterok:$jid --job-name=granpile-merge --output={log}/merge.out \
+         --wrap \"{exe} sweep {sweep} --out {out} --merge\"\n",
+        r = if cfg.refine.is_some() { " (twice: coarse, then refinement)" } else { "" },
+        log = q(&dir),
+        exe = q(&exe),
+        sweep = q(&sweep),
+        out = q(&out),
+    );
+    fs::create_dir_all(&dir).map_err(|e| Error::io(&dir, e))?;
+    let script = dir.join("sweep.sbatch");
+    fsio::atomic_write(&script, sbatch.as_bytes())?;
+    let submitter = dir.join("submit.sh");
+    fsio::atomic_write(&submitter, submit.as_bytes())?;
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::PermissionsExt;
+        for p in [&script, &submitter] {
+            fs::set_permissions(p, fs::Permissions::from_mode(0o755))
+                .map_err(|e| Error::io(p, e))?;
+        }
+    }
+    Ok(submitter)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn widths_lie_on_a_grid_that_includes_both_ends() {
+        let w = WidthSpec::Range {
+            from: 1.0,
+            to: 2.0,
+            step: 0.2,
+        }
+        .widths();
+        assert_eq!(w, vec![1.0, 1.2, 1.4, 1.6, 1.8, 2.0]);
+    }
+
+    #[test]
+    fn shards_parse_and_refuse_out_of_range() {
+        assert_eq!(Shard::parse("1/4").unwrap(), Shard { index: 1, count: 4 });
+        for bad in ["4/4", "1", "a/2", "0/0"] {
+            let e = Shard::parse(bad).unwrap_err().to_string();
+            assert!(e.starts_with("--shard:"), "{e}");
+        }
+    }
+
+    #[test]
+    fn a_torn_last_line_is_cut_before_appending() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("r.jsonl");
+        fs::write(&p, "{\"a\":1}\n{\"a\":").unwrap();
+        let sink = LineSink::open(&p).unwrap();
+        sink.append(&serde_json::json!({"a": 2}), &p).unwrap();
+        assert_eq!(fs::read_to_string(&p).unwrap(), "{\"a\":1}\n{\"a\":2}\n");
+    }
+
+    #[test]
+    fn merge_patches_reach_the_scenario_and_are_validated() {
+        let cfg = SweepConfig::from_json(
+            r#"{"models": ["fixed"], "lengths": [10], "seeds": [1], "widths": [2],
+                "variants": [{"name": "en0.1", "scenario": {"laws": {"normal": {"e_n": 0.1}}}}]}"#,
+        )
+        .unwrap();
+        let plans = cfg.plans().unwrap();
+        assert_eq!(plans.len(), 2);
+        assert_ne!(plans[0].scenario_hash, plans[1].scenario_hash);
+        assert_eq!(plans[1].key.stem(), "fixed+en0.1-L10-s1");
+        let e = SweepConfig::from_json(
+            r#"{"models": ["fixed"], "lengths": [10], "seeds": [1], "widths": [2],
+                "variants": [{"name": "bad", "scenario": {"laws": {"normal": {"k_n": -1}}}}]}"#,
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(e.contains("variants[0]") && e.contains("k_n"), "{e}");
+    }
+}
