@@ -11,6 +11,7 @@
 //! Entry points take [`RunOptions`] (progress display, checkpoint path). A scenario file for a deposition is
 //! a [`DepositionScenario`]; [`Model`] names the three rolling-resistance presets.
 
+pub mod arch;
 pub mod config;
 pub mod deposit;
 pub mod discharge;

@@ -46,6 +46,7 @@ use crate::error::{Error, Result};
 use crate::io::checkpoint::Checkpoint;
 use crate::io::fsio;
 use crate::progress::{Progress, ProgressMode};
+use crate::protocol::arch::find_arch;
 use crate::protocol::{
     self, DepositionEnd, DepositionScenario, DischargeConfig, DischargeEnd, Model, RunOptions,
 };
@@ -273,12 +274,25 @@ pub struct DischargeRecord {
     pub version: String,
     /// XXH3 of the pile's deposition scenario (16 hex digits).
     pub scenario_hash: String,
+    /// The clogging arch (MODEL §6.4), for a clogged discharge: its grains, span and height.
+    pub arch: Option<ArchSummary>,
     /// Simulated time of the discharge.
     pub simulated_time: f64,
     /// Wall time of the pile's deposition (s; 0 when the pile was reused from an earlier run).
     pub deposition_wall_s: f64,
     /// Wall time of the discharge (s).
     pub discharge_wall_s: f64,
+}
+
+/// The arch of a clogged discharge, as a record carries it.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ArchSummary {
+    /// Grains in the arch.
+    pub grains: usize,
+    /// Edge-to-edge span (d).
+    pub span: f64,
+    /// Highest grain top (d).
+    pub height: f64,
 }
 
 /// One pile: the line a sweep appends to `depositions.jsonl`.
@@ -1009,7 +1023,16 @@ fn discharge_one(
 ) -> Result<DischargeRecord> {
     let o = protocol::discharge(cp, width, &plan.discharge, &RunOptions::default())?;
     let r = o.result;
+    let arch = (r.outcome == DischargeEnd::Clogged)
+        .then(|| find_arch(&o.checkpoint.grains))
+        .flatten()
+        .map(|a| ArchSummary {
+            grains: a.grains.len(),
+            span: a.span,
+            height: a.height,
+        });
     Ok(DischargeRecord {
+        arch,
         model: plan.key.model.clone(),
         rule: plan.key.rule.clone(),
         variant: plan.key.variant.clone(),
