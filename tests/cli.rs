@@ -112,7 +112,7 @@ fn check_run(engine: &str, precision: &str) {
     assert!((rows[0][2] - 0.25).abs() < 1e-12, "{:?}", rows[0]);
     // Some row sees the contact (contact from t = 0.2 for ≈ 0.07 ≈ 45 steps, rows every 7 steps).
     assert!(rows.iter().any(|r| r[3] == 1.0 && r[4] > 0.0));
-    // After the impact the kinetic energy is e_n² of the initial one (head-on, no spin: SPEC §3.1).
+    // After the impact the kinetic energy is e_n² of the initial one (head-on, no spin: MODEL §3.1).
     let ke_end = num(&s, "final_kinetic_energy");
     assert!(
         (ke_end / 0.25 - 0.25).abs() < 0.01,
@@ -163,6 +163,15 @@ fn final_state_can_be_switched_off() {
     assert!(fin.is_none());
     assert_eq!(s["engine"], "native");
     assert!(!rows.is_empty());
+}
+
+#[test]
+fn a_scenario_without_engine_runs_on_native() {
+    // One default engine for every command: native (`deposit` has always defaulted to it).
+    let text = IMPACT.replace(r#""engine": "native","#, "");
+    assert!(!text.contains("engine"));
+    let (s, _, _) = run_impact(&text, &[]);
+    assert_eq!(s["engine"], "native");
 }
 
 #[test]

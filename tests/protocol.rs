@@ -18,9 +18,9 @@ use granpile::protocol::{
 };
 
 fn scene(model: Model, length: f64, engine: EngineKind, seed: u64) -> DepositionScenario {
-    let mut s = DepositionScenario::preset(model, length, engine, seed);
-    s.deposition.release_height = Some(12.0f64.min(length));
-    s
+    DepositionScenario::preset(model, length, engine, seed)
+        .and_then(|s| s.edit(|s| s.deposition.release_height = Some(12.0f64.min(length))))
+        .unwrap()
 }
 
 fn run(s: &DepositionScenario) -> DepositionOutcome {
@@ -61,7 +61,9 @@ fn deposits_to_equilibrium(engine: EngineKind) {
     let n = c.len();
     assert!(n > 21 && (c[n - 1] as f64 - c[n - 21] as f64).abs() < 0.01 * c[n - 1] as f64);
     assert_eq!(r.grains_in_pile, r.free_grains);
-    assert!(r.free_grains > 50, "{}", r.free_grains);
+    // The count is chaotic in the rain's details: fixed-l_c piles of L = 20 measured 46–65 grains over seeds
+    // 1, 11, 12 (seed 1 went from 52 to 46 when the onset correction's sliding first step was fixed, issue #6).
+    assert!(r.free_grains > 40, "{}", r.free_grains);
     assert!(r.h0 > 2.0);
     assert_eq!(r.leaks, 0, "a grain got through the intact substrate");
     // Weight is carried by the substrate alone: the reaction is the weight.
@@ -239,8 +241,9 @@ fn discharge_from_file_matches_memory() {
 /// Reaching a phase's time limit is an outcome, never equilibrium; such a pile cannot be discharged.
 #[test]
 fn time_limits_are_outcomes() {
-    let mut s = scene(Model::None, 12.0, EngineKind::Native, 2);
-    s.deposition.max_time = 4.0;
+    let s = scene(Model::None, 12.0, EngineKind::Native, 2)
+        .edit(|s| s.deposition.max_time = 4.0)
+        .unwrap();
     let out = run(&s);
     assert_eq!(out.report.outcome, DepositionEnd::TimeLimit);
     assert_eq!(
@@ -376,7 +379,7 @@ fn measure_protocol() {
     for &engine in &engines {
         for &length in &lengths {
             for model in Model::ALL {
-                let s = DepositionScenario::preset(model, length, engine, 1);
+                let s = DepositionScenario::preset(model, length, engine, 1).unwrap();
                 let t = Instant::now();
                 let out = run(&s);
                 let dep_wall = t.elapsed().as_secs_f64();

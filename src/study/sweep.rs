@@ -48,7 +48,8 @@ use crate::io::fsio;
 use crate::progress::{Progress, ProgressMode};
 use crate::protocol::arch::find_arch;
 use crate::protocol::{
-    self, DepositionEnd, DepositionScenario, DischargeConfig, DischargeEnd, Model, RunOptions,
+    self, DepositionEnd, DepositionScenario, DepositionSpec, DischargeConfig, DischargeEnd, Model,
+    RunOptions,
 };
 
 /// The version written into every record.
@@ -653,14 +654,14 @@ impl SweepConfig {
                     for &length in &self.lengths {
                         for seed in self.seeds.seeds() {
                             let mut preset =
-                                DepositionScenario::preset(model, length, self.engine, seed);
+                                DepositionSpec::preset(model, length, self.engine, seed);
                             if let Some(r) = rule {
                                 preset.laws.rolling = RollingConfig::ContactLength {
                                     rule: r,
                                     gamma_r: 0.0,
                                 };
                             }
-                            let scenario: DepositionScenario =
+                            let scenario: DepositionSpec =
                                 patched(&preset, [self.scenario.as_ref(), *vscen], vfield)?;
                             // The one scenario parser validates it (fields, bounds, stability).
                             let text = serde_json::to_string(&scenario).expect("serialisable");
