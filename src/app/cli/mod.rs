@@ -15,6 +15,7 @@ pub mod discharge;
 pub mod export;
 pub mod render;
 pub mod run;
+pub mod sweep;
 
 use std::io::Write;
 use std::path::Path;
@@ -55,6 +56,8 @@ pub enum Command {
     Render(RenderArgs),
     /// Write a pile (checkpoint or final_state.json) as VTK, LAMMPS data or CSV.
     Export(ExportArgs),
+    /// Run a sweep: models × lengths × seeds × widths, each pile deposited once; results as JSON lines.
+    Sweep(sweep::SweepArgs),
 }
 
 /// Runs a parsed command line.
@@ -66,6 +69,7 @@ pub fn execute(cli: Cli) -> Result<()> {
         Command::Discharge(a) => discharge::execute(a),
         Command::Render(a) => render::execute(a),
         Command::Export(a) => export::execute(a),
+        Command::Sweep(a) => sweep::execute(a),
     }
 }
 
