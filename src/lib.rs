@@ -21,5 +21,6 @@ pub mod io;
 pub mod protocol;
 pub mod scenario;
 pub mod state;
+pub mod study;
 
 pub use granpile_hooks as hooks;
