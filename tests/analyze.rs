@@ -181,7 +181,8 @@ fn recovers_w_t_and_w_c_of_the_synthetic_model() {
 }
 
 /// The reported errors are calibrated: over independent synthetic sweeps, |ŵ_t − w_t| < err about 68% of
-/// the time. Errors twice too large would cover ~95%, twice too small ~38%: both fail here.
+/// the time. Errors twice too large cover 90% within one error and all within two here, twice too small
+/// about 38%: both fail.
 #[test]
 fn bootstrap_errors_are_calibrated() {
     let ws = widths();
@@ -203,8 +204,9 @@ fn bootstrap_errors_are_calibrated() {
     }
     let (c1, c2) = (inside as f64 / total as f64, inside2 as f64 / total as f64);
     eprintln!("coverage: {c1:.3} within 1 error, {c2:.3} within 2 ({total} estimates)");
-    assert!((0.5..=0.88).contains(&c1), "{c1}");
-    assert!(c2 >= 0.85, "{c2}");
+    // 68% and 95% expected; 80 estimates give a standard error of about 0.05 and 0.025.
+    assert!((0.5..=0.85).contains(&c1), "{c1}");
+    assert!((0.85..1.0).contains(&c2), "{c2}");
 }
 
 #[test]
@@ -575,4 +577,55 @@ fn the_record_type_reads_what_it_writes() {
     assert_eq!(r.label().to_string(), "contact_length/chord");
     let again = results::parse_line(&serde_json::to_string(&r).unwrap()).unwrap();
     assert_eq!(r, again);
+}
+
+#[test]
+fn two_lengths_give_an_exact_linear_fit_and_no_power_law() {
+    let lines = synth(TRUTH, &[50.0, 100.0], &widths(), 100, 21);
+    let a = analyze_lines(&lines, &Options::default());
+    let m = &a.models[0];
+    let f = m.fits.linear.as_ref().unwrap();
+    assert_eq!((f.points, f.dof), (2, 0));
+    assert!(f.note.contains("exact fit") && f.w_c_err > 0.0);
+    // Through both points exactly.
+    for e in &m.w_t {
+        assert!((f.w_c + f.a / e.length - e.w_t).abs() < 1e-9);
+    }
+    assert!(m.fits.power_law.is_none());
+    assert!(m.fits.notes.iter().any(|n| n.contains("≥ 3")));
+}
+
+#[test]
+fn the_grid_estimate_can_be_the_reported_one() {
+    let lines = synth(TRUTH, &LENGTHS, &widths(), 100, 31);
+    let grid = analyze_lines(
+        &lines,
+        &Options {
+            peak: PeakMethod::Grid,
+            bootstrap: 200,
+            ..Options::default()
+        },
+    );
+    let parab = analyze_lines(
+        &lines,
+        &Options {
+            bootstrap: 200,
+            ..Options::default()
+        },
+    );
+    for (g, p) in grid.models[0].lengths.iter().zip(&parab.models[0].lengths) {
+        let (tg, tp) = (g.threshold.as_ref().unwrap(), p.threshold.as_ref().unwrap());
+        // The same bootstrap; only the reported estimate differs.
+        assert_eq!((&tg.grid, &tg.parabola), (&tp.grid, &tp.parabola));
+        assert_eq!((tg.w_t, tg.w_t_err), (tg.grid.w_t, tg.grid.err));
+        assert_eq!((tp.w_t, tp.w_t_err), (tp.parabola.w_t, tp.parabola.err));
+        assert_eq!((tg.w_t * 4.0).fract(), 0.0, "on the 0.25 grid");
+        assert!((tg.w_t - TRUTH.w_t(g.length)).abs() <= 3.0 * tg.w_t_err);
+    }
+    let (fg, fp) = (
+        grid.models[0].fits.linear.as_ref().unwrap(),
+        parab.models[0].fits.linear.as_ref().unwrap(),
+    );
+    assert_ne!(fg.w_c, fp.w_c);
+    assert!((fg.w_c - TRUTH.w_c).abs() <= 3.0 * fg.w_c_err);
 }

@@ -426,15 +426,16 @@ impl Figure for WtFigure<'_> {
                 }
             }
         }
+        let yr = padded(y0, y1);
         let mut chart = ChartBuilder::on(root)
             .caption(
-                "threshold w_t against 1/L: w_c + a/L (solid), w_c + a L^-ν (dashed)",
+                "w_t against 1/L: w_c + a/L (solid), w_c + a L^-ν (dashed); hollow: not in the fits",
                 ("sans-serif", 22),
             )
             .margin(16)
             .x_label_area_size(44)
             .y_label_area_size(60)
-            .build_cartesian_2d(0.0..x1, padded(y0, y1))
+            .build_cartesian_2d(0.0..x1, yr.clone())
             .map_err(e)?;
         chart
             .configure_mesh()
@@ -445,10 +446,12 @@ impl Figure for WtFigure<'_> {
             .light_line_style(RGBColor(235, 235, 235))
             .draw()
             .map_err(e)?;
+        // A fit curve stops where it leaves the frame (plotters would run it along the edge).
         let curve = |f: &dyn Fn(f64) -> f64| -> Vec<(f64, f64)> {
             (0..=200)
                 .map(|k| x1 * k as f64 / 200.0)
                 .map(|x| (x, f(x)))
+                .take_while(|&(_, y)| yr.contains(&y))
                 .collect()
         };
         for (k, m) in self.0.iter().enumerate() {

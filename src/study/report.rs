@@ -4,8 +4,14 @@ use std::fmt;
 
 use super::analyze::{Analysis, LengthAnalysis, ModelAnalysis, PeakMethod};
 
-/// A markdown table with columns padded to a common width, every column but the first right-aligned.
+/// A markdown table with columns padded to a common width: numbers right-aligned, text (the first column
+/// and those whose header is in `TEXT_COLUMNS`) left-aligned.
 fn table(header: &[&str], rows: &[Vec<String>]) -> String {
+    let left: Vec<bool> = header
+        .iter()
+        .enumerate()
+        .map(|(k, h)| k == 0 || TEXT_COLUMNS.contains(h))
+        .collect();
     let width = |s: &str| s.chars().count();
     let mut widths: Vec<usize> = header.iter().map(|h| width(h)).collect();
     for row in rows {
@@ -17,7 +23,7 @@ fn table(header: &[&str], rows: &[Vec<String>]) -> String {
         let mut s = String::from("|");
         for (k, (cell, &w)) in cells.zip(&widths).enumerate() {
             let pad = " ".repeat(w - width(cell));
-            if k == 0 {
+            if left[k] {
                 s += &format!(" {cell}{pad} |");
             } else {
                 s += &format!(" {pad}{cell} |");
@@ -28,7 +34,7 @@ fn table(header: &[&str], rows: &[Vec<String>]) -> String {
     let mut out = line(&mut header.iter().copied());
     out += "|";
     for (k, &w) in widths.iter().enumerate() {
-        out += &if k == 0 {
+        out += &if left[k] {
             format!(":{}|", "-".repeat(w + 1))
         } else {
             format!("{}:|", "-".repeat(w + 1))
@@ -40,6 +46,9 @@ fn table(header: &[&str], rows: &[Vec<String>]) -> String {
     }
     out
 }
+
+/// Headers of the text columns.
+const TEXT_COLUMNS: [&str; 4] = ["form", "flagged", "in fit", "note"];
 
 fn num(v: Option<f64>, digits: usize) -> String {
     v.map_or("–".into(), |x| format!("{x:.digits$}"))
@@ -129,7 +138,7 @@ impl fmt::Display for Analysis {
                     "w_c + a/L".into(),
                     pm(l.w_c, l.w_c_err),
                     pm(l.a, l.a_err),
-                    "1".into(),
+                    "1 (fixed)".into(),
                     l.points.to_string(),
                     if l.dof > 0 {
                         format!("{:.2}", l.chi2 / l.dof as f64)
