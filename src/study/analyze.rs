@@ -721,6 +721,7 @@ fn nearest(widths: &[f64], w: f64) -> usize {
 }
 
 fn histogram(width: f64, hs: &[f64], h_max: f64, bins: usize) -> Pdf {
+    let bins = bins.max(1);
     let bin = h_max / bins as f64;
     let mut counts = vec![0; bins];
     for &h in hs {

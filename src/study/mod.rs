@@ -3,7 +3,7 @@
 //!
 //! - [`results`]: the JSON-lines record of one discharge (the contract with the sweep tool), reading and
 //!   merging files;
-//! - [`analyze`]: per model label, L and w: ⟨h⟩, σ_h, P_clog; w_t(L) with a bootstrap error; PDFs of h;
+//! - [`mod@analyze`]: per model label, L and w: ⟨h⟩, σ_h, P_clog; w_t(L) with a bootstrap error; PDFs of h;
 //! - [`fit`]: w_t = w_c + a/L and w_t = w_c + a L^(−ν);
 //! - [`report`]: the markdown report (`Display` of [`Analysis`]); [`plots`]: PNG and SVG figures.
 //!
