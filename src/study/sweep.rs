@@ -1310,13 +1310,13 @@ mod tests {
     fn merge_patches_reach_the_scenario_and_are_validated() {
         let cfg = SweepConfig::from_json(
             r#"{"models": ["fixed"], "lengths": [10], "seeds": [1], "widths": [2],
-                "variants": [{"name": "en0.1", "scenario": {"laws": {"normal": {"e_n": 0.1}}}}]}"#,
+                "variants": [{"name": "en0.2", "scenario": {"laws": {"normal": {"e_n": 0.2}}}}]}"#,
         )
         .unwrap();
         let plans = cfg.plans().unwrap();
         assert_eq!(plans.len(), 2);
         assert_ne!(plans[0].scenario_hash, plans[1].scenario_hash);
-        assert_eq!(plans[1].key.stem(), "fixed+en0.1-L10-s1");
+        assert_eq!(plans[1].key.stem(), "fixed+en0.2-L10-s1");
         let e = SweepConfig::from_json(
             r#"{"models": ["fixed"], "lengths": [10], "seeds": [1], "widths": [2],
                 "variants": [{"name": "bad", "scenario": {"laws": {"normal": {"k_n": -1}}}}]}"#,

@@ -9,6 +9,7 @@
 //!
 //! Every command that builds a scene defaults to the native engine ([`crate::scenario::DEFAULT_ENGINE`]).
 
+pub mod analyze;
 pub mod bench;
 pub mod deposit;
 pub mod discharge;
@@ -58,6 +59,8 @@ pub enum Command {
     Export(ExportArgs),
     /// Run a sweep: models × lengths × seeds × widths, each pile deposited once; results as JSON lines.
     Sweep(sweep::SweepArgs),
+    /// Analyse results files of a sweep: <h>, σ_h, P_clog per width; w_t(L) and the critical width w_c.
+    Analyze(analyze::AnalyzeArgs),
 }
 
 /// Runs a parsed command line.
@@ -70,6 +73,7 @@ pub fn execute(cli: Cli) -> Result<()> {
         Command::Render(a) => render::execute(a),
         Command::Export(a) => export::execute(a),
         Command::Sweep(a) => sweep::execute(a),
+        Command::Analyze(a) => analyze::execute(a),
     }
 }
 
