@@ -88,6 +88,88 @@ pub struct ContactStats {
     pub rolling_at_cap: usize,
     /// Sum of the contact forces exerted on fixed grains by free ones (the substrate reaction is its opposite).
     pub force_on_fixed: [f64; 2],
+    /// The deepest contact between two free grains, relative to the smaller radius (the overlap guard).
+    #[serde(default)]
+    pub deepest_free: DeepestContact,
+    /// The deepest contact of a free grain with a fixed one (a substrate disk: relative to its radius d_s/2).
+    #[serde(default)]
+    pub deepest_fixed: DeepestContact,
+}
+
+/// The touching contact with the largest overlap relative to the smaller of its two radii.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct DeepestContact {
+    /// δ / min(R_i, R_j) (0 when there is no contact).
+    pub fraction: f64,
+    /// δ (d).
+    pub overlap: f64,
+    /// Lower-slot grain id.
+    pub i: GrainId,
+    /// Higher-slot grain id.
+    pub j: GrainId,
+}
+
+impl DeepestContact {
+    /// Keeps the contact of overlap `overlap` and smaller radius `r_min` if it is deeper, relative to that
+    /// radius, than the one kept so far (one multiply and one compare; the division only when it is).
+    #[inline(always)]
+    pub fn record(&mut self, overlap: f64, r_min: f64, i: GrainId, j: GrainId) {
+        if overlap > self.fraction * r_min {
+            *self = Self {
+                fraction: overlap / r_min,
+                overlap,
+                i,
+                j,
+            };
+        }
+    }
+}
+
+/// The overlap guard's limits (MODEL §4): a contact deeper than these fractions of its smaller radius stops
+/// the run (the driver checks [`ContactStats`] after every step). The linear law knows nothing of geometry: a
+/// contact far deeper than the grains' sizes keeps pushing, with a restitution and a contact network that are
+/// silently wrong (two grains meeting at 50 √(gd) overlap by 0.79 d; a grain hitting the substrate at that
+/// speed sinks 0.32 d into it, across ten substrate disks at once, and leaves with e ≈ 0.21, not 0.5).
+///
+/// The defaults sit above what the study's own rain does with k_n = 1000: released at height L, grains land at
+/// up to √(2gL) (14 √(gd) at L = 100, 20 at L = 200) and the deepest contacts of a whole deposition (seed 1,
+/// fixed model) reach about 0.85 of the smaller radius between grains and 3 substrate radii on the substrate
+/// at L = 200. A smaller dt does not make them shallower (δ_max ≈ v √(m_eff/k_n)); a stiffer k_n does.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct OverlapGuard {
+    /// Largest δ / min(R_i, R_j) between two free grains (default 1: one grain's rim reaches the other's
+    /// centre).
+    #[serde(default = "default_guard_free")]
+    pub free: f64,
+    /// Largest δ / min(R_i, R_j) between a free grain and a fixed one, i.e. in substrate-disk radii d_s/2 on the
+    /// substrate (default 4: the grain's rim two substrate diameters deep).
+    #[serde(default = "default_guard_fixed")]
+    pub fixed: f64,
+}
+
+fn default_guard_free() -> f64 {
+    1.0
+}
+fn default_guard_fixed() -> f64 {
+    4.0
+}
+
+impl Default for OverlapGuard {
+    fn default() -> Self {
+        Self {
+            free: default_guard_free(),
+            fixed: default_guard_fixed(),
+        }
+    }
+}
+
+impl OverlapGuard {
+    /// Checks both limits; `prefix` is the dotted path of the field (e.g. `deposition.overlap_guard`).
+    pub fn validate(&self, prefix: &str) -> crate::error::Result<()> {
+        crate::check::positive(&format!("{prefix}.free"), self.free)?;
+        crate::check::positive(&format!("{prefix}.fixed"), self.fixed)
+    }
 }
 
 /// Margin under which a contact counts as at its cap (SPEC §5.3: |f_t| < (1 − 1e-6) μ f_n).

@@ -54,7 +54,11 @@ pub fn interact<F: Real>(
     g.torque[j] += r.torque_j.to_f64();
 
     stats.contacts += 1;
-    stats.max_overlap = stats.max_overlap.max(geom.overlap.to_f64());
+    let overlap = geom.overlap.to_f64();
+    stats.max_overlap = stats.max_overlap.max(overlap);
+    // The overlap guard's statistic (see `DeepestContact::record`).
+    let r_min = g.radius[i].min(g.radius[j]);
+    let (id_i, id_j) = (g.id[i], g.id[j]);
     let near = |value: F, cap: F| {
         cap > F::zero() && value.abs().to_f64() >= (1.0 - CAP_MARGIN) * cap.to_f64()
     };
@@ -67,9 +71,13 @@ pub fn interact<F: Real>(
     if !g.is_free(j) {
         stats.force_on_fixed[0] += fx;
         stats.force_on_fixed[1] += fy;
+        stats.deepest_fixed.record(overlap, r_min, id_i, id_j);
     } else if !g.is_free(i) {
         stats.force_on_fixed[0] -= fx;
         stats.force_on_fixed[1] -= fy;
+        stats.deepest_fixed.record(overlap, r_min, id_i, id_j);
+    } else {
+        stats.deepest_free.record(overlap, r_min, id_i, id_j);
     }
     true
 }
