@@ -10,7 +10,7 @@ use granpile::engine::EngineSettings;
 use granpile::engine::{ContactRecord, EngineKind, Precision};
 use granpile::error::Error;
 use granpile::io::checkpoint::{Checkpoint, FORMAT_VERSION};
-use granpile::protocol::{Deposition, DepositionScenario, Model, RunOptions};
+use granpile::protocol::{Deposition, DepositionScenario, Model, ProtocolOptions};
 use granpile::state::{GrainSpec, Grains};
 
 /// Every f64 field of the grains as bits, slot by slot.
@@ -248,7 +248,7 @@ fn small_scene(engine: EngineKind) -> DepositionScenario {
 /// random generator, the release schedule and contacts with history all cross the checkpoint.
 fn restart_is_bit_identical(engine: EngineKind) {
     let scene = small_scene(engine);
-    let opts = RunOptions::default();
+    let opts = ProtocolOptions::default();
     let (t1, t2) = (9.3, 18.6);
     let mut straight = Deposition::new(&scene).unwrap();
     assert!(straight.advance(Some(t2), &opts).unwrap().is_none());

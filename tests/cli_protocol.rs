@@ -381,6 +381,62 @@ fn discharge_prints_a_table() {
     assert_eq!(rows.len(), 2, "{text}");
 }
 
+/// Issue #6: a hard impact (two grains meeting at 50 √(gd)) stops `run` with a user error naming the guard's
+/// field and the grains; the deposit and discharge reports name their deepest contacts and every report
+/// carries the state's fingerprint.
+#[test]
+fn a_hard_impact_is_refused_and_reports_carry_overlaps_and_hashes() {
+    let dir = tempfile::tempdir().unwrap();
+    let scenario = dir.path().join("impact.json");
+    std::fs::write(
+        &scenario,
+        r#"{"name": "impact", "engine": "native", "gravity": [0, 0], "duration": 0.2,
+            "grains": {"list": [{"x": -0.6, "y": 0, "d": 1, "vx": 25}, {"x": 0.6, "y": 0, "d": 1, "vx": -25}]}}"#,
+    )
+    .unwrap();
+    refused(
+        &[
+            "run",
+            p(&scenario),
+            "--quiet",
+            "--out",
+            p(&dir.path().join("impact")),
+        ],
+        "overlap_guard.free",
+        &["grains 0 and 1", "of the smaller radius", "laws.normal.k_n"],
+    );
+
+    let r = &pile().report;
+    assert_eq!(r["state_hash"].as_str().unwrap().len(), 16, "{r}");
+    for kind in ["free", "fixed"] {
+        let c = &r["max_overlap"][kind];
+        assert!(num(c, "overlap") > 0.0 && num(c, "fraction") > 0.0, "{r}");
+        assert_eq!(c["grains"].as_array().unwrap().len(), 2);
+    }
+    let d: Value = serde_json::from_str(&ok(&[
+        "discharge",
+        p(&pile().ckpt),
+        "--width",
+        "1",
+        "--json",
+        "--quiet",
+    ]))
+    .unwrap();
+    assert_eq!(d[0]["state_hash"].as_str().unwrap().len(), 16, "{d}");
+    assert!(d[0]["max_overlap"].get("free").is_some(), "{d}");
+
+    let summary: Value = serde_json::from_str(
+        &std::fs::read_to_string(run_final_state(dir.path()).with_file_name("summary.json"))
+            .unwrap(),
+    )
+    .unwrap();
+    let hash = summary["state_hash"].as_str().unwrap();
+    assert!(
+        hash.len() == 16 && hash.chars().all(|c| c.is_ascii_hexdigit()),
+        "{summary}"
+    );
+}
+
 #[test]
 fn render_draws_checkpoints_and_final_states() {
     let pile = pile();

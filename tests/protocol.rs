@@ -9,13 +9,16 @@ use std::path::Path;
 use std::sync::OnceLock;
 use std::time::Instant;
 
-use granpile::engine::EngineKind;
+use granpile::app::run;
+use granpile::engine::{EngineKind, OverlapGuard};
+use granpile::error::Error;
 use granpile::hooks::ContactLaws;
 use granpile::io::checkpoint::Checkpoint;
 use granpile::protocol::{
     self, DepositionConfig, DepositionEnd, DepositionOutcome, DepositionScenario, DischargeConfig,
-    DischargeEnd, Model, RunOptions,
+    DischargeEnd, Model, ProtocolOptions,
 };
+use granpile::scenario::Scenario;
 
 fn scene(model: Model, length: f64, engine: EngineKind, seed: u64) -> DepositionScenario {
     let mut s = DepositionScenario::preset(model, length, engine, seed);
@@ -24,7 +27,7 @@ fn scene(model: Model, length: f64, engine: EngineKind, seed: u64) -> Deposition
 }
 
 fn run(s: &DepositionScenario) -> DepositionOutcome {
-    protocol::deposit_scenario(s, &RunOptions::default()).unwrap()
+    protocol::deposit_scenario(s, &ProtocolOptions::default()).unwrap()
 }
 
 /// One L = 20 pile per engine, shared by the tests of this file.
@@ -101,12 +104,14 @@ fn both_engines_give_the_same_pile_bit_for_bit() {
         assert!(u.iter().zip(v).all(|(p, q)| p.to_bits() == q.to_bits()));
     }
     let mut cfg = DischargeConfig::default();
-    let native = protocol::discharge(&a.checkpoint, 2.0, &cfg, &RunOptions::default()).unwrap();
+    let native =
+        protocol::discharge(&a.checkpoint, 2.0, &cfg, &ProtocolOptions::default()).unwrap();
     cfg.engine = Some(protocol::config::EngineOverride {
         kind: EngineKind::Rapier,
         precision: Default::default(),
     });
-    let rapier = protocol::discharge(&a.checkpoint, 2.0, &cfg, &RunOptions::default()).unwrap();
+    let rapier =
+        protocol::discharge(&a.checkpoint, 2.0, &cfg, &ProtocolOptions::default()).unwrap();
     assert_eq!(rapier.result.engine, EngineKind::Rapier);
     assert_eq!(native.result.steps, rapier.result.steps);
     assert_eq!(native.result.h.to_bits(), rapier.result.h.to_bits());
@@ -147,7 +152,7 @@ fn a_narrow_orifice_clogs_at_once() {
         src,
         1.0,
         &DischargeConfig::default(),
-        &RunOptions::default(),
+        &ProtocolOptions::default(),
     )
     .unwrap();
     let r = &out.result;
@@ -170,7 +175,7 @@ fn a_wide_orifice_empties_the_centre() {
         src,
         10.0,
         &DischargeConfig::default(),
-        &RunOptions::default(),
+        &ProtocolOptions::default(),
     )
     .unwrap();
     let r = &out.result;
@@ -194,7 +199,7 @@ fn a_wide_orifice_empties_the_centre() {
 fn the_free_gap_equals_the_width() {
     let src = &pile(EngineKind::Native).checkpoint;
     for (w, gap) in [(1.0, 1.0), (2.4, 2.4), (1.25, 1.4), (3.1, 3.2)] {
-        let hole = protocol::discharge::orifice(&src.grains, w);
+        let hole = protocol::orifice::orifice(&src.grains, w);
         let measured = hole.gap.unwrap();
         assert!((measured - gap).abs() < 1e-9, "w {w}: gap {measured}");
         // Direct measurement: surfaces of the nearest remaining disks on each side.
@@ -229,8 +234,8 @@ fn discharge_from_file_matches_memory() {
     let p = dir.path().join("pile.ckpt");
     src.save(&p).unwrap();
     let cfg = DischargeConfig::default();
-    let a = protocol::discharge_file(&p, 1.0, &cfg, &RunOptions::default()).unwrap();
-    let b = protocol::discharge(src, 1.0, &cfg, &RunOptions::default()).unwrap();
+    let a = protocol::discharge_file(&p, 1.0, &cfg, &ProtocolOptions::default()).unwrap();
+    let b = protocol::discharge(src, 1.0, &cfg, &ProtocolOptions::default()).unwrap();
     assert_eq!(a.h.to_bits(), b.result.h.to_bits());
     assert_eq!(a.steps, b.result.steps);
     assert_eq!(a.discharged, b.result.discharged);
@@ -252,7 +257,7 @@ fn time_limits_are_outcomes() {
         &out.checkpoint,
         1.0,
         &DischargeConfig::default(),
-        &RunOptions::default(),
+        &ProtocolOptions::default(),
     )
     .unwrap_err()
     .to_string();
@@ -263,7 +268,7 @@ fn time_limits_are_outcomes() {
         max_time: 0.5,
         ..DischargeConfig::default()
     };
-    let r = protocol::discharge(src, 6.0, &cfg, &RunOptions::default())
+    let r = protocol::discharge(src, 6.0, &cfg, &ProtocolOptions::default())
         .unwrap()
         .result;
     assert_eq!(r.outcome, DischargeEnd::TimeLimit);
@@ -315,7 +320,7 @@ fn bad_scenarios_name_the_field() {
     .to_string();
     assert!(e.contains("laws.rolling.l_c"), "{e}");
     let e = DepositionScenario::from_json(r#"{"deposition": {"length": 20, "dt": 0.5}}"#)
-        .and_then(|s| protocol::deposit_scenario(&s, &RunOptions::default()).map(|_| ()))
+        .and_then(|s| protocol::deposit_scenario(&s, &ProtocolOptions::default()).map(|_| ()))
         .unwrap_err()
         .to_string();
     assert!(e.contains("deposition.dt"), "{e}");
@@ -327,7 +332,7 @@ fn a_bad_width_or_an_unfinished_pile_is_refused() {
     let mut d =
         protocol::Deposition::new(&scene(Model::None, 12.0, EngineKind::Native, 1)).unwrap();
     assert!(d
-        .advance(Some(1.0), &RunOptions::default())
+        .advance(Some(1.0), &ProtocolOptions::default())
         .unwrap()
         .is_none());
     let cp: Checkpoint = d.checkpoint();
@@ -335,7 +340,7 @@ fn a_bad_width_or_an_unfinished_pile_is_refused() {
         &cp,
         1.0,
         &DischargeConfig::default(),
-        &RunOptions::default(),
+        &ProtocolOptions::default(),
     )
     .unwrap_err()
     .to_string();
@@ -345,11 +350,140 @@ fn a_bad_width_or_an_unfinished_pile_is_refused() {
         src,
         0.0,
         &DischargeConfig::default(),
-        &RunOptions::default(),
+        &ProtocolOptions::default(),
     )
     .unwrap_err()
     .to_string();
     assert!(e.starts_with("width"), "{e}");
+}
+
+/// A two-grain scene without gravity: equal grains (d = 1) meeting head-on at relative speed `v`, or (with
+/// `substrate`) one grain falling at `v` onto a substrate of d_s = 0.1 disks.
+fn impact(engine: EngineKind, v: f64, substrate: bool, guard: &str) -> Scenario {
+    let grains = if substrate {
+        format!(r#"[{{"x": 0.0, "y": 0.56, "d": 1, "vy": {}}}]"#, -v)
+    } else {
+        format!(
+            r#"[{{"x": -0.6, "y": 0, "d": 1, "vx": {}}}, {{"x": 0.6, "y": 0, "d": 1, "vx": {}}}]"#,
+            0.5 * v,
+            -0.5 * v
+        )
+    };
+    let floor = if substrate {
+        r#", "substrate": {"length": 4.0, "diameter": 0.1}"#
+    } else {
+        ""
+    };
+    Scenario::from_json_str(&format!(
+        r#"{{"name": "impact", "engine": "{engine}", "gravity": [0, 0], "duration": 0.2,
+            "grains": {{"list": {grains}}}{floor}{guard}}}"#
+    ))
+    .unwrap()
+}
+
+/// Issue #6: two grains meeting at 50 √(gd) overlap by 0.79 d, and nothing warned. The guard stops the run in
+/// both engines with a user error (exit code 2) naming the field, the grains, the overlap and the fix; on the
+/// substrate likewise. Raising the field lets the same impact run.
+#[test]
+fn a_hard_impact_is_stopped_by_the_overlap_guard() {
+    for engine in [EngineKind::Native, EngineKind::Rapier] {
+        for (substrate, field) in [(false, "overlap_guard.free"), (true, "overlap_guard.fixed")] {
+            let e =
+                run::run(&impact(engine, 50.0, substrate, ""), &Default::default()).unwrap_err();
+            assert_eq!(e.exit_code(), 2);
+            let Error::Input { field: f, message } = &e else {
+                panic!("{e:?}")
+            };
+            assert_eq!(f, field, "{engine}: {message}");
+            for needle in [
+                "at step",
+                "overlap by",
+                "of the smaller radius",
+                "√(2gL)",
+                "k_n",
+                field,
+            ] {
+                assert!(
+                    message.contains(needle),
+                    "{engine}: {needle:?} missing: {message}"
+                );
+            }
+            // 10 √(gd) is a rain at L = 50: it runs.
+            run::run(&impact(engine, 10.0, substrate, ""), &Default::default()).unwrap();
+            let raised = r#", "overlap_guard": {"free": 2.0, "fixed": 8.0}"#;
+            let r = run::run(
+                &impact(engine, 50.0, substrate, raised),
+                &Default::default(),
+            )
+            .unwrap();
+            assert!(r.summary.state_hash.len() == 16, "{}", r.summary.state_hash);
+        }
+    }
+}
+
+/// The rain's deepest contacts are in the report, below the guard's defaults (the test pile rains from 12 d:
+/// impacts at ≤ 4.9 √(gd)); the report and the discharge carry the state's fingerprint.
+#[test]
+fn a_normal_deposition_reports_its_deepest_contacts() {
+    let out = pile(EngineKind::Native);
+    let r = &out.report;
+    let guard = OverlapGuard::default();
+    let free = r.max_overlap.free.expect("grains touched");
+    let fixed = r.max_overlap.fixed.expect("grains landed on the substrate");
+    assert!(
+        free.fraction > 0.0 && free.fraction < guard.free,
+        "{free:?}"
+    );
+    assert!(
+        fixed.fraction > 0.0 && fixed.fraction < guard.fixed,
+        "{fixed:?}"
+    );
+    let r_min = 0.5 * 0.95;
+    assert!((free.overlap / free.fraction - r_min).abs() < 0.5 * 0.1 + 1e-12);
+    assert!((fixed.overlap / fixed.fraction - 0.05).abs() < 1e-12);
+    assert!(free.step <= r.steps && free.time <= r.simulated_time);
+    assert_eq!(r.state_hash, out.checkpoint.grains.state_hash_hex());
+    assert_eq!(pile(EngineKind::Rapier).report.state_hash, r.state_hash);
+    let d = protocol::discharge(
+        &out.checkpoint,
+        1.0,
+        &DischargeConfig::default(),
+        &ProtocolOptions::default(),
+    )
+    .unwrap();
+    assert_eq!(d.result.state_hash, d.checkpoint.grains.state_hash_hex());
+    assert!(d.result.max_overlap.free.is_some());
+    let text = r.to_string();
+    assert!(
+        text.contains("deepest contact between grains") && text.contains("equilibrium criteria")
+    );
+}
+
+/// A cancel request stops a deposition before its next step; the checkpoint it leaves resumes to the same
+/// pile as an uninterrupted run.
+#[test]
+fn a_cancelled_deposition_resumes_to_the_same_pile() {
+    let scene = scene(Model::None, 12.0, EngineKind::Native, 4);
+    let straight = run(&scene);
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("cancelled.ckpt");
+    let opts = ProtocolOptions {
+        checkpoint: Some(path.clone()),
+        ..Default::default()
+    };
+    let mut d = protocol::Deposition::new(&scene).unwrap();
+    assert!(d.advance(Some(5.0), &opts).unwrap().is_none());
+    opts.cancel.cancel();
+    let e = d.run(&opts).unwrap_err();
+    assert!(
+        matches!(&e, Error::Input { field, .. } if field == "cancelled"),
+        "{e}"
+    );
+    let cp = Checkpoint::load(&path).unwrap();
+    assert!((cp.time - 5.0).abs() < cp.settings.dt, "{}", cp.time);
+    let resumed = protocol::resume_deposition(&cp, &ProtocolOptions::default()).unwrap();
+    assert_eq!(resumed.report.state_hash, straight.report.state_hash);
+    assert_eq!(resumed.report.steps, straight.report.steps);
 }
 
 /// The figures of the report: per engine and model, grains in the pile, angle, h0, wall times.
@@ -387,7 +521,7 @@ fn measure_protocol() {
                     &out.checkpoint,
                     w,
                     &DischargeConfig::default(),
-                    &RunOptions::default(),
+                    &ProtocolOptions::default(),
                 )
                 .unwrap()
                 .result;

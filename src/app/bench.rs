@@ -9,13 +9,15 @@
 //! `repeats` consecutive blocks of `steps` steps on the dense pile. The rate is (free + fixed grains) × steps /
 //! wall time of a block; the reported rate is the median over blocks, with the stage split of that block.
 
-use std::time::Instant;
+use std::convert::Infallible;
+use std::fmt;
 
 use serde::Serialize;
 
 use crate::app::run::{StageSeconds, REMOVAL_CHECK_EVERY};
-use crate::engine::{self, EngineKind, Precision};
+use crate::engine::{self, Engine, EngineKind, Precision};
 use crate::error::{Error, Result};
+use crate::protocol::driver::{Driver, Found, Guard, Protocol, Until};
 use crate::scenario::{GrainSet, Scenario, BENCH_SCENARIO, MAX_GRAINS};
 
 /// What to benchmark.
@@ -127,6 +129,25 @@ fn median(xs: &[f64]) -> f64 {
     }
 }
 
+/// The bench's side of the driver's stages: nothing but the removal of escaping grains, every
+/// [`REMOVAL_CHECK_EVERY`] steps and at `last` (`None`: no periodic stage at all, the timed blocks).
+struct Heap {
+    last: Option<u64>,
+}
+
+impl Protocol for Heap {
+    type End = Infallible;
+
+    fn due(&self, s: u64) -> bool {
+        self.last
+            .is_some_and(|last| s != 0 && (s % REMOVAL_CHECK_EVERY == 0 || s == last))
+    }
+
+    fn check(&mut self, _: &mut dyn Engine, _: Found) -> Result<Option<Infallible>> {
+        Ok(None)
+    }
+}
+
 /// Benchmarks one engine on `scenario`.
 pub fn bench_engine(
     scenario: &Scenario,
@@ -139,30 +160,42 @@ pub fn bench_engine(
     s.precision = precision;
     let prepared = s.prepare()?;
     let mut e = engine::build(kind, precision, prepared.setup);
+    let guard = Some(Guard {
+        limits: s.overlap_guard,
+        field: "overlap_guard".into(),
+        k_n: s.laws.normal.k_n,
+    });
+    let steps_to = |n: u64| Until {
+        time: None,
+        step: Some(n),
+    };
     // Warm-up, removing grains that spill past the substrate (the timed blocks remove none, so that every
     // block steps a fixed set of grains).
-    let mut left = opts.warmup;
-    while left > 0 {
-        let n = left.min(REMOVAL_CHECK_EVERY);
-        e.run(n);
-        left -= n;
-        if let Some(y) = s.remove_below {
-            let gone = e.grains().free_below(y);
-            if !gone.is_empty() {
-                e.remove_grains(&gone);
-            }
-        }
+    Driver {
+        removal: s.remove_below,
+        guard: guard.clone(),
+        until: steps_to(opts.warmup),
+        ..Driver::default()
     }
+    .run(
+        e.as_mut(),
+        &mut Heap {
+            last: Some(opts.warmup),
+        },
+    )?;
     let mut samples = Vec::with_capacity(opts.repeats);
     let mut stages = Vec::with_capacity(opts.repeats);
     for _ in 0..opts.repeats {
         let before = StageSeconds::of(&e.stage_times());
-        let start = Instant::now();
-        e.run(opts.steps);
-        let wall = start.elapsed().as_secs_f64();
-        let n = e.grains().len() as f64;
+        let block = Driver {
+            guard: guard.clone(),
+            until: steps_to(e.steps() + opts.steps),
+            ..Driver::default()
+        }
+        .run(e.as_mut(), &mut Heap { last: None })?;
+        let wall = block.wall.as_secs_f64();
         samples.push(if wall > 0.0 {
-            n * opts.steps as f64 / wall
+            block.particle_steps as f64 / wall
         } else {
             f64::INFINITY
         });
@@ -216,42 +249,45 @@ pub fn bench(opts: &BenchOptions) -> Result<BenchReport> {
     Ok(BenchReport { engines })
 }
 
-/// A human-readable table of a report.
-pub fn table(report: &BenchReport) -> String {
-    let mut out = String::new();
-    out.push_str(&format!(
-        "{:<8} {:<9} {:>7} {:>7} {:>7} {:>18} {:>10} {:>10} {:>12}\n",
-        "engine",
-        "precision",
-        "grains",
-        "free",
-        "steps",
-        "particle-steps/s",
-        "detection",
-        "forces",
-        "integration"
-    ));
-    for e in &report.engines {
-        let s = e.stages_s;
-        let total = (s.detection + s.forces + s.integration).max(f64::MIN_POSITIVE);
-        let pct = |x: f64| format!("{:.0}%", 100.0 * x / total);
-        out.push_str(&format!(
-            "{:<8} {:<9} {:>7} {:>7} {:>7} {:>18.4e} {:>10} {:>10} {:>12}\n",
-            e.engine.to_string(),
-            match e.precision {
-                Precision::F64 => "f64",
-                Precision::F32 => "f32",
-            },
-            e.grains,
-            e.free_grains,
-            e.steps,
-            e.particle_steps_per_s,
-            pct(s.detection),
-            pct(s.forces),
-            pct(s.integration)
-        ));
+impl fmt::Display for BenchReport {
+    /// A table: one line per engine with its rate and stage split.
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        writeln!(
+            f,
+            "{:<8} {:<9} {:>7} {:>7} {:>7} {:>18} {:>10} {:>10} {:>12}",
+            "engine",
+            "precision",
+            "grains",
+            "free",
+            "steps",
+            "particle-steps/s",
+            "detection",
+            "forces",
+            "integration"
+        )?;
+        for e in &self.engines {
+            let s = e.stages_s;
+            let total = (s.detection + s.forces + s.integration).max(f64::MIN_POSITIVE);
+            let pct = |x: f64| format!("{:.0}%", 100.0 * x / total);
+            writeln!(
+                f,
+                "{:<8} {:<9} {:>7} {:>7} {:>7} {:>18.4e} {:>10} {:>10} {:>12}",
+                e.engine.to_string(),
+                match e.precision {
+                    Precision::F64 => "f64",
+                    Precision::F32 => "f32",
+                },
+                e.grains,
+                e.free_grains,
+                e.steps,
+                e.particle_steps_per_s,
+                pct(s.detection),
+                pct(s.forces),
+                pct(s.integration)
+            )?;
+        }
+        Ok(())
     }
-    out
 }
 
 #[cfg(test)]

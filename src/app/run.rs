@@ -1,18 +1,17 @@
 //! `granpile run`: step a scenario for its duration and record what happened.
 //!
-//! [`run`] is the library entry point (the CLI, the tests and the benches call it). It records a time series
-//! every `outputs.series_every` steps (and at the first and the last step), removes the free grains that fell
-//! below `remove_below` (checked every [`REMOVAL_CHECK_EVERY`] steps at most), then writes, each atomically
-//! through [`crate::io::fsio`]:
+//! [`run`] is the library entry point (the CLI, the tests and the benches call it). It drives the engine
+//! ([`crate::protocol::driver`]) for the scenario's duration, records a time series every
+//! `outputs.series_every` steps (and at the first and the last step), removes the free grains that fell below
+//! `remove_below` (checked every [`REMOVAL_CHECK_EVERY`] steps at most, counted from the last series row),
+//! stops on a contact beyond `overlap_guard`, then writes, each atomically through [`crate::io::fsio`]:
 //! - `series.csv`: `step,t,kinetic_energy,contacts,max_overlap`;
 //! - `summary.json`: [`Summary`];
 //! - `final_state.json`: [`FinalState`] (unless `outputs.final_state` is false).
 
-use std::io::IsTerminal;
+use std::fmt;
 use std::path::{Path, PathBuf};
-use std::time::{Duration, Instant};
 
-use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use serde::{Deserialize, Serialize};
 
 use granpile_hooks::law::LawSummary;
@@ -21,6 +20,7 @@ use granpile_hooks::ModeBound;
 use crate::engine::{self, ContactRecord, Engine, EngineKind, Precision, StageTimes};
 use crate::error::Result;
 use crate::io::fsio;
+use crate::protocol::driver::{self, Cancel, Driver, Found, Guard, Protocol, Stop};
 use crate::scenario::Scenario;
 use crate::state::GrainId;
 
@@ -47,6 +47,8 @@ pub struct RunOptions {
     pub out_dir: Option<PathBuf>,
     /// Show a progress bar on stderr (never drawn when stderr is not a terminal).
     pub progress: bool,
+    /// Stops the run before its next step once set (the run then returns the cancellation error).
+    pub cancel: Cancel,
 }
 
 /// Wall time per stage, in seconds.
@@ -138,6 +140,38 @@ pub struct Summary {
     pub laws: LawSummary,
     /// The stability bound of every active mode.
     pub stability: Vec<ModeBound>,
+    /// Fingerprint of the final state ([`crate::state::Grains::state_hash_hex`]): runs that agree bit for
+    /// bit have the same.
+    pub state_hash: String,
+}
+
+impl fmt::Display for Summary {
+    /// What ran, how fast, and the final state in two lines.
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        writeln!(
+            f,
+            "{}: {} engine ({}), {} grains ({} free), {} steps of dt = {:.4e} (t = {:.4}) in {:.2} s \
+             ({:.3e} particle-steps/s)",
+            self.scenario,
+            self.engine,
+            match self.precision {
+                Precision::F64 => "f64",
+                Precision::F32 => "f32",
+            },
+            self.grains,
+            self.free_grains,
+            self.steps,
+            self.dt,
+            self.simulated_time,
+            self.wall_time_s,
+            self.particle_steps_per_s
+        )?;
+        writeln!(
+            f,
+            "final: kinetic energy {:.4e}, {} contacts, max overlap {:.3e}, state {}",
+            self.final_kinetic_energy, self.contacts, self.max_overlap, self.state_hash
+        )
+    }
 }
 
 /// One grain of `final_state.json`.
@@ -185,14 +219,17 @@ pub struct RunReport {
     pub final_state: FinalState,
 }
 
-fn row(e: &dyn Engine) -> SeriesRow {
-    let s = e.stats();
-    SeriesRow {
-        step: e.steps(),
-        t: e.time(),
-        kinetic_energy: e.grains().kinetic_energy(),
-        contacts: s.contacts,
-        max_overlap: s.max_overlap,
+impl SeriesRow {
+    /// The row of an engine's current state.
+    pub fn of(e: &dyn Engine) -> Self {
+        let s = e.stats();
+        Self {
+            step: e.steps(),
+            t: e.time(),
+            kinetic_energy: e.grains().kinetic_energy(),
+            contacts: s.contacts,
+            max_overlap: s.max_overlap,
+        }
     }
 }
 
@@ -234,76 +271,84 @@ pub fn series_csv(rows: &[SeriesRow]) -> String {
     out
 }
 
-fn progress_bar(steps: u64, show: bool) -> ProgressBar {
-    if !(show && std::io::stderr().is_terminal()) {
-        return ProgressBar::hidden();
+/// `run`'s side of the driver's stages: the series rows, the removal cadence and the end.
+struct Recorder {
+    /// Steps to take.
+    total: u64,
+    /// Steps between series rows.
+    every: u64,
+    /// Whether grains are removed (a removal check ends every chunk of at most [`REMOVAL_CHECK_EVERY`]
+    /// steps, counted from the last series row).
+    removal: bool,
+    series: Vec<SeriesRow>,
+    removed: usize,
+}
+
+impl Protocol for Recorder {
+    type End = ();
+
+    fn due(&self, s: u64) -> bool {
+        s > 0
+            && (s == self.total
+                || s % self.every == 0
+                || (self.removal && (s % self.every) % REMOVAL_CHECK_EVERY == 0))
     }
-    let bar = ProgressBar::with_draw_target(Some(steps), ProgressDrawTarget::stderr());
-    if let Ok(style) = ProgressStyle::with_template(
-        "{spinner} [{elapsed_precise}] {wide_bar} {human_pos}/{human_len} steps (eta {eta})",
-    ) {
-        bar.set_style(style);
+
+    fn check(&mut self, engine: &mut dyn Engine, found: Found) -> Result<Option<()>> {
+        self.removed += found.fallen.len();
+        let s = engine.steps();
+        if s % self.every == 0 || s == self.total {
+            self.series.push(SeriesRow::of(engine));
+        }
+        Ok((s == self.total).then_some(()))
     }
-    bar
 }
 
 /// Runs `scenario` for its duration with its engine and precision, recording the series and, with an
 /// output folder, writing the three files.
 pub fn run(scenario: &Scenario, opts: &RunOptions) -> Result<RunReport> {
     let prepared = scenario.prepare()?;
-    let total = prepared.steps;
-    let every = scenario.outputs.series_every;
     let laws = prepared.setup.laws.summary().clone();
     let mut engine = engine::build(scenario.engine, scenario.precision, prepared.setup);
-
-    let bar = progress_bar(total, opts.progress);
-    let mut series = vec![row(engine.as_ref())];
-    let mut wall = Duration::ZERO;
-    let mut removed = 0;
-    let mut particle_steps = 0.0;
-    let mut done = 0;
-    while done < total {
-        // Up to the next series row, the next removal check or the end, whichever comes first.
-        let next_row = (done / every + 1) * every;
-        let mut n = next_row.min(total) - done;
-        if scenario.remove_below.is_some() {
-            n = n.min(REMOVAL_CHECK_EVERY);
-        }
-        let start = Instant::now();
-        engine.run(n);
-        wall += start.elapsed();
-        particle_steps += (engine.grains().len() as u64 * n) as f64;
-        done += n;
-        if let Some(y) = scenario.remove_below {
-            let gone = engine.grains().free_below(y);
-            if !gone.is_empty() {
-                removed += gone.len();
-                engine.remove_grains(&gone);
-            }
-        }
-        if done % every == 0 || done == total {
-            series.push(row(engine.as_ref()));
-        }
-        bar.set_position(done);
+    let mut recorder = Recorder {
+        total: prepared.steps,
+        every: scenario.outputs.series_every,
+        removal: scenario.remove_below.is_some(),
+        series: vec![SeriesRow::of(engine.as_ref())],
+        removed: 0,
+    };
+    let session = Driver {
+        removal: scenario.remove_below,
+        guard: Some(Guard {
+            limits: scenario.overlap_guard,
+            field: "overlap_guard".into(),
+            k_n: scenario.laws.normal.k_n,
+        }),
+        cancel: opts.cancel.clone(),
+        display: driver::bar(opts.progress, prepared.steps),
+        ..Driver::default()
     }
-    bar.finish_and_clear();
+    .run(engine.as_mut(), &mut recorder)?;
+    if session.stop != Stop::Finished(()) {
+        return Err(driver::cancelled(engine.as_ref(), "the run"));
+    }
 
     let g = engine.grains();
     let stats = engine.stats().clone();
-    let wall_s = wall.as_secs_f64();
+    let wall_s = session.wall.as_secs_f64();
     let summary = Summary {
         scenario: scenario.name.clone(),
         engine: engine.kind(),
         precision: scenario.precision,
         grains: g.len(),
         free_grains: g.n_free,
-        removed,
+        removed: recorder.removed,
         steps: engine.steps(),
         dt: engine.dt(),
         simulated_time: engine.time(),
         wall_time_s: wall_s,
         particle_steps_per_s: if wall_s > 0.0 {
-            particle_steps / wall_s
+            session.particle_steps as f64 / wall_s
         } else {
             0.0
         },
@@ -316,10 +361,11 @@ pub fn run(scenario: &Scenario, opts: &RunOptions) -> Result<RunReport> {
         stages_s: StageSeconds::of(&engine.stage_times()),
         laws,
         stability: prepared.bounds,
+        state_hash: g.state_hash_hex(),
     };
     let report = RunReport {
         summary,
-        series,
+        series: recorder.series,
         final_state: final_state(engine.as_ref()),
     };
     if let Some(dir) = &opts.out_dir {

@@ -9,7 +9,7 @@ use serde::{Deserialize, Serialize};
 use granpile_hooks::{ContactLaws, GrainExtremes};
 
 use crate::check::{non_negative, positive};
-use crate::engine::Precision;
+use crate::engine::{OverlapGuard, Precision};
 use crate::error::{Error, Result};
 use crate::state::mass_for_diameter;
 
@@ -85,6 +85,10 @@ pub struct DepositionConfig {
     /// none by default.
     #[serde(default)]
     pub checkpoint_every: Option<f64>,
+    /// A contact deeper than these fractions of its smaller radius stops the run (MODEL §4; the defaults
+    /// leave the study's rain alone up to L = 200, see [`OverlapGuard`]).
+    #[serde(default)]
+    pub overlap_guard: OverlapGuard,
 }
 
 fn default_substrate_diameter() -> f64 {
@@ -266,6 +270,7 @@ impl DepositionConfig {
             precision: Precision::default(),
             stability_overlap: default_stability_overlap(),
             checkpoint_every: None,
+            overlap_guard: OverlapGuard::default(),
         }
     }
 
@@ -398,6 +403,7 @@ impl DepositionConfig {
         if let Some(t) = self.checkpoint_every {
             positive("deposition.checkpoint_every", t)?;
         }
+        self.overlap_guard.validate("deposition.overlap_guard")?;
         Ok(())
     }
 }
@@ -422,6 +428,9 @@ pub struct DischargeConfig {
     /// Run the discharge with another engine than the one that deposited the pile.
     #[serde(default)]
     pub engine: Option<EngineOverride>,
+    /// A contact deeper than these fractions of its smaller radius stops the run (MODEL §4).
+    #[serde(default)]
+    pub overlap_guard: OverlapGuard,
 }
 
 /// Engine and precision of a discharge, when they differ from the checkpoint's.
@@ -450,6 +459,7 @@ impl Default for DischargeConfig {
             empty_hold: default_empty_hold(),
             equilibrium: EquilibriumConfig::default(),
             engine: None,
+            overlap_guard: OverlapGuard::default(),
         }
     }
 }
@@ -462,6 +472,7 @@ impl DischargeConfig {
             positive("discharge.removal_depth", d)?;
         }
         non_negative("discharge.empty_hold", self.empty_hold)?;
+        self.overlap_guard.validate("discharge.overlap_guard")?;
         self.equilibrium.validate("discharge.equilibrium")
     }
 }

@@ -1,19 +1,20 @@
-//! Deposition by a dense rain (SPEC §5.1), then relaxation to mechanical equilibrium (§5.3).
+//! Deposition by a dense rain (MODEL §5.1), then relaxation to mechanical equilibrium (§5.3).
 //!
-//! ## What happens, in order, at every step of the loop
-//! 1. **Row release** (rain phase), when the clock reaches the next release time (rows every
+//! ## The stages (see [`super::driver`])
+//! 1. **Events** (rain phase), when the clock reaches the next release time (rows every
 //!    [`DepositionConfig::row_interval`], the first at t = 0): the pile is counted ([`pile_grains`]); if the
 //!    count is stationary the rain stops and relaxation begins, else a new row is released.
 //! 2. **Every `equilibrium.check_every` steps**: free grains below y = −removal_depth are removed; during
 //!    relaxation the equilibrium criteria are checked; the phase's time limit is checked; an intermediate
 //!    checkpoint is written if one is due.
-//! 3. One engine step.
+//! 3. One engine step, then the overlap guard (`deposition.overlap_guard`): the deepest contacts are recorded
+//!    in the report's `max_overlap`.
 //!
 //! A run paused before step 3 and resumed from its checkpoint does not repeat the events (the release time
 //! has moved on, the last check's step is recorded) and continues bit for bit as if it had never stopped.
 //!
-//! ## Choices (SPEC §5.1 leaves them open; each is a config field where it has a value)
-//! - A row: diameters uniform in [d_min, d_max] drawn one by one while adding the next brings the sum of
+//! ## Choices (MODEL §5.1 leaves them open; each is a config field where it has a value)
+//! - A rain row: diameters uniform in [d_min, d_max] drawn one by one while adding the next brings the sum of
 //!   diameters closer to filling × L (so the sum is within d_max/2 of it); the free length
 //!   L − Σd is split into N + 1 gaps by N sorted uniform cuts, which places the grains uniformly at random
 //!   among the non-overlapping arrangements in [−L/2, L/2]. Grains start at rest with their centres on the
@@ -28,7 +29,12 @@
 //!   rain stops at a random row of the steady state; the growth phase never satisfies it. The counts are
 //!   in the report (`pile_counts`).
 //! - Free grains below y = −removal_depth (1 d) leave the system.
+//! - The rain lands at up to √(2 g release_height); its deepest contacts grow with it (the report's
+//!   `max_overlap`; at k_n = 1000 and L = 200 about 0.85 of the smaller radius between grains). The guard's
+//!   defaults leave the study's grid alone ([`crate::engine::OverlapGuard`]).
 
+use std::fmt;
+use std::path::PathBuf;
 use std::time::Instant;
 
 use rand::{Rng, SeedableRng};
@@ -38,9 +44,10 @@ use serde::{Deserialize, Serialize};
 use granpile_hooks::ContactLaws;
 
 use super::config::{DepositionConfig, GRAVITY};
+use super::driver::{self, Driver, Found, Guard, MaxOverlap, Protocol, Stop, Until};
 use super::equilibrium::{self, EquilibriumReport};
 use super::measure::{height_at_centre, pile_grains, surface_angle, SurfaceAngle};
-use super::{spinner, DepositionScenario, RunOptions};
+use super::{DepositionScenario, ProtocolOptions};
 use crate::engine::EngineSettings;
 use crate::engine::{Engine, EngineKind, Precision};
 use crate::error::{Error, Result};
@@ -66,7 +73,7 @@ pub fn substrate(cfg: &DepositionConfig) -> Vec<GrainSpec> {
 }
 
 /// One row of the rain (see the module docs for the rule).
-pub fn row(cfg: &DepositionConfig, rng: &mut ChaCha8Rng) -> Vec<GrainSpec> {
+pub fn rain_row(cfg: &DepositionConfig, rng: &mut ChaCha8Rng) -> Vec<GrainSpec> {
     let target = cfg.filling * cfg.length;
     let mut diameters = Vec::new();
     let mut sum = 0.0;
@@ -153,6 +160,9 @@ pub struct DepositionProgress {
     pub pile_counts: Vec<usize>,
     /// Grains removed below the substrate.
     pub removed: u64,
+    /// The deepest contacts so far.
+    #[serde(default)]
+    pub max_overlap: MaxOverlap,
     /// Checks at which some free grain was below the intact substrate (centre y < 0 within |x| < L/2): a
     /// grain that got through it. A grain leaving past an end is at |x| > L/2 once below y = 0.
     pub leaks: u64,
@@ -216,6 +226,60 @@ pub struct DepositionReport {
     pub wall_time_s: f64,
     /// Grains in the pile before each row release.
     pub pile_counts: Vec<usize>,
+    /// The deepest contacts of the whole deposition, relative to the smaller radius (the rain's hardest
+    /// impacts; what `deposition.overlap_guard` limits).
+    #[serde(default)]
+    pub max_overlap: MaxOverlap,
+    /// Fingerprint of the final state ([`Grains::state_hash_hex`]): equal piles have equal hashes.
+    #[serde(default)]
+    pub state_hash: String,
+}
+
+impl fmt::Display for DepositionReport {
+    /// The human summary: outcome, pile, rain, times, deepest contacts, each equilibrium criterion.
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self.outcome {
+            DepositionEnd::Equilibrium => writeln!(f, "outcome: equilibrium")?,
+            DepositionEnd::TimeLimit => writeln!(
+                f,
+                "outcome: time_limit in the {} phase (NOT at equilibrium; `discharge` refuses this pile)",
+                match self.time_limit_phase {
+                    Some(Phase::Rain) => "rain",
+                    Some(Phase::Relax) => "relaxation",
+                    _ => "last",
+                }
+            )?,
+        }
+        write!(
+            f,
+            "pile: {} grains in the pile ({} free), h0 = {:.4}, ",
+            self.grains_in_pile, self.free_grains, self.h0
+        )?;
+        match &self.surface {
+            Some(a) => writeln!(
+                f,
+                "free-surface angle {:.2}° (left {}, right {}; {} columns, rms {:.3})",
+                a.angle_deg,
+                a.left_deg.map_or("-".into(), |v| format!("{v:.2}°")),
+                a.right_deg.map_or("-".into(), |v| format!("{v:.2}°")),
+                a.columns,
+                a.rms
+            )?,
+            None => writeln!(f, "free-surface angle: not measurable (too few columns)")?,
+        }
+        writeln!(
+            f,
+            "rain: {} rows, {} grains released, {} removed below the substrate",
+            self.rows, self.released, self.removed
+        )?;
+        writeln!(
+            f,
+            "time: {:.2} simulated (rain {:.2}, relaxation {:.2}), {} steps, {:.2} s wall",
+            self.simulated_time, self.rain_time, self.relax_time, self.steps, self.wall_time_s
+        )?;
+        writeln!(f, "{}", self.max_overlap)?;
+        writeln!(f, "equilibrium criteria: {}", self.equilibrium.criteria())
+    }
 }
 
 /// A finished deposition: its report and the recorded pile.
@@ -227,13 +291,24 @@ pub struct DepositionOutcome {
     pub checkpoint: Checkpoint,
 }
 
-/// A deposition in progress.
+/// A deposition in progress: the engine and the protocol's side of the driver's stages.
 pub struct Deposition {
+    engine: Box<dyn Engine>,
+    rain: Rain,
+}
+
+/// Everything of a deposition but the engine: what [`Protocol`] stages it runs.
+struct Rain {
     scenario: DepositionScenario,
     settings: EngineSettings,
-    engine: Box<dyn Engine>,
     rng: ChaCha8Rng,
     progress: DepositionProgress,
+    /// This session's: where intermediate checkpoints go, when it started, the wall time before it.
+    checkpoint_path: Option<PathBuf>,
+    session: Instant,
+    wall_base: f64,
+    /// The last equilibrium check of the relaxation (for the progress display).
+    last_eq: Option<EquilibriumReport>,
 }
 
 impl Deposition {
@@ -256,25 +331,25 @@ impl Deposition {
             grains.push(&s);
         }
         let engine = settings.build(grains)?;
+        let progress = DepositionProgress {
+            phase: Phase::Rain,
+            rows: 0,
+            released: 0,
+            next_release: 0.0,
+            pile_counts: Vec::new(),
+            removed: 0,
+            max_overlap: MaxOverlap::default(),
+            leaks: 0,
+            last_check: None,
+            relax_start: None,
+            last_checkpoint: 0.0,
+            wall_time_s: 0.0,
+            report: None,
+        };
+        let rng = ChaCha8Rng::seed_from_u64(scenario.seed);
         Ok(Self {
-            scenario: scenario.clone(),
-            settings,
             engine,
-            rng: ChaCha8Rng::seed_from_u64(scenario.seed),
-            progress: DepositionProgress {
-                phase: Phase::Rain,
-                rows: 0,
-                released: 0,
-                next_release: 0.0,
-                pile_counts: Vec::new(),
-                removed: 0,
-                leaks: 0,
-                last_check: None,
-                relax_start: None,
-                last_checkpoint: 0.0,
-                wall_time_s: 0.0,
-                report: None,
-            },
+            rain: Rain::new(scenario.clone(), settings, rng, progress),
         })
     }
 
@@ -291,11 +366,8 @@ impl Deposition {
             )
         })?;
         Ok(Self {
-            scenario,
-            settings: cp.settings.clone(),
             engine: cp.restore()?,
-            rng,
-            progress,
+            rain: Rain::new(scenario, cp.settings.clone(), rng, progress),
         })
     }
 
@@ -306,27 +378,98 @@ impl Deposition {
 
     /// The protocol state.
     pub fn progress(&self) -> &DepositionProgress {
-        &self.progress
+        &self.rain.progress
     }
 
     /// The current state as a checkpoint.
     pub fn checkpoint(&self) -> Checkpoint {
+        self.rain.capture(self.engine.as_ref())
+    }
+
+    /// Runs until the deposition ends (returns its report) or, with `until`, until the clock reaches it, or
+    /// until `opts.cancel` is set (both return `None`; continue with another call or from
+    /// [`Self::checkpoint`]).
+    pub fn advance(
+        &mut self,
+        until: Option<f64>,
+        opts: &ProtocolOptions,
+    ) -> Result<Option<DepositionReport>> {
+        if let Some(r) = &self.rain.progress.report {
+            return Ok(Some(r.clone()));
+        }
+        let cfg = &self.rain.scenario.deposition;
+        let driver = Driver {
+            removal: Some(-cfg.removal_depth),
+            guard: Some(Guard {
+                limits: cfg.overlap_guard,
+                field: "deposition.overlap_guard".into(),
+                k_n: self.rain.scenario.laws.normal.k_n,
+            }),
+            until: Until {
+                time: until,
+                step: None,
+            },
+            cancel: opts.cancel.clone(),
+            display: driver::spinner(opts.progress, "deposition"),
+        };
+        let rain = &mut self.rain;
+        rain.checkpoint_path = opts.checkpoint.clone();
+        rain.session = Instant::now();
+        rain.wall_base = rain.progress.wall_time_s;
+        let stop = driver.run(self.engine.as_mut(), rain)?.stop;
+        rain.progress.wall_time_s = rain.wall_base + rain.session.elapsed().as_secs_f64();
+        let wall = rain.progress.wall_time_s;
+        Ok(match stop {
+            Stop::Finished(_) => rain.progress.report.as_mut().map(|r| {
+                r.wall_time_s = wall;
+                r.clone()
+            }),
+            Stop::Paused | Stop::Cancelled => None,
+        })
+    }
+
+    /// Runs to the end and returns the report and the final state, writing it to `opts.checkpoint`. A
+    /// cancelled run writes its state there too (resume it with [`crate::protocol::resume_deposition`]) and
+    /// returns the cancellation error.
+    pub fn run(mut self, opts: &ProtocolOptions) -> Result<DepositionOutcome> {
+        let report = self.advance(None, opts)?;
+        let checkpoint = self.checkpoint();
+        if let Some(path) = &opts.checkpoint {
+            checkpoint.save(path)?;
+        }
+        match report {
+            Some(report) => Ok(DepositionOutcome { report, checkpoint }),
+            None => Err(driver::cancelled(self.engine.as_ref(), "the deposition")),
+        }
+    }
+}
+
+impl Rain {
+    fn new(
+        scenario: DepositionScenario,
+        settings: EngineSettings,
+        rng: ChaCha8Rng,
+        progress: DepositionProgress,
+    ) -> Self {
+        Self {
+            scenario,
+            settings,
+            rng,
+            progress,
+            checkpoint_path: None,
+            session: Instant::now(),
+            wall_base: 0.0,
+            last_eq: None,
+        }
+    }
+
+    fn capture(&self, engine: &dyn Engine) -> Checkpoint {
         Checkpoint::capture(
             &self.settings,
-            self.engine.as_ref(),
+            engine,
             Some(&self.rng),
             serde_json::to_value(&self.scenario).expect("scenario serialises"),
             serde_json::to_value(&self.progress).expect("progress serialises"),
-        )
-    }
-
-    fn equilibrium(&self) -> EquilibriumReport {
-        equilibrium::check(
-            self.engine.grains(),
-            self.engine.stats(),
-            self.settings.gravity,
-            self.engine.time(),
-            &self.scenario.deposition.equilibrium,
         )
     }
 
@@ -340,144 +483,146 @@ impl Deposition {
         (now - then).abs() < self.scenario.deposition.stationary_tolerance * now
     }
 
-    fn finish(&mut self, outcome: DepositionEnd, eq: EquilibriumReport) -> DepositionReport {
+    fn finish(
+        &mut self,
+        engine: &dyn Engine,
+        outcome: DepositionEnd,
+        eq: EquilibriumReport,
+    ) -> DepositionReport {
         let cfg = &self.scenario.deposition;
-        let g = self.engine.grains();
-        let t = self.engine.time();
+        let g = engine.grains();
+        let t = engine.time();
         let relax_start = self.progress.relax_start;
         let report = DepositionReport {
             outcome,
             time_limit_phase: (outcome == DepositionEnd::TimeLimit).then_some(self.progress.phase),
             length: cfg.length,
-            engine: self.engine.kind(),
+            engine: engine.kind(),
             precision: self.settings.precision,
             seed: self.scenario.seed,
-            dt: self.engine.dt(),
+            dt: engine.dt(),
             rows: self.progress.rows,
             released: self.progress.released,
             removed: self.progress.removed,
             leaks: self.progress.leaks,
             free_grains: g.n_free,
-            grains_in_pile: pile_grains(g, &self.engine.contacts()),
+            grains_in_pile: pile_grains(g, &engine.contacts()),
             h0: height_at_centre(g),
             surface: surface_angle(g, 0.5 * cfg.length, &cfg.surface),
             equilibrium: eq,
             rain_time: relax_start.unwrap_or(t),
             relax_time: relax_start.map(|s| t - s).unwrap_or(0.0),
             simulated_time: t,
-            steps: self.engine.steps(),
+            steps: engine.steps(),
             wall_time_s: self.progress.wall_time_s,
             pile_counts: self.progress.pile_counts.clone(),
+            max_overlap: self.progress.max_overlap,
+            state_hash: g.state_hash_hex(),
         };
         self.progress.phase = Phase::Done;
         self.progress.report = Some(report.clone());
         report
     }
+}
 
-    /// Runs until the deposition ends (returns its report) or, with `until`, until the clock reaches it
-    /// (returns `None`; continue with another call or from [`Self::checkpoint`]).
-    pub fn advance(
-        &mut self,
-        until: Option<f64>,
-        opts: &RunOptions,
-    ) -> Result<Option<DepositionReport>> {
-        if let Some(r) = &self.progress.report {
-            return Ok(Some(r.clone()));
+impl Protocol for Rain {
+    type End = DepositionReport;
+
+    /// The next row, or the end of the rain once the pile count is stationary.
+    fn events(&mut self, engine: &mut dyn Engine) {
+        let t = engine.time();
+        if self.progress.phase != Phase::Rain || t < self.progress.next_release - 0.5 * engine.dt()
+        {
+            return;
         }
-        let session = Instant::now();
-        let wall_base = self.progress.wall_time_s;
-        let bar = spinner(opts.progress, "deposition");
-        let cfg = self.scenario.deposition.clone();
-        let every = cfg.equilibrium.check_every;
-        let dt = self.engine.dt();
-        let interval = cfg.row_interval();
-        let result = loop {
-            let t = self.engine.time();
-            if self.progress.phase == Phase::Rain && t >= self.progress.next_release - 0.5 * dt {
-                let count = pile_grains(self.engine.grains(), &self.engine.contacts());
-                self.progress.pile_counts.push(count);
-                if self.stationary() {
-                    self.progress.phase = Phase::Relax;
-                    self.progress.relax_start = Some(t);
-                } else {
-                    let specs = row(&cfg, &mut self.rng);
-                    self.engine.add_grains(&specs);
-                    self.progress.rows += 1;
-                    self.progress.released += specs.len() as u64;
-                    self.progress.next_release += interval;
-                }
-            }
-            let steps = self.engine.steps();
-            if steps % every == 0 && self.progress.last_check != Some(steps) {
-                self.progress.last_check = Some(steps);
-                let g = self.engine.grains();
-                let half = 0.5 * cfg.length;
-                if (0..g.n_free).any(|i| g.y[i] < 0.0 && g.x[i].abs() < half) {
-                    self.progress.leaks += 1;
-                }
-                let fallen = self.engine.grains().free_below(-cfg.removal_depth);
-                if !fallen.is_empty() {
-                    self.engine.remove_grains(&fallen);
-                    self.progress.removed += fallen.len() as u64;
-                }
-                self.progress.wall_time_s = wall_base + session.elapsed().as_secs_f64();
-                match self.progress.phase {
-                    Phase::Rain => {
-                        bar.set_message(format!(
-                            "rain t = {t:.1}, rows {}, pile {}, free {}",
-                            self.progress.rows,
-                            self.progress.pile_counts.last().copied().unwrap_or(0),
-                            self.engine.grains().n_free
-                        ));
-                        if t >= cfg.max_time {
-                            let eq = self.equilibrium();
-                            break Some(self.finish(DepositionEnd::TimeLimit, eq));
-                        }
-                    }
-                    Phase::Relax => {
-                        let eq = self.equilibrium();
-                        bar.set_message(format!("relax t = {t:.1}: {}", eq.summary()));
-                        if eq.holds {
-                            break Some(self.finish(DepositionEnd::Equilibrium, eq));
-                        }
-                        if t - self.progress.relax_start.unwrap_or(t) >= cfg.relax_max_time {
-                            break Some(self.finish(DepositionEnd::TimeLimit, eq));
-                        }
-                    }
-                    Phase::Done => unreachable!("a finished deposition returns above"),
-                }
-                if let (Some(each), Some(path)) = (cfg.checkpoint_every, &opts.checkpoint) {
-                    if t >= self.progress.last_checkpoint + each {
-                        self.progress.last_checkpoint = t;
-                        self.checkpoint().save(path)?;
-                    }
-                }
-            }
-            if let Some(u) = until {
-                if t >= u - 0.5 * dt {
-                    break None;
-                }
-            }
-            self.engine.step();
-        };
-        bar.finish_and_clear();
-        self.progress.wall_time_s = wall_base + session.elapsed().as_secs_f64();
-        if let Some(r) = self.progress.report.as_mut() {
-            r.wall_time_s = self.progress.wall_time_s;
+        let count = pile_grains(engine.grains(), &engine.contacts());
+        self.progress.pile_counts.push(count);
+        if self.stationary() {
+            self.progress.phase = Phase::Relax;
+            self.progress.relax_start = Some(t);
+        } else {
+            let specs = rain_row(&self.scenario.deposition, &mut self.rng);
+            engine.add_grains(&specs);
+            self.progress.rows += 1;
+            self.progress.released += specs.len() as u64;
+            self.progress.next_release += self.scenario.deposition.row_interval();
         }
-        Ok(result.map(|_| self.progress.report.clone().expect("finished")))
     }
 
-    /// Runs to the end and returns the report and the final state, writing it to `opts.checkpoint`.
-    pub fn run(mut self, opts: &RunOptions) -> Result<DepositionOutcome> {
-        let report = self
-            .advance(None, opts)?
-            .expect("advance without a stop time runs to the end");
-        let checkpoint = self.checkpoint();
-        if let Some(path) = &opts.checkpoint {
-            checkpoint.save(path)?;
+    fn due(&self, steps: u64) -> bool {
+        steps % self.scenario.deposition.equilibrium.check_every == 0
+            && self.progress.last_check != Some(steps)
+    }
+
+    fn equilibrium(&self) -> Option<&super::config::EquilibriumConfig> {
+        (self.progress.phase == Phase::Relax).then_some(&self.scenario.deposition.equilibrium)
+    }
+
+    fn check(&mut self, engine: &mut dyn Engine, found: Found) -> Result<Option<DepositionReport>> {
+        let cfg = &self.scenario.deposition;
+        let t = engine.time();
+        self.progress.last_check = Some(engine.steps());
+        // A grain below y = 0 within the substrate's span got through it (the removed ones count too).
+        let half = 0.5 * cfg.length;
+        let g = engine.grains();
+        if found.fallen.iter().any(|f| f.x.abs() < half)
+            || (0..g.n_free).any(|i| g.y[i] < 0.0 && g.x[i].abs() < half)
+        {
+            self.progress.leaks += 1;
         }
-        Ok(DepositionOutcome { report, checkpoint })
+        self.progress.removed += found.fallen.len() as u64;
+        self.progress.wall_time_s = self.wall_base + self.session.elapsed().as_secs_f64();
+        let end = match self.progress.phase {
+            Phase::Rain if t >= cfg.max_time => {
+                let eq = equilibrium::of_engine(engine, &cfg.equilibrium);
+                Some(self.finish(engine, DepositionEnd::TimeLimit, eq))
+            }
+            Phase::Rain => None,
+            Phase::Relax => {
+                let eq = found.equilibrium.expect("asked for during relaxation");
+                if eq.holds {
+                    Some(self.finish(engine, DepositionEnd::Equilibrium, eq))
+                } else if t - self.progress.relax_start.unwrap_or(t) >= cfg.relax_max_time {
+                    Some(self.finish(engine, DepositionEnd::TimeLimit, eq))
+                } else {
+                    self.last_eq = Some(eq);
+                    None
+                }
+            }
+            Phase::Done => unreachable!("a finished deposition returns before driving"),
+        };
+        Ok(end)
+    }
+
+    fn status(&self, engine: &dyn Engine) -> String {
+        let t = engine.time();
+        match (&self.progress.phase, &self.last_eq) {
+            (Phase::Relax, Some(eq)) => format!("relax t = {t:.1}: {}", eq.summary()),
+            _ => format!(
+                "rain t = {t:.1}, rows {}, pile {}, free {}",
+                self.progress.rows,
+                self.progress.pile_counts.last().copied().unwrap_or(0),
+                engine.grains().n_free
+            ),
+        }
+    }
+
+    fn checkpoint(&mut self, engine: &dyn Engine) -> Result<()> {
+        let t = engine.time();
+        if let (Some(each), Some(path)) = (
+            self.scenario.deposition.checkpoint_every,
+            &self.checkpoint_path,
+        ) {
+            if t >= self.progress.last_checkpoint + each {
+                self.progress.last_checkpoint = t;
+                self.capture(engine).save(path)?;
+            }
+        }
+        Ok(())
+    }
+
+    fn max_overlap(&mut self) -> Option<&mut MaxOverlap> {
+        Some(&mut self.progress.max_overlap)
     }
 }
 
@@ -490,7 +635,7 @@ mod tests {
         let cfg = DepositionConfig::new(25.0);
         let mut rng = ChaCha8Rng::seed_from_u64(7);
         for _ in 0..200 {
-            let r = row(&cfg, &mut rng);
+            let r = rain_row(&cfg, &mut rng);
             let sum: f64 = r.iter().map(|g| 2.0 * g.radius).sum();
             assert!((sum - 12.5).abs() <= 0.5 * cfg.d_max, "sum {sum}");
             for (a, b) in r.iter().zip(r.iter().skip(1)) {
@@ -518,7 +663,7 @@ mod tests {
         let mut hist = [0usize; 10];
         let rows = 4000;
         for _ in 0..rows {
-            for g in row(&cfg, &mut rng) {
+            for g in rain_row(&cfg, &mut rng) {
                 let k = ((g.position[0] + 10.0) / 2.0).floor() as usize;
                 hist[k.min(9)] += 1;
             }

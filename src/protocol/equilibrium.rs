@@ -13,7 +13,7 @@
 use serde::{Deserialize, Serialize};
 
 use super::config::EquilibriumConfig;
-use crate::engine::ContactStats;
+use crate::engine::{ContactStats, Engine};
 use crate::state::{GrainId, Grains};
 
 /// One measured quantity and its threshold; it holds when `value < threshold`.
@@ -68,6 +68,11 @@ pub struct EquilibriumReport {
     pub reaction: [f64; 2],
     /// All criteria hold.
     pub holds: bool,
+}
+
+/// [`check`] on an engine: its state and last force evaluation, at its gravity and time.
+pub fn of_engine(e: &dyn Engine, cfg: &EquilibriumConfig) -> EquilibriumReport {
+    check(e.grains(), e.stats(), e.clock().gravity, e.time(), cfg)
 }
 
 /// Evaluates every criterion on the state and contact statistics of the last force evaluation.
@@ -152,6 +157,28 @@ pub fn check(
 }
 
 impl EquilibriumReport {
+    /// Every criterion with its value and threshold, on one line.
+    pub fn criteria(&self) -> String {
+        let c = |k: &Criterion| {
+            format!(
+                "{:.2e} {} {:.0e}",
+                k.value,
+                if k.holds { "<" } else { "≥" },
+                k.threshold
+            )
+        };
+        format!(
+            "KE/grain {}, force {}, torque {}, sliding {}, at rolling cap {}, substrate vertical {}, horizontal {}",
+            c(&self.kinetic_energy),
+            c(&self.force),
+            c(&self.torque),
+            self.sliding,
+            self.rolling_at_cap,
+            c(&self.substrate_vertical),
+            c(&self.substrate_horizontal)
+        )
+    }
+
     /// One line: which criteria fail and by how much (empty list when all hold).
     pub fn summary(&self) -> String {
         let mut parts = Vec::new();

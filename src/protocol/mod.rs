@@ -1,27 +1,30 @@
-//! The study's protocol (SPEC §5–6): deposit a pile by a dense rain, record it, discharge it through an
+//! The study's protocol (MODEL §5–6): deposit a pile by a dense rain, record it, discharge it through an
 //! orifice of width w, measure h.
 //!
-//! - [`config`]: every parameter, with the SPEC defaults;
+//! - [`config`]: every parameter, with the MODEL defaults;
+//! - [`driver`]: the one loop that steps an engine, its stages (removal, equilibrium checks, checkpoints,
+//!   progress, cancellation, the overlap guard) and the [`driver::Protocol`] each use fills in;
 //! - [`deposit`](mod@deposit): the rain and the relaxation ([`deposit()`], [`resume_deposition`]);
-//! - [`equilibrium`]: the four equilibrium criteria of SPEC §5.3;
+//! - [`equilibrium`]: the four equilibrium criteria of MODEL §5.3;
+//! - [`orifice`](mod@orifice): which substrate disks an orifice of width w removes (MODEL §5.2);
 //! - [`discharge`](mod@discharge): opening the orifice and running to a clog or an empty centre
 //!   ([`discharge()`], [`discharge_file`]);
 //! - [`measure`]: h, the free-surface angle, the grains in the pile.
 //!
-//! Entry points take [`RunOptions`] (progress display, checkpoint path). A scenario file for a deposition is
-//! a [`DepositionScenario`]; [`Model`] names the three rolling-resistance presets.
+//! Entry points take [`ProtocolOptions`] (progress display, checkpoint path, cancel request). A scenario file
+//! for a deposition is a [`DepositionScenario`]; [`Model`] names the three rolling-resistance presets.
 
 pub mod config;
 pub mod deposit;
 pub mod discharge;
+pub mod driver;
 pub mod equilibrium;
 pub mod measure;
+pub mod orifice;
 
-use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
 use std::str::FromStr;
 
-use indicatif::{ProgressBar, ProgressStyle};
 use serde::{Deserialize, Serialize};
 
 use granpile_hooks::rolling::{ContactLengthRule, RollingConfig};
@@ -34,30 +37,18 @@ use crate::io::checkpoint::Checkpoint;
 pub use config::{DepositionConfig, DischargeConfig, EquilibriumConfig, SurfaceConfig};
 pub use deposit::{Deposition, DepositionEnd, DepositionOutcome, DepositionReport};
 pub use discharge::{discharge, discharge_file, DischargeEnd, DischargeOutcome, DischargeResult};
+pub use driver::Cancel;
 pub use equilibrium::EquilibriumReport;
 
-/// How a protocol run reports and records itself.
-#[derive(Clone, Debug, Default, PartialEq, Eq)]
-pub struct RunOptions {
-    /// Show progress bars on stderr (only when it is a terminal).
+/// How a protocol run (deposition, discharge) shows progress, records itself and is stopped.
+#[derive(Clone, Debug, Default)]
+pub struct ProtocolOptions {
+    /// Show progress on stderr (only when it is a terminal).
     pub progress: bool,
     /// Where to write the final state (and intermediate ones, if the config asks for them).
     pub checkpoint: Option<PathBuf>,
-}
-
-/// A spinner on stderr, hidden unless asked for and stderr is a terminal.
-pub(crate) fn spinner(show: bool, prefix: &str) -> ProgressBar {
-    if !(show && std::io::stderr().is_terminal()) {
-        return ProgressBar::hidden();
-    }
-    let bar = ProgressBar::new_spinner();
-    bar.set_style(
-        ProgressStyle::with_template("{spinner} {prefix} [{elapsed_precise}] {msg}")
-            .expect("valid template"),
-    );
-    bar.set_prefix(prefix.to_string());
-    bar.enable_steady_tick(std::time::Duration::from_millis(250));
-    bar
+    /// Stops the run before its next step once set (a deposition writes its checkpoint, resumable).
+    pub cancel: Cancel,
 }
 
 /// A deposition scenario file: `{"deposition": {...}, "laws": {...}, "engine": "native", "seed": 1}`.
@@ -187,7 +178,7 @@ pub fn deposit(
     laws: &LawConfig,
     engine: EngineKind,
     seed: u64,
-    opts: &RunOptions,
+    opts: &ProtocolOptions,
 ) -> Result<DepositionOutcome> {
     deposit_scenario(
         &DepositionScenario {
@@ -203,12 +194,15 @@ pub fn deposit(
 /// [`deposit()`] from a scenario.
 pub fn deposit_scenario(
     scenario: &DepositionScenario,
-    opts: &RunOptions,
+    opts: &ProtocolOptions,
 ) -> Result<DepositionOutcome> {
     Deposition::new(scenario)?.run(opts)
 }
 
 /// Continues a deposition from an intermediate checkpoint to its end.
-pub fn resume_deposition(checkpoint: &Checkpoint, opts: &RunOptions) -> Result<DepositionOutcome> {
+pub fn resume_deposition(
+    checkpoint: &Checkpoint,
+    opts: &ProtocolOptions,
+) -> Result<DepositionOutcome> {
     Deposition::from_checkpoint(checkpoint)?.run(opts)
 }

@@ -81,6 +81,10 @@ pub struct Scenario {
     /// What to record.
     #[serde(default)]
     pub outputs: Outputs,
+    /// A contact deeper than these fractions of its smaller radius stops the run (MODEL §4; see
+    /// [`crate::engine::OverlapGuard`]).
+    #[serde(default)]
+    pub overlap_guard: crate::engine::OverlapGuard,
 }
 
 /// Scenario section `outputs`.
@@ -228,6 +232,7 @@ impl Scenario {
                 "must be at least 1 step",
             ));
         }
+        self.overlap_guard.validate("overlap_guard")?;
         self.grains.validate()?;
         if let Some(s) = &self.substrate {
             s.disk_count()?;

@@ -26,7 +26,7 @@ use crate::io::checkpoint::Checkpoint;
 use crate::io::export::{self, ExportFormat};
 use crate::io::render::{self, ColourBy, RenderOptions};
 use crate::io::state_file;
-use crate::protocol::discharge::orifice;
+use crate::protocol::orifice::{orifice, widest_orifice};
 use crate::protocol::{
     self, DepositionEnd, DepositionReport, DepositionScenario, DischargeConfig, DischargeResult,
     Model,
@@ -252,6 +252,7 @@ fn run_command(a: RunArgs) -> Result<()> {
         &RunOptions {
             out_dir: Some(out.clone()),
             progress: !a.quiet,
+            ..RunOptions::default()
         },
     )?;
     let s = &report.summary;
@@ -313,10 +314,7 @@ fn bench_command(a: BenchArgs) -> Result<()> {
     } else {
         say(&format!(
             "benchmark heap: {} warm-up steps, then {} × {} timed steps (median reported)\n{}",
-            opts.warmup,
-            opts.repeats,
-            opts.steps,
-            bench::table(&report)
+            opts.warmup, opts.repeats, opts.steps, report
         ));
     }
     Ok(())
@@ -508,9 +506,10 @@ fn deposit_command(a: DepositArgs) -> Result<()> {
     let scenario = deposition_scenario(&a)?;
     let outcome = protocol::deposit_scenario(
         &scenario,
-        &protocol::RunOptions {
+        &protocol::ProtocolOptions {
             progress: !a.quiet,
             checkpoint: Some(a.out.clone()),
+            ..Default::default()
         },
     )?;
     let r = &outcome.report;
@@ -555,21 +554,6 @@ pub fn kept_name(w: f64) -> String {
     format!("w{w}.ckpt")
 }
 
-/// The largest width that leaves a substrate disk on each side: twice the smaller of the two outermost disks'
-/// inner rims (see [`orifice`]).
-fn widest_orifice(g: &crate::state::Grains) -> f64 {
-    let (mut left, mut right) = (0.0f64, 0.0f64);
-    for s in g.n_free..g.len() {
-        let inner = g.x[s].abs() - g.radius[s];
-        if g.x[s] < 0.0 {
-            left = left.max(inner);
-        } else {
-            right = right.max(inner);
-        }
-    }
-    2.0 * left.min(right)
-}
-
 fn discharge_command(a: DischargeArgs) -> Result<()> {
     if let Some(dir) = &a.keep {
         if dir.is_file() {
@@ -609,9 +593,10 @@ fn discharge_command(a: DischargeArgs) -> Result<()> {
     let cfg = DischargeConfig::default();
     let mut results: Vec<DischargeResult> = Vec::with_capacity(a.widths.len());
     for &w in &a.widths {
-        let opts = protocol::RunOptions {
+        let opts = protocol::ProtocolOptions {
             progress: !a.quiet,
             checkpoint: a.keep.as_ref().map(|d| d.join(kept_name(w))),
+            ..Default::default()
         };
         results.push(protocol::discharge(&source, w, &cfg, &opts)?.result);
     }
