@@ -165,16 +165,12 @@ pub fn bench_engine(
         field: "overlap_guard".into(),
         k_n: s.laws.normal.k_n,
     });
-    let steps_to = |n: u64| Until {
-        time: None,
-        step: Some(n),
-    };
     // Warm-up, removing grains that spill past the substrate (the timed blocks remove none, so that every
     // block steps a fixed set of grains).
     Driver {
         removal: s.remove_below,
         guard: guard.clone(),
-        until: steps_to(opts.warmup),
+        until: Until::step(opts.warmup),
         ..Driver::default()
     }
     .run(
@@ -189,7 +185,7 @@ pub fn bench_engine(
         let before = StageSeconds::of(&e.stage_times());
         let block = Driver {
             guard: guard.clone(),
-            until: steps_to(e.steps() + opts.steps),
+            until: Until::step(e.steps() + opts.steps),
             ..Driver::default()
         }
         .run(e.as_mut(), &mut Heap { last: None })?;

@@ -85,7 +85,7 @@ pub struct DepositionConfig {
     /// none by default.
     #[serde(default)]
     pub checkpoint_every: Option<f64>,
-    /// A contact deeper than these fractions of its smaller radius stops the run (MODEL §4; the defaults
+    /// A contact deeper than these fractions of its smaller radius stops the run (MODEL §3.1, §5.1; the defaults
     /// leave the study's rain alone up to L = 200, see [`OverlapGuard`]).
     #[serde(default)]
     pub overlap_guard: OverlapGuard,
@@ -428,7 +428,7 @@ pub struct DischargeConfig {
     /// Run the discharge with another engine than the one that deposited the pile.
     #[serde(default)]
     pub engine: Option<EngineOverride>,
-    /// A contact deeper than these fractions of its smaller radius stops the run (MODEL §4).
+    /// A contact deeper than these fractions of its smaller radius stops the run (MODEL §3.1, §5.1).
     #[serde(default)]
     pub overlap_guard: OverlapGuard,
 }

@@ -30,8 +30,9 @@
 //!   in the report (`pile_counts`).
 //! - Free grains below y = −removal_depth (1 d) leave the system.
 //! - The rain lands at up to √(2 g release_height); its deepest contacts grow with it (the report's
-//!   `max_overlap`; at k_n = 1000 and L = 200 about 0.85 of the smaller radius between grains). The guard's
-//!   defaults leave the study's grid alone ([`crate::engine::OverlapGuard`]).
+//!   `max_overlap`; at k_n = 1000 and L = 200, 0.91 of the smaller radius between grains and 3 substrate
+//!   radii on the substrate). The guard's defaults leave the study's grid alone
+//!   ([`crate::engine::OverlapGuard`]).
 
 use std::fmt;
 use std::path::PathBuf;

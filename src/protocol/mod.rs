@@ -6,6 +6,7 @@
 //!   progress, cancellation, the overlap guard) and the [`driver::Protocol`] each use fills in;
 //! - [`deposit`](mod@deposit): the rain and the relaxation ([`deposit()`], [`resume_deposition`]);
 //! - [`equilibrium`]: the four equilibrium criteria of MODEL §5.3;
+//! - [`overlap`]: the overlap guard and the deepest contacts of a run (MODEL §3.1, §5.1);
 //! - [`orifice`](mod@orifice): which substrate disks an orifice of width w removes (MODEL §5.2);
 //! - [`discharge`](mod@discharge): opening the orifice and running to a clog or an empty centre
 //!   ([`discharge()`], [`discharge_file`]);
@@ -21,6 +22,7 @@ pub mod driver;
 pub mod equilibrium;
 pub mod measure;
 pub mod orifice;
+pub mod overlap;
 
 use std::path::{Path, PathBuf};
 use std::str::FromStr;

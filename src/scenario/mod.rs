@@ -81,7 +81,7 @@ pub struct Scenario {
     /// What to record.
     #[serde(default)]
     pub outputs: Outputs,
-    /// A contact deeper than these fractions of its smaller radius stops the run (MODEL §4; see
+    /// A contact deeper than these fractions of its smaller radius stops the run (MODEL §3.1, §5.1; see
     /// [`crate::engine::OverlapGuard`]).
     #[serde(default)]
     pub overlap_guard: crate::engine::OverlapGuard,

@@ -1,0 +1,158 @@
+//! The overlap guard (MODEL §3.1, §5.1): the run's deepest contacts relative to the smaller radius, recorded for the
+//! reports (`max_overlap`), and the error that stops a run on one beyond the scenario's `overlap_guard`.
+//!
+//! The statistic comes from the pair evaluation ([`crate::engine::ContactStats::deepest_free`] and
+//! `deepest_fixed`); the limits and their defaults are [`OverlapGuard`]. The driver applies both after every
+//! step ([`super::driver`]).
+
+use std::fmt;
+
+use serde::{Deserialize, Serialize};
+
+use crate::engine::{DeepestContact, Engine, OverlapGuard};
+use crate::error::{Error, Result};
+use crate::state::GrainId;
+
+/// The overlap guard of a run: the limits, the scenario field that sets them (named in the error) and k_n
+/// (for the impact speed the error quotes).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Guard {
+    /// The limits.
+    pub limits: OverlapGuard,
+    /// Dotted path of the field, e.g. `deposition.overlap_guard`.
+    pub field: String,
+    /// Normal stiffness of the laws.
+    pub k_n: f64,
+}
+
+/// One deep contact of a run and when it happened.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DeepContact {
+    /// δ (d).
+    pub overlap: f64,
+    /// δ / min(R_i, R_j).
+    pub fraction: f64,
+    /// The two grains' ids.
+    pub grains: [GrainId; 2],
+    /// Step count after the step where it was deepest.
+    pub step: u64,
+    /// Simulated time then.
+    pub time: f64,
+}
+
+/// The deepest contacts of a run relative to the smaller radius (the statistic the guard limits), reported as
+/// `max_overlap`: between two free grains, and of a free grain on a fixed one (the substrate).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MaxOverlap {
+    /// Between two free grains.
+    pub free: Option<DeepContact>,
+    /// A free grain on a fixed one.
+    pub fixed: Option<DeepContact>,
+}
+
+impl MaxOverlap {
+    /// Keeps the deeper of each kind: the record so far or the engine's last force evaluation.
+    pub fn update(&mut self, e: &dyn Engine) {
+        let s = e.stats();
+        for (kept, now) in [
+            (&mut self.free, &s.deepest_free),
+            (&mut self.fixed, &s.deepest_fixed),
+        ] {
+            if now.fraction > kept.map_or(0.0, |k| k.fraction) {
+                *kept = Some(DeepContact {
+                    overlap: now.overlap,
+                    fraction: now.fraction,
+                    grains: [now.i, now.j],
+                    step: e.steps(),
+                    time: e.time(),
+                });
+            }
+        }
+    }
+}
+
+impl fmt::Display for MaxOverlap {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        let mut one = |name: &str, c: &Option<DeepContact>| match c {
+            Some(c) => write!(
+                f,
+                "{name} {:.3} d = {:.2} of the smaller radius (grains {} and {}, t = {:.2})",
+                c.overlap, c.fraction, c.grains[0], c.grains[1], c.time
+            ),
+            None => write!(f, "{name} none"),
+        };
+        one("deepest contact between grains", &self.free)?;
+        one("; on the substrate", &self.fixed)
+    }
+}
+
+impl Guard {
+    /// Stops the run on a contact of the last step deeper than its limit that is still closing. A pair
+    /// placed overlapping (a rain row released into the pile) is pushed apart from its first step: it is
+    /// recorded in `max_overlap` but not stopped, an impact is stopped while it digs in.
+    pub fn check(&self, e: &dyn Engine) -> Result<()> {
+        let s = e.stats();
+        for (c, kind, limit) in [
+            (s.deepest_free, "free", self.limits.free),
+            (s.deepest_fixed, "fixed", self.limits.fixed),
+        ] {
+            if c.fraction > limit {
+                if let Some(v_n) = normal_velocity(e, &c).filter(|&v| v < 0.0) {
+                    return Err(self.error(e, c, kind, limit, v_n));
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// The error of a contact beyond its limit: when, which grains, how deep, how fast, and the fixes.
+    fn error(&self, e: &dyn Engine, c: DeepestContact, kind: &str, limit: f64, v_n: f64) -> Error {
+        let g = e.grains();
+        let (pair, impact) = match (kind, g.slot(c.i), g.slot(c.j)) {
+            // Two free grains alone: the spring's energy bounds the speed at first touch from below.
+            ("free", Some(a), Some(b)) => (
+                format!("grains {} and {}", c.i, c.j),
+                format!(
+                    " (alone, they met at ≥ {:.1} √(gd))",
+                    (v_n * v_n + self.k_n * c.overlap * c.overlap / g.effective_mass(a, b)).sqrt()
+                ),
+            ),
+            _ => (
+                format!("free grain {} and fixed grain {}", c.i, c.j),
+                String::new(),
+            ),
+        };
+        let field = format!("{}.{kind}", self.field);
+        Error::input(
+            &field,
+            format!(
+                "at step {} (t = {:.4}) {pair} overlap by {:.3} d, {:.2} of the smaller radius (limit {limit}), \
+                 still closing at {:.1} √(gd){impact}. So deep, the linear contact law is silently wrong \
+                 (restitution, contact network). For scale, with k_n = 1000 the study's rain lands at up to \
+                 √(2gL) (14 √(gd) at L = 100, 20 at L = 200) and its deepest contacts reach {SCALE}. Fix: a stiffer \
+                 contact (laws.normal.k_n, δ ∝ 1/√k_n; the default dt follows it, a smaller dt alone does not \
+                 help), slower impacts (a lower release height), or, to accept the depth, a higher {field}",
+                e.steps(),
+                e.time(),
+                c.overlap,
+                c.fraction,
+                -v_n,
+            ),
+        )
+    }
+}
+
+/// The rain's deepest contacts as fractions of the smaller radius, measured (seed 1, fixed model, native
+/// engine, `max_overlap` of the deposition report): quoted by the error.
+const SCALE: &str =
+    "0.57 between grains and 2.3 on the substrate at L = 100, 0.91 and 3.0 at L = 200";
+
+/// (v_j − v_i)·n of a contact, n from i to j (negative while closing); `None` if a grain is gone.
+fn normal_velocity(e: &dyn Engine, c: &DeepestContact) -> Option<f64> {
+    let g = e.grains();
+    let (a, b) = (g.slot(c.i)?, g.slot(c.j)?);
+    let (dx, dy) = (g.x[b] - g.x[a], g.y[b] - g.y[a]);
+    Some(((g.vx[b] - g.vx[a]) * dx + (g.vy[b] - g.vy[a]) * dy) / (dx * dx + dy * dy).sqrt())
+}
