@@ -118,7 +118,7 @@ pub struct Summary {
     pub dt: f64,
     /// Simulated time, steps × dt.
     pub simulated_time: f64,
-    /// Wall time of the stepping loop, seconds.
+    /// Wall time of the driven loop (steps and periodic stages), seconds.
     pub wall_time_s: f64,
     /// Σ grains × steps / wall time (grains counted free and fixed, as they were at each step).
     pub particle_steps_per_s: f64,
