@@ -125,28 +125,9 @@ impl DeepestContact {
     }
 }
 
-/// The overlap guard's limits (MODEL §3.1, §5.1): a contact still closing beyond these fractions of its
-/// smaller radius stops the run (the driver checks [`ContactStats`] after every step). The linear law knows
-/// nothing of geometry: a contact far deeper than the grains' sizes keeps pushing, with a restitution and a
-/// contact network that are silently wrong (two grains meeting at 50 √(gd) overlap by 0.79 d; a grain
-/// hitting the substrate at that speed sinks 0.32 d into it, across ten substrate disks at once, and leaves
-/// with e ≈ 0.21, not 0.5).
-///
-/// The defaults sit above what the study's own rain does with k_n = 1000. Released at height L, grains land
-/// at up to √(2gL); the deepest contacts of a whole deposition (seed 1, fixed model, native engine), as
-/// fractions of the smaller radius, are
-///
-/// | L   | landing speed √(2gL) | between grains   | on the substrate |
-/// |-----|----------------------|------------------|------------------|
-/// | 25  | 7.1 √(gd)            | 0.27 (0.137 d)   | 1.34 (0.067 d)   |
-/// | 50  | 10.0                 | 0.40 (0.201 d)   | 1.75 (0.088 d)   |
-/// | 100 | 14.1                 | 0.57 (0.280 d)   | 2.29 (0.115 d)   |
-/// | 200 | 20.0                 | 0.91 (0.439 d)   | 2.98 (0.149 d)   |
-///
-/// The deepest between grains is a grain landing on one that rests on the bare substrate; its bound,
-/// v √(m/k_n) × 0.71 (the damped peak at e = 0.5) for the heaviest grain over the smallest radius, is 0.94 at
-/// L = 200 and reaches the default limit 1.25 near L = 350. A smaller dt does not make contacts shallower; a
-/// stiffer k_n does (δ ∝ 1/√k_n).
+/// The overlap guard's limits, the scenario field `overlap_guard` (MODEL §3.1, §5.1): a contact still closing
+/// beyond these fractions of its smaller radius stops the run. Applied by the driver after every step; the
+/// defaults come from the study's rain, measured in [`crate::protocol::overlap`].
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct OverlapGuard {

@@ -4,6 +4,35 @@
 //! The statistic comes from the pair evaluation ([`crate::engine::ContactStats::deepest_free`] and
 //! `deepest_fixed`); the limits and their defaults are [`OverlapGuard`]. The driver applies both after every
 //! step ([`super::driver`]).
+//!
+//! ## Why
+//! The linear law knows nothing of geometry: a contact far deeper than the grains' sizes keeps pushing, with a
+//! restitution and a contact network that are silently wrong. Two grains meeting at 50 √(gd) overlap by
+//! 0.79 d; a grain hitting the substrate at that speed sinks 0.32 d into it, across ten substrate disks at
+//! once, and leaves with e ≈ 0.21, not 0.5.
+//!
+//! ## The defaults: above what the study's own rain does (k_n = 1000)
+//! Released at height L, grains land at up to √(2gL). The deepest contacts of a whole deposition (fixed model,
+//! native engine, the report's `max_overlap`), as fractions of the smaller radius:
+//!
+//! | L   | landing speed √(2gL) | between grains   | on the substrate (d_s/2 = 0.05 d) |
+//! |-----|----------------------|------------------|-----------------------------------|
+//! | 25  | 7.1 √(gd)            | 0.27 (0.137 d)   | 1.34 (0.067 d)                    |
+//! | 50  | 10.0                 | 0.40 (0.201 d)   | 1.75 (0.088 d)                    |
+//! | 100 | 14.1                 | 0.57 (0.280 d)   | 2.29 (0.115 d)                    |
+//! | 200 | 20.0                 | 0.91 (0.439 d)   | 2.98 (0.149 d)                    |
+//!
+//! (seed 1; seeds 2 and 3 at L = 100: 0.59 and 0.58 between grains, 2.34 and 2.54 on the substrate.) The
+//! deepest between grains is a grain landing on one that rests on the bare substrate; its bound,
+//! v √(m/k_n) × 0.71 (the damped peak at e = 0.5) for the heaviest grain over the smallest radius, is 0.94 at
+//! L = 200 and reaches the default limit `free` = 1.25 near L = 350; two grains meeting at 50 √(gd) reach 1.58.
+//! On the substrate the default `fixed` = 4 (the grain's rim two substrate diameters deep) is above the rain's
+//! 3 at L = 200 and below the 6.4 of a landing at 50 √(gd). A smaller dt does not make contacts shallower
+//! (δ_max ≈ 0.71 v √(m_eff/k_n)); a stiffer k_n does.
+//!
+//! Only a contact still closing is stopped: a pair placed overlapping (a rain row released into a pile that
+//! has grown to the release line, as in short test scenes) is pushed apart from its first step and only
+//! recorded.
 
 use std::fmt;
 
