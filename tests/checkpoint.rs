@@ -12,7 +12,7 @@ use granpile::error::Error;
 use granpile::hooks::rolling::RollingConfig;
 use granpile::hooks::ContactLaws;
 use granpile::io::checkpoint::{Checkpoint, FORMAT_VERSION};
-use granpile::protocol::{Deposition, DepositionScenario, Model, RunOptions};
+use granpile::protocol::{Deposition, DepositionScenario, Model, ProtocolOptions};
 use granpile::state::{GrainSpec, Grains};
 
 /// The first column and slot where two states differ bit for bit, to say why their hashes differ.
@@ -335,7 +335,7 @@ fn small_scene(engine: EngineKind) -> DepositionScenario {
 /// random generator, the release schedule and contacts with history all cross the checkpoint.
 fn restart_is_bit_identical(engine: EngineKind) {
     let scene = small_scene(engine);
-    let opts = RunOptions::default();
+    let opts = ProtocolOptions::default();
     let (t1, t2) = (9.3, 18.6);
     let mut straight = Deposition::new(&scene).unwrap();
     assert!(straight.advance(Some(t2), &opts).unwrap().is_none());

@@ -89,6 +89,10 @@ pub struct ScenarioSpec {
     /// What to record.
     #[serde(default)]
     pub outputs: Outputs,
+    /// A contact deeper than these fractions of its smaller radius stops the run (MODEL §3.1, §5.1; see
+    /// [`crate::engine::OverlapGuard`]).
+    #[serde(default)]
+    pub overlap_guard: crate::engine::OverlapGuard,
 }
 
 /// Scenario section `outputs`.
@@ -193,6 +197,7 @@ impl ScenarioSpec {
                 "must be at least 1 step",
             ));
         }
+        self.overlap_guard.validate("overlap_guard")?;
         grains::validate(&self.grains, self.substrate.as_ref())
     }
 }

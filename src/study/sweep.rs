@@ -49,7 +49,7 @@ use crate::progress::{Progress, ProgressMode};
 use crate::protocol::arch::find_arch;
 use crate::protocol::{
     self, DepositionEnd, DepositionScenario, DepositionSpec, DischargeConfig, DischargeEnd, Model,
-    RunOptions,
+    ProtocolOptions,
 };
 
 /// The version written into every record.
@@ -986,7 +986,7 @@ fn ensure_pile(
         }
         return Ok(Some((cp, 0.0)));
     }
-    let outcome = protocol::deposit_scenario(&plan.scenario, &RunOptions::default())?;
+    let outcome = protocol::deposit_scenario(&plan.scenario, &ProtocolOptions::default())?;
     let r = &outcome.report;
     let record = PileRecord {
         model: plan.key.model.clone(),
@@ -1022,7 +1022,7 @@ fn discharge_one(
     width: f64,
     dep_wall: f64,
 ) -> Result<DischargeRecord> {
-    let o = protocol::discharge(cp, width, &plan.discharge, &RunOptions::default())?;
+    let o = protocol::discharge(cp, width, &plan.discharge, &ProtocolOptions::default())?;
     let r = o.result;
     let arch = (r.outcome == DischargeEnd::Clogged)
         .then(|| find_arch(&o.checkpoint.grains))

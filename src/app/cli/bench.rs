@@ -60,10 +60,7 @@ pub fn execute(a: BenchArgs) -> Result<()> {
     } else {
         say(&format!(
             "benchmark heap: {} warm-up steps, then {} × {} timed steps (median reported)\n{}",
-            opts.warmup,
-            opts.repeats,
-            opts.steps,
-            bench::table(&report)
+            opts.warmup, opts.repeats, opts.steps, report
         ));
     }
     Ok(())

@@ -62,9 +62,10 @@ pub fn execute(a: DepositArgs) -> Result<()> {
     let scenario = scenario(&a)?;
     let outcome = protocol::deposit_scenario(
         &scenario,
-        &protocol::RunOptions {
+        &protocol::ProtocolOptions {
             progress: !a.quiet,
             checkpoint: Some(a.out.clone()),
+            ..Default::default()
         },
     )?;
     let r = &outcome.report;

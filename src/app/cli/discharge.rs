@@ -10,7 +10,7 @@ use super::{check_out_dir, say, say_json};
 use crate::check;
 use crate::error::{Error, Result};
 use crate::io::checkpoint::Checkpoint;
-use crate::protocol::discharge::orifice;
+use crate::protocol::orifice::{orifice, widest_orifice};
 use crate::protocol::{self, DischargeConfig, DischargeEnd, DischargeResult};
 
 /// `granpile discharge`.
@@ -69,9 +69,10 @@ pub fn execute(a: DischargeArgs) -> Result<()> {
     let cfg = DischargeConfig::default();
     let mut results: Vec<DischargeResult> = Vec::with_capacity(a.widths.len());
     for &w in &a.widths {
-        let opts = protocol::RunOptions {
+        let opts = protocol::ProtocolOptions {
             progress: !a.quiet,
             checkpoint: a.keep.as_ref().map(|d| d.join(kept_name(w))),
+            ..Default::default()
         };
         results.push(protocol::discharge(&source, w, &cfg, &opts)?.result);
     }
@@ -91,23 +92,6 @@ pub fn execute(a: DischargeArgs) -> Result<()> {
 /// `w1.25.ckpt`).
 fn kept_name(w: f64) -> String {
     format!("w{w}.ckpt")
-}
-
-/// The largest width that leaves a substrate disk on each side: twice the smaller of the two outermost disks'
-/// inner rims (see [`orifice`]).
-// Substrate geometry: belongs next to `orifice` in src/protocol/discharge.rs (whose owner provides the one
-// orifice function); left here until then.
-fn widest_orifice(g: &crate::state::Grains) -> f64 {
-    let (mut left, mut right) = (0.0f64, 0.0f64);
-    for s in g.n_free..g.len() {
-        let inner = g.x[s].abs() - g.radius[s];
-        if g.x[s] < 0.0 {
-            left = left.max(inner);
-        } else {
-            right = right.max(inner);
-        }
-    }
-    2.0 * left.min(right)
 }
 
 /// The table of a command's discharges: the pile, then one row per width.

@@ -57,6 +57,7 @@ pub fn execute(a: RunArgs) -> Result<()> {
         &RunOptions {
             out_dir: Some(out.clone()),
             progress: !a.quiet,
+            ..RunOptions::default()
         },
     )?;
     let mut files = vec![SERIES_FILE, SUMMARY_FILE];

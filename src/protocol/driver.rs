@@ -1,0 +1,297 @@
+//! The one loop that steps an engine: `run`, `bench`, the deposition (MODEL §5.1) and the discharge (§5.2)
+//! all go through [`Driver::run`], each as a [`Protocol`] that fills in its own stages.
+//!
+//! Around every step the driver calls the same stages, in this order:
+//! 1. **events** due at the current time ([`Protocol::events`]: the rain releases a row);
+//! 2. the **periodic stage**, at the steps [`Protocol::due`] names:
+//!    1. free grains below the removal line leave ([`Driver::removal`]; MODEL §5.1, §5.2);
+//!    2. the equilibrium criteria (MODEL §5.3) are evaluated if [`Protocol::equilibrium`] asks;
+//!    3. [`Protocol::check`] sees both and may end the run (clogged, emptied, a phase's time limit…);
+//!    4. the progress display shows [`Protocol::status`];
+//!    5. [`Protocol::checkpoint`] writes a checkpoint if one is due;
+//! 3. **session limits**: a cancel request ([`Cancel`]) or the stop time or step ([`Until`]) pause the run;
+//! 4. **one engine step**;
+//! 5. the **overlap guard** ([`Guard`], [`super::overlap`]): the deepest contacts of the step are recorded
+//!    ([`Protocol::max_overlap`]) and one beyond its limit stops the run with an error (MODEL §3.1, §5.1).
+//!
+//! A stage's order is part of the results: a run paused at stage 3 and resumed from its checkpoint repeats
+//! nothing (the protocol's `due` skips a periodic stage already done) and continues bit for bit.
+//!
+//! A new tool (a sweep, a trade-off study) is one more [`Protocol`]; `app::bench` shows the smallest.
+
+use std::io::IsTerminal;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
+
+use super::config::EquilibriumConfig;
+use super::equilibrium::{self, EquilibriumReport};
+pub use super::overlap::{Guard, MaxOverlap};
+use crate::engine::Engine;
+use crate::error::{Error, Result};
+use crate::state::GrainId;
+
+/// A cancel request, shared by clones: set it from anywhere (a SIGINT handler, another thread) and the run
+/// stops before its next step. `signal_hook::flag::register(SIGINT, cancel.flag())` wires Ctrl-C to it.
+#[derive(Clone, Debug, Default)]
+pub struct Cancel(Arc<AtomicBool>);
+
+impl Cancel {
+    /// A request not yet made.
+    pub fn new() -> Self {
+        Self::default()
+    }
+    /// Asks every run holding a clone to stop.
+    pub fn cancel(&self) {
+        self.0.store(true, Ordering::Relaxed);
+    }
+    /// Whether a stop was asked for.
+    pub fn is_cancelled(&self) -> bool {
+        self.0.load(Ordering::Relaxed)
+    }
+    /// The flag itself, for signal handlers.
+    pub fn flag(&self) -> Arc<AtomicBool> {
+        Arc::clone(&self.0)
+    }
+}
+
+/// The error of a cancelled run (one place, so that the command line can give it its own exit code).
+pub fn cancelled(engine: &dyn Engine, what: &str) -> Error {
+    Error::input(
+        "cancelled",
+        format!(
+            "{what} stopped on request at step {} (t = {:.4})",
+            engine.steps(),
+            engine.time()
+        ),
+    )
+}
+
+/// A free grain that fell below the removal line and left, with its centre at that moment.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Fallen {
+    /// Its id.
+    pub id: GrainId,
+    /// Centre x.
+    pub x: f64,
+}
+
+/// What the periodic stage found before [`Protocol::check`].
+#[derive(Clone, Debug, Default)]
+pub struct Found {
+    /// Grains removed below the line, in slot order.
+    pub fallen: Vec<Fallen>,
+    /// The equilibrium criteria, when [`Protocol::equilibrium`] asked for them.
+    pub equilibrium: Option<EquilibriumReport>,
+}
+
+/// The protocol-specific side of a run: what happens at the driver's stages (module docs).
+pub trait Protocol {
+    /// What a finished run returns.
+    type End;
+    /// Stage 1, before every step: events due at the current time.
+    fn events(&mut self, _engine: &mut dyn Engine) {}
+    /// Whether the periodic stage runs at `steps` steps (before the step from there).
+    fn due(&self, steps: u64) -> bool;
+    /// Stage 2.2: the thresholds to evaluate the equilibrium criteria against now, if any.
+    fn equilibrium(&self) -> Option<&EquilibriumConfig> {
+        None
+    }
+    /// Stage 2.3: `Some` ends the run.
+    fn check(&mut self, engine: &mut dyn Engine, found: Found) -> Result<Option<Self::End>>;
+    /// Stage 2.4: one line for the progress display.
+    fn status(&self, _engine: &dyn Engine) -> String {
+        String::new()
+    }
+    /// Stage 2.5: writes a checkpoint if one is due.
+    fn checkpoint(&mut self, _engine: &dyn Engine) -> Result<()> {
+        Ok(())
+    }
+    /// Stage 5: where the run's deepest contacts are recorded, if the protocol reports them.
+    fn max_overlap(&mut self) -> Option<&mut MaxOverlap> {
+        None
+    }
+}
+
+/// When a session pauses (stage 3); the run can go on with another [`Driver::run`].
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Until {
+    /// Pause once the clock is within dt/2 of this time.
+    pub time: Option<f64>,
+    /// Pause after this many steps (the engine's count).
+    pub step: Option<u64>,
+}
+
+impl Until {
+    /// Pause after `steps` steps (the engine's count).
+    pub fn step(steps: u64) -> Self {
+        Self {
+            step: Some(steps),
+            ..Self::default()
+        }
+    }
+
+    fn reached(&self, e: &dyn Engine) -> bool {
+        self.time.is_some_and(|u| e.time() >= u - 0.5 * e.dt())
+            || self.step.is_some_and(|s| e.steps() >= s)
+    }
+}
+
+/// How a session ended.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Stop<E> {
+    /// The protocol ended the run.
+    Finished(E),
+    /// [`Until`] was reached.
+    Paused,
+    /// A [`Cancel`] request.
+    Cancelled,
+}
+
+/// What one [`Driver::run`] did.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Session<E> {
+    /// Why it returned.
+    pub stop: Stop<E>,
+    /// Steps taken.
+    pub steps: u64,
+    /// Σ over the steps of the grains stepped (free and fixed): the numerator of particle-steps/s.
+    pub particle_steps: u64,
+    /// Wall time of the session.
+    pub wall: Duration,
+}
+
+/// Steps an engine through the stages of the module docs.
+#[derive(Debug, Default)]
+pub struct Driver {
+    /// Free grains whose centre is below this height leave at the periodic stage.
+    pub removal: Option<f64>,
+    /// The overlap guard.
+    pub guard: Option<Guard>,
+    /// When to pause.
+    pub until: Until,
+    /// Stops the run before its next step once set.
+    pub cancel: Cancel,
+    /// Progress display ([`spinner`], [`bar`], or hidden).
+    pub display: Option<ProgressBar>,
+}
+
+impl Driver {
+    /// Runs the stages until the protocol ends the run, [`Driver::until`] is reached or a cancel request.
+    pub fn run<P: Protocol + ?Sized>(
+        &self,
+        engine: &mut dyn Engine,
+        protocol: &mut P,
+    ) -> Result<Session<P::End>> {
+        let (wall, first) = (Instant::now(), engine.steps());
+        let mut particle_steps = 0;
+        let stop = self.stages(engine, protocol, &mut particle_steps);
+        if let Some(d) = &self.display {
+            d.finish_and_clear();
+        }
+        Ok(Session {
+            stop: stop?,
+            steps: engine.steps() - first,
+            particle_steps,
+            wall: wall.elapsed(),
+        })
+    }
+
+    /// The loop of the module docs.
+    fn stages<P: Protocol + ?Sized>(
+        &self,
+        engine: &mut dyn Engine,
+        protocol: &mut P,
+        particle_steps: &mut u64,
+    ) -> Result<Stop<P::End>> {
+        let first = engine.steps();
+        loop {
+            // 1. Events at this time.
+            protocol.events(engine);
+            // 2. The periodic stage.
+            if protocol.due(engine.steps()) {
+                let found = Found {
+                    fallen: self
+                        .removal
+                        .map_or_else(Vec::new, |y| remove_below(engine, y)),
+                    equilibrium: protocol
+                        .equilibrium()
+                        .map(|c| equilibrium::of_engine(engine, c)),
+                };
+                if let Some(end) = protocol.check(engine, found)? {
+                    return Ok(Stop::Finished(end));
+                }
+                if let Some(d) = &self.display {
+                    d.set_position(engine.steps() - first);
+                    d.set_message(protocol.status(engine));
+                }
+                protocol.checkpoint(engine)?;
+            }
+            // 3. Session limits.
+            if self.cancel.is_cancelled() {
+                return Ok(Stop::Cancelled);
+            }
+            if self.until.reached(engine) {
+                return Ok(Stop::Paused);
+            }
+            // 4. One step.
+            *particle_steps += engine.grains().len() as u64;
+            engine.step();
+            // 5. The overlap guard.
+            if let Some(record) = protocol.max_overlap() {
+                record.update(engine);
+            }
+            if let Some(guard) = &self.guard {
+                guard.check(engine)?;
+            }
+        }
+    }
+}
+
+/// Removes the free grains whose centre is below `y` and returns them.
+fn remove_below(engine: &mut dyn Engine, y: f64) -> Vec<Fallen> {
+    let g = engine.grains();
+    let fallen: Vec<Fallen> = (0..g.n_free)
+        .filter(|&i| g.y[i] < y)
+        .map(|i| Fallen {
+            id: g.id[i],
+            x: g.x[i],
+        })
+        .collect();
+    if !fallen.is_empty() {
+        let ids: Vec<GrainId> = fallen.iter().map(|f| f.id).collect();
+        engine.remove_grains(&ids);
+    }
+    fallen
+}
+
+/// A spinner on stderr with a message, hidden unless asked for and stderr is a terminal.
+pub fn spinner(show: bool, prefix: &str) -> Option<ProgressBar> {
+    if !(show && std::io::stderr().is_terminal()) {
+        return None;
+    }
+    let bar = ProgressBar::new_spinner();
+    bar.set_style(
+        ProgressStyle::with_template("{spinner} {prefix} [{elapsed_precise}] {msg}")
+            .expect("valid template"),
+    );
+    bar.set_prefix(prefix.to_string());
+    bar.enable_steady_tick(Duration::from_millis(250));
+    Some(bar)
+}
+
+/// A bar of `steps` steps on stderr, hidden unless asked for and stderr is a terminal.
+pub fn bar(show: bool, steps: u64) -> Option<ProgressBar> {
+    if !(show && std::io::stderr().is_terminal()) {
+        return None;
+    }
+    let bar = ProgressBar::with_draw_target(Some(steps), ProgressDrawTarget::stderr());
+    if let Ok(style) = ProgressStyle::with_template(
+        "{spinner} [{elapsed_precise}] {wide_bar} {human_pos}/{human_len} steps (eta {eta})",
+    ) {
+        bar.set_style(style);
+    }
+    Some(bar)
+}
