@@ -10,7 +10,7 @@
 //! one of them (the list destructures [`Grains`] exhaustively: a new field does not compile until it is
 //! placed there).
 //!
-//! Masses follow SPEC §2: m_i = d_i² / d_max² (equal density, heaviest grain of mass 1) and I_i = m_i d_i² / 8.
+//! Masses follow MODEL §2: m_i = d_i² / d_max² (equal density, heaviest grain of mass 1) and I_i = m_i d_i² / 8.
 
 use granpile_hooks::GrainExtremes;
 use serde::{Deserialize, Serialize};
@@ -230,7 +230,7 @@ impl Grains {
         1.0 / self.inv_mass[slot]
     }
 
-    /// Effective mass of a pair, m_i m_j/(m_i + m_j), or the free grain's mass against a fixed one (SPEC §3).
+    /// Effective mass of a pair, m_i m_j/(m_i + m_j), or the free grain's mass against a fixed one (MODEL §3).
     #[inline(always)]
     pub fn effective_mass(&self, i: usize, j: usize) -> f64 {
         1.0 / (self.inv_mass[i] + self.inv_mass[j])
@@ -370,7 +370,7 @@ impl Grains {
             .sum()
     }
 
-    /// What the stability bounds (SPEC §4) need to know about these grains: the lightest free mass and
+    /// What the stability bounds (MODEL §4) need to know about these grains: the lightest free mass and
     /// inertia, the largest free radius, whether two free grains can touch; `overlap_for_bound` is the overlap
     /// (in d) at which a contact-length rolling stiffness is evaluated. Scenarios and checkpoints check dt
     /// with it.

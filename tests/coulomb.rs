@@ -1,4 +1,4 @@
-//! Coulomb friction on one contact with rotation locked (SPEC §3.2, §7): a grain on a (nearly) flat fixed
+//! Coulomb friction on one contact with rotation locked (MODEL §3.2, §7): a grain on a (nearly) flat fixed
 //! surface under gravity tilted by θ sticks with bounded creep when tan θ < μ and slides with acceleration
 //! g (sin θ − μ cos θ) when tan θ > μ.
 //!

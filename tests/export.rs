@@ -240,7 +240,7 @@ fn check_vtk(name: &str) {
 }
 
 /// The fixture pile with a deposition's masses: free diameters in [0.95, 1) but m = (d/1.05)², I = m d²/8
-/// (SPEC §2 with the configured d_max = 1.05, which no grain present reaches).
+/// (MODEL §2 with the configured d_max = 1.05, which no grain present reaches).
 fn deposited_pile() -> Grains {
     let src = pile::pile(true);
     let mut g = Grains::new();

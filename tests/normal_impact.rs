@@ -1,4 +1,4 @@
-//! Two-grain normal impact against the clipped linear spring-dashpot (SPEC §3.1, §7): restitution and contact
+//! Two-grain normal impact against the clipped linear spring-dashpot (MODEL §3.1, §7): restitution and contact
 //! duration of Schwager & Pöschel (2007), and the order at which the error falls as dt halves.
 //!
 //! Two equal grains (d = 1, m = 1, so m_eff = 1/2) approach head-on at relative speed 1 without gravity. The

@@ -1,4 +1,4 @@
-//! Oblique impact of two free disks against an independent fine-step reference (SPEC §3.1, §3.2; issue #6).
+//! Oblique impact of two free disks against an independent fine-step reference (MODEL §3.1, §3.2; issue #6).
 //!
 //! Two equal free disks (d = 1, m = 1, I = m d²/8, so m_eff = 1/2), no gravity, approach at relative speed
 //! |v| = 1 at an angle θ to the line of centres, without spin: at first touch the relative velocity is
@@ -158,7 +158,7 @@ impl Pair {
     }
 }
 
-/// The contact of a pair state under the law of SPEC §3.1–3.2, written out.
+/// The contact of a pair state under the law of MODEL §3.1–3.2, written out.
 struct Contact {
     n: [f64; 2],
     t: [f64; 2],

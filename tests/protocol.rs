@@ -1,4 +1,4 @@
-//! The protocol end to end (SPEC §5–6): deposition to equilibrium in both engines, rolling resistance and the
+//! The protocol end to end (MODEL §5–6): deposition to equilibrium in both engines, rolling resistance and the
 //! angle of the pile, discharges that clog and that empty, the orifice gap, the intact substrate, presets.
 //!
 //! Piles are L = 20 d with the release line at 12 d (the rain's impact speed, not the pile, depends on it)
@@ -46,7 +46,7 @@ fn deposits_to_equilibrium(engine: EngineKind) {
     let r = &out.report;
     let eq = &r.equilibrium;
     assert_eq!(r.outcome, DepositionEnd::Equilibrium, "{}", eq.summary());
-    // All four criteria, each with its measured value below the SPEC threshold.
+    // All four criteria, each with its measured value below the MODEL §5.3 threshold.
     assert!(
         eq.kinetic_energy.holds && eq.kinetic_energy.value < 1e-8,
         "{eq:?}"

@@ -1,4 +1,4 @@
-//! The two-grain rolling test of SPEC §7 for every rolling model: two equal grains (d = 1, m = 1,
+//! The two-grain rolling test of MODEL §7 for every rolling model: two equal grains (d = 1, m = 1,
 //! I = 1/8) pressed together by opposite loads P along the line of centres, with torques +τ and −τ.
 //! - below the cap the relative rotation settles at τ/k_r, each grain at ±τ/(2 k_r);
 //! - undamped, each grain oscillates about it at ω_r = sqrt(2 k_r / I);
@@ -32,7 +32,7 @@ fn models(gamma_r: f64) -> Vec<RollingConfig> {
     ]
 }
 
-/// (k_r, rolling cap μ_r f_el) at the static overlap δ = P / k_n, from SPEC §3.3.
+/// (k_r, rolling cap μ_r f_el) at the static overlap δ = P / k_n, from MODEL §3.3.
 fn expected(model: &RollingConfig) -> (f64, f64) {
     let overlap = P / K_N;
     let l_c = match model {

@@ -1,4 +1,4 @@
-//! The paper's single-contact configuration (SPEC §7): one free grain (d = 1) balanced on one fixed grain
+//! The paper's single-contact configuration (MODEL §7): one free grain (d = 1) balanced on one fixed grain
 //! (d = 1) under gravity, the line of centres tilted by θ from the vertical. Tangential balance needs
 //! f_t = m g sin θ ≤ μ f_n, and torque balance about the free grain's centre needs the rolling moment to carry
 //! a f_t = a m g sin θ ≤ μ_r f_el, a = R − δ/2; so the grain stands iff tan θ ≤ min(μ, μ_r/(R − δ/2)), and
@@ -75,7 +75,7 @@ fn tilts(kind: EngineKind, model: &RollingConfig, theta: f64, t: f64) -> Vec<f64
     let s = scene(model, theta);
     let layout = s.compiled_laws().layout();
     let mut e: Box<dyn Engine> = s.build(kind);
-    // Static loads of SPEC §3 at this tilt (i = the free grain, n from it to the fixed one).
+    // Static loads of MODEL §3 at this tilt (i = the free grain, n from it to the fixed one).
     let (f_n, f_t) = (theta.cos(), theta.sin());
     let a = R - f_n / K_N / 2.0;
     let mut history = vec![0.0; layout.len];

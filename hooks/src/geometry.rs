@@ -1,4 +1,4 @@
-//! Contact geometry of two disks (SPEC §3): overlap, normal, tangent and lever arms.
+//! Contact geometry of two disks (MODEL §3): overlap, normal, tangent and lever arms.
 
 use crate::real::Real;
 
@@ -44,14 +44,14 @@ impl<F: Real> ContactGeometry<F> {
         [-self.n[1], self.n[0]]
     }
 
-    /// Lever arms a_i = R_i − δ/2 and a_j = R_j − δ/2 (SPEC §3).
+    /// Lever arms a_i = R_i − δ/2 and a_j = R_j − δ/2 (MODEL §3).
     #[inline(always)]
     pub fn lever_arms(&self) -> (F, F) {
         let half = self.overlap * F::of(0.5);
         (self.r_i - half, self.r_j - half)
     }
 
-    /// Chord of the two overlapping circles: x = (D² + R_i² − R_j²)/(2D), l = 2 sqrt(R_i² − x²) (SPEC §3.3).
+    /// Chord of the two overlapping circles: x = (D² + R_i² − R_j²)/(2D), l = 2 sqrt(R_i² − x²) (MODEL §3.3).
     #[inline(always)]
     pub fn chord(&self) -> F {
         let d = self.distance;
@@ -67,7 +67,7 @@ mod tests {
 
     #[test]
     fn chord_matches_small_overlap_limit() {
-        // l_c ≈ 2 sqrt(2 R_eff δ) for δ ≪ R (SPEC §3.3).
+        // l_c ≈ 2 sqrt(2 R_eff δ) for δ ≪ R (MODEL §3.3).
         let (ri, rj, delta) = (0.5_f64, 0.45_f64, 1e-4);
         let g = ContactGeometry::from_separation([ri + rj - delta, 0.0], ri, rj).unwrap();
         let r_eff = ri * rj / (ri + rj);

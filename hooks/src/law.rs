@@ -6,7 +6,7 @@
 //! The arithmetic lives in the stateless kernels of [`crate::normal`], [`crate::slider`] and
 //! [`crate::rolling`]; [`ContactLaws::evaluate`] strings them together.
 //!
-//! ## Which velocities the kernel sees (SPEC §4, docs/MODEL.md §4)
+//! ## Which velocities the kernel sees (MODEL §4, docs/MODEL.md §4)
 //! Engines integrate with velocity Verlet. When forces are evaluated at x(t) the engine has the half-step
 //! velocities v(t − dt/2). The kernel takes two sets of relative motion:
 //! - `half`: v(t − dt/2), ω(t − dt/2), used to advance the spring histories ξ and δ_r. Positions advance by
@@ -331,7 +331,7 @@ impl<F: Real> ContactLaws<F> {
     /// The contact kernel: forces and torques of one touching pair, advancing its `history`
     /// (a slice of [`Self::history_len`] values, zero for a fresh contact).
     ///
-    /// Sign conventions of SPEC §3: n points from i to j, t is n rotated +90°, the force on j is
+    /// Sign conventions of MODEL §3: n points from i to j, t is n rotated +90°, the force on j is
     /// f_n n + f_t t, torques are counter-clockwise positive.
     #[inline(always)]
     pub fn evaluate(
@@ -363,7 +363,7 @@ impl<F: Real> ContactLaws<F> {
             (advance.dt, None)
         };
 
-        // Normal (SPEC §3.1). `f_n` is the force of this evaluation (weighted dashpot at onset); `f_n_plain`,
+        // Normal (MODEL §3.1). `f_n` is the force of this evaluation (weighted dashpot at onset); `f_n_plain`,
         // the plain law's, sets the cap against which the springs are stored (see `slider`).
         let gamma_n = self.gamma_n(m_eff);
         let (f_el, f_n) = spring_dashpot(
@@ -383,7 +383,7 @@ impl<F: Real> ContactLaws<F> {
             ..Default::default()
         };
 
-        // Tangential (SPEC §3.2): ξ += v_t(t − dt/2) span; dashpot on v_t(t).
+        // Tangential (MODEL §3.2): ξ += v_t(t − dt/2) span; dashpot on v_t(t).
         if let Some(tan) = &self.tangential {
             let v_t_half = dot(kin.half.dv, t) - (kin.half.w_i * a_i + kin.half.w_j * a_j);
             let v_t_now = dot(kin.now.dv, t) - (kin.now.w_i * a_i + kin.now.w_j * a_j);
@@ -407,7 +407,7 @@ impl<F: Real> ContactLaws<F> {
             out.torque_j = -a_j * s.value;
         }
 
-        // Rolling (SPEC §3.3): δ_r += (ω_i − ω_j)(t − dt/2) span; τ_rr on i, −τ_rr on j.
+        // Rolling (MODEL §3.3): δ_r += (ω_i − ω_j)(t − dt/2) span; τ_rr on i, −τ_rr on j.
         if let Some(roll) = &self.rolling {
             let (k_r, mu_r) = match roll.length {
                 ContactLength::Fixed { k_r, mu_r } => (k_r, mu_r),

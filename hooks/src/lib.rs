@@ -1,6 +1,6 @@
 //! # granpile-hooks: granular contact laws
 //!
-//! The contact laws of granpile (SPEC §3) as small composable sub-models with no dependency on any physics
+//! The contact laws of granpile (MODEL §3) as small composable sub-models with no dependency on any physics
 //! engine. Where each formula lives:
 //! - [`geometry`]: overlap δ, normal n, tangent t, lever arms a = R − δ/2, the overlap chord;
 //! - [`normal`]: linear spring-dashpot f_n = max(0, k_n δ − γ_n v_n), Schwager–Pöschel restitution and

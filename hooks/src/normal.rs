@@ -1,4 +1,4 @@
-//! Normal law: linear spring-dashpot, never attractive (SPEC §3.1).
+//! Normal law: linear spring-dashpot, never attractive (MODEL §3.1).
 //!
 //! f_el = k_n δ and f_n = max(0, k_n δ − γ_n v_n), with γ_n = 2 ζ sqrt(m_eff k_n). Because the force is clipped
 //! at zero the restitution coefficient is the Schwager–Pöschel expression, not the textbook exp(−πζ/sqrt(1−ζ²));
@@ -28,7 +28,7 @@ fn default_k_n() -> f64 {
     1000.0
 }
 
-/// Default restitution when a scenario gives neither `e_n` nor `zeta` (SPEC §3.1 choice).
+/// Default restitution when a scenario gives neither `e_n` nor `zeta` (MODEL §3.1 choice).
 pub const DEFAULT_RESTITUTION: f64 = 0.5;
 
 impl Default for NormalConfig {
@@ -99,7 +99,7 @@ fn end_phase(zeta: f64) -> f64 {
     PI - (2.0 * zeta * s).atan2(1.0 - 2.0 * zeta * zeta)
 }
 
-/// Restitution coefficient of the clipped linear spring-dashpot (Schwager–Pöschel, SPEC §3.1):
+/// Restitution coefficient of the clipped linear spring-dashpot (Schwager–Pöschel, MODEL §3.1):
 /// e = exp[−(ζ/sqrt(1−ζ²)) (π − atan(2ζ sqrt(1−ζ²)/(1−2ζ²)))].
 pub fn clipped_restitution(zeta: f64) -> f64 {
     let s = (1.0 - zeta * zeta).sqrt();

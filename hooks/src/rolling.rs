@@ -1,7 +1,7 @@
-//! Rolling resistance after Jiang, Yu & Harris (2005), as simplified by the paper (SPEC §3.3).
+//! Rolling resistance after Jiang, Yu & Harris (2005), as simplified by the paper (MODEL §3.3).
 //!
 //! δ_r = Σ (ω_i − ω_j) dt over the life of the contact; τ_rr = −k_r δ_r capped at μ_r f_el, with k_r = k_n l_c²
-//! and μ_r = μ l_c. The moment on j is −τ_rr (equal and opposite: SPEC choice). l_c is either fixed or follows
+//! and μ_r = μ l_c. The moment on j is −τ_rr (equal and opposite: a granpile choice, MODEL §3.3). l_c is either fixed or follows
 //! the contact through a pluggable [`ContactLengthRule`].
 
 use serde::{Deserialize, Serialize};

@@ -1,4 +1,4 @@
-//! The spring-dashpot-slider kernel shared by the tangential and the rolling law (SPEC §3.2, §3.3;
+//! The spring-dashpot-slider kernel shared by the tangential and the rolling law (MODEL §3.2, §3.3;
 //! docs/MODEL.md §3.2).
 //!
 //! A history variable s (tangential spring ξ, or rolling displacement δ_r) gives a trial response

@@ -1,4 +1,4 @@
-//! Stability bounds of the explicit integrator for every active mode (SPEC §4), and the default time step.
+//! Stability bounds of the explicit integrator for every active mode (MODEL §4), and the default time step.
 //!
 //! Velocity Verlet is stable for an oscillator of angular frequency ω while ω dt < 2. The modes:
 //! - normal: ω0² = k_n / m_eff; with damping ratio ζ the bound tightens to ω0 dt < 2 (sqrt(1 + ζ²) − ζ)
@@ -8,7 +8,7 @@
 //!
 //! Each is evaluated at its worst pair: the two lightest grains (or the lightest against a fixed grain if
 //! there is only one free grain). The default dt resolves the half period π/ω of the fastest mode with
-//! 50 steps, which for the normal mode is the SPEC's t_c(min)/50.
+//! 50 steps, which for the normal mode is MODEL §4.6's t_c(min)/50.
 
 use serde::Serialize;
 
@@ -86,7 +86,7 @@ impl<F: Real> ContactLaws<F> {
         out
     }
 
-    /// The default time step: π/ω of the fastest mode over 50 (SPEC §4: t_c(min)/50 or smaller).
+    /// The default time step: π/ω of the fastest mode over 50 (MODEL §4: t_c(min)/50 or smaller).
     pub fn default_dt(&self, g: &GrainExtremes) -> f64 {
         self.stability_bounds(g)
             .iter()

@@ -1,7 +1,7 @@
-//! Tangential law: Cundall–Strack spring with a Coulomb cap (SPEC §3.2).
+//! Tangential law: Cundall–Strack spring with a Coulomb cap (MODEL §3.2).
 //!
 //! ξ accumulates v_t dt over the life of the contact; f_t* = −k_t ξ − γ_t v_t; |f_t| ≤ μ f_n.
-//! Defaults (SPEC choices): k_t = k_n / 2 and γ_t = γ_n. A `none` tangential law makes the scene frictionless
+//! Defaults (granpile choices, MODEL §3.2): k_t = k_n / 2 and γ_t = γ_n. A `none` tangential law makes the scene frictionless
 //! and stores no tangential history.
 
 use serde::{Deserialize, Serialize};

@@ -2,7 +2,7 @@
 //!
 //! Every format carries, per grain: id, fixed flag, position, radius, velocity, angular velocity and the number
 //! of contacts. Contacts are found geometrically from the state alone ([`overlapping_pairs`]): any pair whose
-//! disks overlap (δ > 0), never a fixed–fixed pair (SPEC §2), so a state file is enough, no engine is needed.
+//! disks overlap (δ > 0), never a fixed–fixed pair (MODEL §2), so a state file is enough, no engine is needed.
 //! Numbers are written in Rust's shortest round-trip form, so a reader gets back the exact f64.
 
 use std::collections::HashMap;
@@ -32,7 +32,7 @@ pub struct Overlap {
     pub i: usize,
     /// Higher slot.
     pub j: usize,
-    /// δ = R_i + R_j − D (SPEC §3), positive.
+    /// δ = R_i + R_j − D (MODEL §3), positive.
     pub overlap: f64,
 }
 
@@ -143,7 +143,7 @@ pub fn contact_counts(grains: &Grains, pairs: &[Overlap]) -> Vec<u32> {
     c
 }
 
-/// Sum over each grain's contacts of the elastic normal force k_n δ (SPEC §3.1, f_el), by slot.
+/// Sum over each grain's contacts of the elastic normal force k_n δ (MODEL §3.1, f_el), by slot.
 pub fn elastic_force_sums(grains: &Grains, pairs: &[Overlap], k_n: f64) -> Vec<f64> {
     let mut f = vec![0.0; grains.len()];
     for p in pairs {
@@ -361,7 +361,7 @@ fn vtu(g: &Grains, counts: &[u32]) -> String {
     s
 }
 
-/// The areal density m / (π r²) of the free grains, read off the grains themselves: SPEC §2 gives every
+/// The areal density m / (π r²) of the free grains, read off the grains themselves: MODEL §2 gives every
 /// grain one density, 4/(π d_max²) with the *configured* d_max, which no grain present need reach (a
 /// deposition's grains are all below its d_max = 1.05), so it cannot be rebuilt from the diameters. `Err`
 /// holds the extremes when the free grains do not share one (to 1e-12, as a state built by hand may not);

@@ -29,7 +29,7 @@ pub enum ColourBy {
     None,
     /// Number of contacts of each grain.
     Contacts,
-    /// Sum of the elastic normal forces k_n δ on each grain (SPEC §3.1).
+    /// Sum of the elastic normal forces k_n δ on each grain (MODEL §3.1).
     Force,
 }
 
@@ -38,7 +38,7 @@ pub enum ColourBy {
 pub struct RenderOptions {
     /// Colouring of the free grains.
     pub by: ColourBy,
-    /// Normal stiffness k_n for [`ColourBy::Force`] (SPEC §3.1; the paper's value is 1000).
+    /// Normal stiffness k_n for [`ColourBy::Force`] (MODEL §3.1; the paper's value is 1000).
     pub k_n: f64,
     /// Draw a tick from each free grain's centre to its rim along its orientation angle.
     pub ticks: bool,

@@ -7,7 +7,7 @@
 //! [`FinalState`]. A file that is neither is an [`Error::Input`] naming `STATE`.
 //!
 //! `final_state.json` records neither masses nor orientations: masses are rebuilt from the diameters by
-//! SPEC §2 (m = (d/d_max)², d_max the largest free diameter; I = m d²/8) and every angle is 0, so orientation
+//! MODEL §2 (m = (d/d_max)², d_max the largest free diameter; I = m d²/8) and every angle is 0, so orientation
 //! ticks drawn from such a state all point along +x.
 
 use std::path::Path;
@@ -65,7 +65,7 @@ fn unrecognised(path: &Path, why: &str) -> Error {
 }
 
 /// The grains of a `final_state.json`: free grains first (ascending id), then fixed ones; ids kept; masses
-/// from the diameters (SPEC §2), angles 0 (module docs).
+/// from the diameters (MODEL §2), angles 0 (module docs).
 fn grains_from_final_state(fin: &FinalState) -> Result<Grains> {
     let mut records: Vec<_> = fin.grains.iter().collect();
     // Stable sort: free grains first, each kind in file order (sorted by id as written).

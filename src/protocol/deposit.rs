@@ -60,7 +60,7 @@ pub fn uniform(rng: &mut ChaCha8Rng) -> f64 {
     (rng.next_u64() >> 11) as f64 * (1.0 / (1u64 << 53) as f64)
 }
 
-/// The substrate (SPEC §2): L/d_s fixed disks of diameter d_s, touching, centres on y = 0 at
+/// The substrate (MODEL §2): L/d_s fixed disks of diameter d_s, touching, centres on y = 0 at
 /// x_k = (k − (n − 1)/2) d_s, so their surfaces span [−L/2, L/2] and the layout is exactly symmetric.
 pub fn substrate(cfg: &DepositionConfig) -> Vec<GrainSpec> {
     let n = cfg.substrate_count();
@@ -209,7 +209,7 @@ pub struct DepositionReport {
     pub free_grains: usize,
     /// Grains in the pile at the end (connected to the substrate).
     pub grains_in_pile: usize,
-    /// Height over the centre (SPEC §6), the h0 of later discharges.
+    /// Height over the centre (MODEL §6), the h0 of later discharges.
     pub h0: f64,
     /// Free-surface angle.
     pub surface: Option<SurfaceAngle>,

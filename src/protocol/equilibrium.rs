@@ -1,4 +1,4 @@
-//! Mechanical equilibrium detector (SPEC §5.3), after Atman et al. (2005). All four criteria must hold:
+//! Mechanical equilibrium detector (MODEL §5.3), after Atman et al. (2005). All four criteria must hold:
 //! 1. kinetic energy per free grain < `kinetic_energy` m_max g d;
 //! 2. net force on each grain |F_i + m_i g| < `force` m_i g and net torque |τ_i| < `torque` m_max g d, where
 //!    F_i, τ_i are the contact sums of the last force evaluation;

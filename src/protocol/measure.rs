@@ -1,4 +1,4 @@
-//! Measurements on a pile: the height over the orifice h (SPEC §6), the free-surface angle, the grains in
+//! Measurements on a pile: the height over the orifice h (MODEL §6), the free-surface angle, the grains in
 //! the pile.
 
 use serde::{Deserialize, Serialize};
@@ -12,7 +12,7 @@ fn covers_centre(g: &Grains, slot: usize) -> bool {
     g.x[slot].abs() < g.radius[slot]
 }
 
-/// h (SPEC §6): the highest grain top y_i + R_i among free grains that cover x = 0 (|x_i| < R_i); 0 when
+/// h (MODEL §6): the highest grain top y_i + R_i among free grains that cover x = 0 (|x_i| < R_i); 0 when
 /// there is none. Measured before a discharge it is h0.
 pub fn height_at_centre(g: &Grains) -> f64 {
     (0..g.n_free)
@@ -26,7 +26,7 @@ pub fn centre_covered(g: &Grains) -> bool {
     (0..g.n_free).any(|i| covers_centre(g, i))
 }
 
-/// Grains in the pile (SPEC §5.1 choice): the free grains connected to a fixed (substrate) grain through a
+/// Grains in the pile (MODEL §5.1 choice): the free grains connected to a fixed (substrate) grain through a
 /// chain of touching contacts. Grains in flight, and grains bouncing off the pile at the moment of the count,
 /// are not in the pile; grains resting on or rolling down it are.
 pub fn pile_grains(g: &Grains, contacts: &[ContactRecord]) -> usize {

@@ -233,7 +233,7 @@ pub fn laws_for_model(name: &str) -> Result<LawConfig> {
     Ok(name.parse::<Model>()?.laws())
 }
 
-/// Deposits a pile (SPEC §5.1) and relaxes it to equilibrium (§5.3); writes the final state to
+/// Deposits a pile (MODEL §5.1) and relaxes it to equilibrium (§5.3); writes the final state to
 /// `opts.checkpoint` if given.
 pub fn deposit(
     cfg: &DepositionConfig,

@@ -174,6 +174,11 @@ fn snap(w: f64) -> f64 {
 }
 
 impl SeedSpec {
+    /// The first seed.
+    pub fn first(&self) -> u64 {
+        self.seeds().first().copied().unwrap_or(0)
+    }
+
     fn seeds(&self) -> Vec<u64> {
         match self {
             SeedSpec::List(v) => v.clone(),
@@ -347,6 +352,19 @@ fn pile_key(model: &str, rule: Option<&str>, variant: &str, length: f64, seed: u
         length_text: format!("{length}"),
         seed,
     }
+}
+
+/// Where a sweep in `out` keeps the checkpoint of a pile.
+pub fn pile_checkpoint(
+    out: &Path,
+    model: &str,
+    rule: Option<&str>,
+    variant: &str,
+    length: f64,
+    seed: u64,
+) -> PathBuf {
+    let key = pile_key(model, rule, variant, length, seed);
+    out.join("piles").join(format!("{}.ckpt", key.stem()))
 }
 
 /// A shard of a sweep: this process runs the piles whose index modulo `count` is `index`.

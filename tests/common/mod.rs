@@ -104,7 +104,7 @@ pub fn angle(e: &dyn Engine, k: usize) -> f64 {
     e.grains().angle[slot(e, k)]
 }
 
-/// A free grain of diameter `d` at rest (mass from SPEC §2 with d_max = 1).
+/// A free grain of diameter `d` at rest (mass from MODEL §2 with d_max = 1).
 pub fn free(x: f64, y: f64, d: f64) -> GrainSpec {
     GrainSpec::at_rest([x, y], 0.5 * d, d * d, false)
 }

@@ -3,7 +3,7 @@
 
 use granpile::state::{GrainSpec, Grains};
 
-/// Substrate diameter (SPEC §2).
+/// Substrate diameter (MODEL §2).
 pub const D_S: f64 = 0.1;
 /// Centre distance of neighbouring free grains: 0.002 d of overlap.
 pub const PITCH: f64 = 0.998;

@@ -16,6 +16,7 @@ pub mod discharge;
 pub mod export;
 pub mod render;
 pub mod run;
+pub mod study;
 pub mod sweep;
 
 use std::io::Write;
@@ -61,6 +62,9 @@ pub enum Command {
     Sweep(sweep::SweepArgs),
     /// Analyse results files of a sweep: <h>, σ_h, P_clog per width; w_t(L) and the critical width w_c.
     Analyze(analyze::AnalyzeArgs),
+    /// The embedded quick study: a few piles of each model, discharged over a range of widths, analysed and
+    /// drawn (a few minutes on 2 cores).
+    Study(study::StudyArgs),
 }
 
 /// Runs a parsed command line.
@@ -74,6 +78,7 @@ pub fn execute(cli: Cli) -> Result<()> {
         Command::Export(a) => export::execute(a),
         Command::Sweep(a) => sweep::execute(a),
         Command::Analyze(a) => analyze::execute(a),
+        Command::Study(a) => study::execute(a),
     }
 }
 
