@@ -1,5 +1,6 @@
-//! Cross-check (issue #2): the Rapier and the native engine step the same scene to the same trajectories
-//! (1e-9 over 10³ steps), and each engine is deterministic (bit-identical reruns).
+//! Cross-check (issue #2): the Rapier and the native engine step the same scene to the same trajectories bit for
+//! bit (same pairs in the same canonical order through the same kernel), and each engine is deterministic
+//! (bit-identical reruns).
 
 mod common;
 
@@ -48,31 +49,49 @@ fn twenty_grains() -> Scene {
     s
 }
 
-/// (id, x, y, vx, vy, ω) of every free grain, sorted by id.
-fn state(e: &dyn Engine) -> Vec<[f64; 6]> {
-    let g = e.grains();
-    let mut v: Vec<[f64; 6]> = (0..g.n_free)
-        .map(|s| [g.id[s] as f64, g.x[s], g.y[s], g.vx[s], g.vy[s], g.omega[s]])
-        .collect();
-    v.sort_by(|a, b| a[0].total_cmp(&b[0]));
-    v
+/// Both engines, stepped side by side: after every step the whole state (positions, velocities, angles, forces,
+/// slot order), the contacts with their history and the statistics agree to the last bit.
+fn compare(scene: &Scene, steps: usize) {
+    compare_with(scene, steps, |_, _| {});
 }
 
-fn compare(scene: &Scene, steps: usize) {
+/// [`compare`], calling `change` on each engine before every step (grains added or removed at run time).
+fn compare_with(scene: &Scene, steps: usize, change: impl Fn(usize, &mut dyn Engine)) {
     let mut a = scene.build(EngineKind::Native);
     let mut b = scene.build(EngineKind::Rapier);
-    let mut worst = 0.0_f64;
-    for _ in 0..steps {
+    for step in 1..=steps {
+        change(step, a.as_mut());
+        change(step, b.as_mut());
         a.step();
         b.step();
-        for (p, q) in state(a.as_ref()).iter().zip(state(b.as_ref())) {
-            for k in 1..6 {
-                worst = worst.max((p[k] - q[k]).abs());
+        let (ga, gb) = (a.grains(), b.grains());
+        if ga.state_hash() != gb.state_hash() {
+            // Name the first differing value.
+            for (name, u, v) in [
+                ("x", &ga.x, &gb.x),
+                ("y", &ga.y, &gb.y),
+                ("vx", &ga.vx, &gb.vx),
+                ("vy", &ga.vy, &gb.vy),
+                ("omega", &ga.omega, &gb.omega),
+                ("angle", &ga.angle, &gb.angle),
+                ("fx", &ga.fx, &gb.fx),
+                ("fy", &ga.fy, &gb.fy),
+                ("torque", &ga.torque, &gb.torque),
+            ] {
+                for (s, (p, q)) in u.iter().zip(v).enumerate() {
+                    assert_eq!(
+                        p.to_bits(),
+                        q.to_bits(),
+                        "step {step}: {name}[{s}] {p} vs {q}"
+                    );
+                }
             }
+            assert_eq!(ga.id, gb.id, "step {step}: slot order");
+            panic!("step {step}: state hashes differ");
         }
+        assert_eq!(a.contacts(), b.contacts(), "step {step}: contacts");
+        assert_eq!(a.stats(), b.stats(), "step {step}: statistics");
     }
-    assert!(worst < 1e-9, "engines differ by {worst:.3e}");
-    assert_eq!(a.stats().contacts, b.stats().contacts);
 }
 
 #[test]
@@ -94,6 +113,19 @@ fn twenty_grains_agree_in_both_engines() {
     compare(&s, 1000);
 }
 
+/// Grains removed (free and fixed: slots reshuffle, pairs change orientation) and added during the run.
+#[test]
+fn slot_changes_agree_in_both_engines() {
+    compare_with(&twenty_grains(), 1500, |step, e| match step {
+        300 => e.remove_grains(&[0, 7, 25]),
+        600 => {
+            e.add_grains(&[free(-0.2, 6.0, 1.0), free(0.9, 6.5, 0.97)]);
+        }
+        900 => e.remove_grains(&[3, 40, 41, 80]),
+        _ => {}
+    });
+}
+
 #[test]
 fn reruns_are_bit_identical() {
     for kind in common::ENGINES {
@@ -102,11 +134,11 @@ fn reruns_are_bit_identical() {
         let mut b = s.build(kind);
         a.run(1500);
         b.run(1500);
-        let (sa, sb) = (state(a.as_ref()), state(b.as_ref()));
-        for (p, q) in sa.iter().zip(&sb) {
-            for k in 0..6 {
-                assert_eq!(p[k].to_bits(), q[k].to_bits(), "{kind}: rerun differs");
-            }
-        }
+        assert_eq!(
+            a.grains().state_hash(),
+            b.grains().state_hash(),
+            "{kind}: rerun differs"
+        );
+        assert_eq!(a.contacts(), b.contacts(), "{kind}: rerun contacts differ");
     }
 }
