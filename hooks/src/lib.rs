@@ -10,10 +10,12 @@
 //! - [`slider`]: the capped spring-dashpot kernel shared by the tangential and rolling laws;
 //! - [`law`]: composition, per-contact history layout, and [`law::ContactLaws::evaluate`], the one kernel
 //!   both engines call;
+//! - [`history`]: how each history value transforms when a pair's i and j swap;
 //! - [`stability`]: stability bound of every active mode and the default time step (§4).
 
 pub mod error;
 pub mod geometry;
+pub mod history;
 pub mod law;
 pub mod normal;
 pub mod real;
