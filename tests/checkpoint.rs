@@ -107,6 +107,7 @@ fn synthetic() -> Checkpoint {
             gravity: [0.0, -1.0],
             skin: 0.2,
             laws,
+            detection: Default::default(),
         },
         time: 12.345678901234567,
         steps: 37037,

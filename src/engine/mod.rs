@@ -1,10 +1,11 @@
 //! The engines: one interface, two implementations, the same contact kernel.
 //!
 //! Every step reads top to bottom as the same stages (see [`crate::engine::step`]):
-//! `half_kick → drift → predict → detect → forces → half_kick`. The engines differ only in *detect*:
-//! - [`rapier::RapierEngine`]: rapier2d's broad and narrow phase find the pairs and its body/collider sets hold
-//!   the grains; its solver never acts on them;
-//! - [`native::NativeEngine`]: hand-rolled cell list and Verlet list over the same arrays.
+//! `half_kick → drift → predict → detect → forces → half_kick`. Both engines keep their pairs and contact
+//! history in the same Verlet list ([`verlet`]) and differ only in where *detect* gets the candidate pairs:
+//! - [`rapier::RapierEngine`]: rapier2d's broad phase (or its whole collision pipeline, see [`Detection`]),
+//!   its body/collider sets holding the grains; its solver never acts on them;
+//! - [`native::NativeEngine`]: a hand-rolled cell list over the same arrays.
 //!
 //! *forces* is [`pair::interact`] over the pairs in canonical order (ascending slot pairs), so that the two
 //! engines, and one engine before and after a checkpoint, add the same numbers in the same order.
@@ -14,7 +15,12 @@ pub mod pair;
 pub mod rapier;
 pub mod settings;
 pub mod step;
+mod verlet;
 
+#[cfg(test)]
+mod contract_tests;
+
+pub use rapier::Detection;
 pub use settings::EngineSettings;
 
 use serde::{Deserialize, Serialize};
@@ -148,17 +154,24 @@ pub trait Engine: Send {
     /// Adds grains (at run time too) and returns their ids. They feel contacts from the next force
     /// evaluation on (the next step's first half kick still uses the forces of the last one).
     fn add_grains(&mut self, specs: &[GrainSpec]) -> Vec<GrainId>;
-    /// Removes grains (free or fixed) and every contact history that involves them. Forces are not
-    /// re-evaluated: the next step's first half kick still carries the removed grains' pushes, so a removal
-    /// between steps acts at t + dt/2, and every other contact is left exactly as it was.
+    /// Removes grains (free or fixed) and every contact history that involves them; unknown ids are ignored.
+    /// Forces are not re-evaluated: the next step's first half kick still carries the removed grains'
+    /// pushes, so a removal between steps acts at t + dt/2, and every other contact is left exactly as it was.
     fn remove_grains(&mut self, ids: &[GrainId]);
     /// Contact statistics of the last force evaluation.
     fn stats(&self) -> &ContactStats;
     /// Touching contacts with their history, sorted by (i, j).
     fn contacts(&self) -> Vec<ContactRecord>;
-    /// Replaces the contact history (checkpoint restore): the given pairs count as existing contacts.
+    /// Replaces the contact history (checkpoint restore): the given pairs count as existing contacts. A
+    /// record with `i > j` is read as oriented from `i` to `j`. Records naming a dead grain, a grain twice or
+    /// two fixed grains are ignored, and so, at the next detection, are pairs beyond reach + skin; of
+    /// duplicates the first counts. History values beyond the law set's layout are ignored, missing ones are
+    /// zero.
     fn restore_contacts(&mut self, records: &[ContactRecord]);
-    /// Replaces the grain state wholesale (checkpoint restore), keeping laws, dt and gravity.
+    /// Replaces the grain state wholesale (checkpoint restore), keeping laws, dt and gravity. Forces are taken
+    /// as given (they are a(t) for the next half kick); contact histories are kept by grain id for the grains
+    /// still alive (call [`Engine::restore_contacts`] to replace them); the statistics are reset until the
+    /// next step.
     fn restore_grains(&mut self, grains: Grains);
     /// Wall time per stage.
     fn stage_times(&self) -> StageTimes {
@@ -174,11 +187,31 @@ pub trait Engine: Send {
     }
 }
 
-/// Builds an engine of the given kind.
+/// Builds an engine of the given kind (the Rapier engine with the default [`Detection`]).
 pub fn build(kind: EngineKind, precision: Precision, setup: Setup) -> Box<dyn Engine> {
+    build_with(kind, precision, Detection::default(), setup)
+}
+
+/// Builds an engine of the given kind; `detection` says how the Rapier engine finds candidate pairs (the
+/// native engine ignores it, as the Rapier engine ignores `precision`: it is always f64).
+pub fn build_with(
+    kind: EngineKind,
+    precision: Precision,
+    detection: Detection,
+    setup: Setup,
+) -> Box<dyn Engine> {
     match (kind, precision) {
-        (EngineKind::Rapier, _) => Box::new(rapier::RapierEngine::new(setup)),
+        (EngineKind::Rapier, _) => Box::new(rapier::RapierEngine::with_detection(setup, detection)),
         (EngineKind::Native, Precision::F64) => Box::new(native::NativeEngine::<f64>::new(setup)),
         (EngineKind::Native, Precision::F32) => Box::new(native::NativeEngine::<f32>::new(setup)),
     }
+}
+
+/// `grains` with its id → slot map rebuilt if it does not match the slots (a state put together by hand).
+fn consistent(mut grains: Grains) -> Grains {
+    if !(0..grains.len()).all(|s| grains.slot(grains.id[s]) == Some(s)) {
+        let issued = grains.ids_issued();
+        grains.reindex(issued);
+    }
+    grains
 }

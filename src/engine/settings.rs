@@ -4,7 +4,7 @@ use serde::{Deserialize, Serialize};
 
 use granpile_hooks::{ContactLaws, LawConfig};
 
-use super::{build, Engine, EngineKind, Precision, Setup};
+use super::{build_with, Detection, Engine, EngineKind, Precision, Setup};
 use crate::error::Result;
 use crate::state::Grains;
 
@@ -24,15 +24,20 @@ pub struct EngineSettings {
     pub skin: f64,
     /// Contact laws, as configured.
     pub laws: LawConfig,
+    /// How the Rapier engine finds candidate pairs (ignored by the native engine). Omitted from the JSON when
+    /// it is the default, so that settings without it read and write as before.
+    #[serde(default, skip_serializing_if = "Detection::is_default")]
+    pub detection: Detection,
 }
 
 impl EngineSettings {
     /// Builds an engine of these settings on `grains`.
     pub fn build(&self, grains: Grains) -> Result<Box<dyn Engine>> {
         let laws = ContactLaws::compile(&self.laws)?;
-        Ok(build(
+        Ok(build_with(
             self.engine,
             self.precision,
+            self.detection,
             Setup {
                 grains,
                 laws,

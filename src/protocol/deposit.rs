@@ -250,6 +250,7 @@ impl Deposition {
             gravity: GRAVITY,
             skin: cfg.skin,
             laws: scenario.laws.clone(),
+            detection: Default::default(),
         };
         let mut grains = Grains::new();
         for s in substrate(cfg) {

@@ -1,5 +1,5 @@
-//! Uniform cell grid over the grains' bounding box, rebuilt at every detection, and the Verlet pair search
-//! over it.
+//! The native engine's cell list: a uniform grid of cells over the grains' bounding box, rebuilt at every
+//! detection, and the Verlet pair search over it.
 //!
 //! Cells are at least as wide as the largest reach `r_i + r_j + skin` of any pair, so every candidate of a
 //! grain lies in its own or one of the 8 neighbouring cells. Grains are binned by a counting sort (no hashing);
@@ -23,7 +23,7 @@ pub(super) const CELLS_PER_GRAIN: usize = 8;
 
 /// A binned snapshot of the grain positions. All buffers are retained between detections.
 #[derive(Clone, Debug, Default)]
-pub(super) struct CellGrid {
+pub(super) struct CellList {
     /// `start[c]..start[c + 1]` is the range of cell `c` in `items`.
     start: Vec<u32>,
     /// Slots sorted by cell, ascending within a cell.
@@ -39,7 +39,7 @@ pub(super) struct CellGrid {
     row: Vec<u32>,
 }
 
-impl CellGrid {
+impl CellList {
     /// Number of cells of the last binning.
     #[cfg(test)]
     pub(super) fn cells(&self) -> usize {

@@ -7,44 +7,39 @@
 //! granpile's positions right before each detection.
 //!
 //! Detection returns at least every pair whose AABBs enlarged by prediction / 2 overlap (more: Rapier also
-//! fattens its tree leaves by 0.04 length units); the engine filters them in f64. Three ways to get them (see
+//! fattens its tree leaves by 0.04 length units); the engine filters them in f64. Two ways to get them (see
 //! [`Detection`]).
 
 use std::collections::HashSet;
 
 use rapier2d::prelude::{
-    ActiveHooks, BroadPhaseBvh, BroadPhasePairEvent, ColliderBuilder, ColliderHandle, ColliderSet,
+    BroadPhaseBvh, BroadPhasePairEvent, ColliderBuilder, ColliderHandle, ColliderSet,
     CollisionPipeline, ImpulseJointSet, IntegrationParameters, InteractionGroups, IslandManager,
-    MultibodyJointSet, NarrowPhase, PairFilterContext, PhysicsHooks, RigidBodyBuilder,
-    RigidBodyHandle, RigidBodySet, SoftBodySet, SolverFlags, Vector,
+    MultibodyJointSet, NarrowPhase, RigidBodyBuilder, RigidBodyHandle, RigidBodySet, SoftBodySet,
+    Vector,
 };
 use serde::{Deserialize, Serialize};
 
 use crate::state::{GrainId, Grains};
 
-/// How Rapier finds the candidate pairs.
+/// How the Rapier engine finds candidate pairs (the setting `detection` of [`crate::engine::EngineSettings`];
+/// the native engine has its own cell list and ignores it). Both give the same trajectories bit for bit.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Detection {
     /// `BroadPhaseBvh::update` driven directly; the pair set is kept from its `AddPair`/`DeletePair` events
-    /// (pairs of removed colliders are purged by hand). The fastest (see the module docs of the engine).
+    /// (pairs of removed colliders are purged by hand). About twice as fast (see the engine's module docs).
     #[default]
     BroadPhase,
-    /// `CollisionPipeline::step`: broad and narrow phase; pairs read from `narrow_phase.contact_pairs()`.
-    /// The narrow phase computes f32 manifolds that granpile never reads.
+    /// `CollisionPipeline::step`, broad and narrow phase as rapier2d runs them; pairs read from the narrow
+    /// phase's contact graph (its f32 manifolds are computed but never read).
     Pipeline,
-    /// `CollisionPipeline::step` with a pair filter hook returning `None`: the pair bookkeeping of the
-    /// pipeline without the manifold computation.
-    PipelineFiltered,
 }
 
-/// Rejects every contact pair in the narrow phase (the pair itself stays in the contact graph), so that
-/// [`Detection::PipelineFiltered`] skips the manifolds.
-struct SkipManifolds;
-
-impl PhysicsHooks for SkipManifolds {
-    fn filter_contact_pair(&self, _: &PairFilterContext) -> Option<SolverFlags> {
-        None
+impl Detection {
+    /// Whether this is the default (for skipping the field when serialising settings).
+    pub fn is_default(&self) -> bool {
+        *self == Self::default()
     }
 }
 
@@ -131,6 +126,11 @@ impl World {
         w
     }
 
+    /// How candidates are found.
+    pub(super) fn detection(&self) -> Detection {
+        self.detection
+    }
+
     /// Number of Rapier colliders (one per live grain).
     pub(super) fn collider_count(&self) -> usize {
         self.colliders.len()
@@ -162,12 +162,9 @@ impl World {
     pub(super) fn insert(&mut self, g: &Grains, slot: usize) {
         let id = g.id[slot];
         let at = Vector::new(g.x[slot] as f32, g.y[slot] as f32);
-        let mut collider = ColliderBuilder::ball(g.radius[slot] as f32)
+        let collider = ColliderBuilder::ball(g.radius[slot] as f32)
             .user_data(id as u128)
             .solver_groups(InteractionGroups::none());
-        if self.detection == Detection::PipelineFiltered {
-            collider = collider.active_hooks(ActiveHooks::FILTER_CONTACT_PAIRS);
-        }
         let handles = if g.is_free(slot) {
             let body = self.bodies.insert(
                 RigidBodyBuilder::dynamic()
@@ -273,15 +270,10 @@ impl World {
         out.clear();
         match self.detection {
             Detection::BroadPhase => self.broad_phase_only(&params),
-            Detection::Pipeline | Detection::PipelineFiltered => {
+            Detection::Pipeline => {
                 // The pipeline takes insertions and removals from the sets itself.
                 self.inserted.clear();
                 self.removed.clear();
-                let hooks: &dyn PhysicsHooks = if self.detection == Detection::PipelineFiltered {
-                    &SkipManifolds
-                } else {
-                    &()
-                };
                 self.pipeline.step(
                     prediction,
                     &mut self.islands,
@@ -289,7 +281,7 @@ impl World {
                     &mut self.narrow_phase,
                     &mut self.bodies,
                     &mut self.colliders,
-                    hooks,
+                    &(),
                     &(),
                 );
             }
@@ -303,7 +295,7 @@ impl World {
                         .filter_map(|&(a, b)| Some((grain(a)?, grain(b)?))),
                 );
             }
-            Detection::Pipeline | Detection::PipelineFiltered => {
+            Detection::Pipeline => {
                 out.extend(
                     self.narrow_phase
                         .contact_pairs()

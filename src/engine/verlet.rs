@@ -1,0 +1,477 @@
+//! The Verlet pair list both engines step: pairs in canonical order with their contact history (structure of
+//! arrays), the skin check that says when to rebuild it, the force loop over it, and the carrying of history
+//! across rebuilds and slot changes. An engine only supplies the candidate pairs of a rebuild: the native
+//! engine from its cell list ([`VerletList::rebuild_sorted`]), the Rapier engine from rapier2d's broad phase
+//! ([`VerletList::rebuild_from_candidates`]).
+//!
+//! ## Invariants
+//! - **Canonical.** After a rebuild the list holds exactly the slot pairs `i < j`, not both fixed, with centre
+//!   distance `< r_i + r_j + skin` at the rebuild positions, strictly ascending by `(i, j)`. The force loop adds
+//!   the same numbers in the same order however and whenever the list was built, so trajectories depend
+//!   neither on the skin, nor on checkpoint restarts, nor on the engine.
+//! - **Complete.** The list is rebuilt before any free grain is more than `skin / 2` from its position at the
+//!   last rebuild (its anchor), so no pair can have closed a gap of `skin` unseen: every touching pair is
+//!   listed. `moved` bounds the largest displacement from above (a sum of per-step maxima), tightened to the
+//!   exact value whenever it passes `skin / 2`.
+//! - **History.** `touching[k]` says pair `k` touched at the last force evaluation; its `stride` history values
+//!   are then live, oriented from slot `i` to slot `j`, and zero otherwise. A pair that stops touching loses
+//!   its history; one that starts touching is *fresh* (zero history, onset correction).
+//! - **Across rebuilds** (slots unchanged) history is carried by a linear merge of the old and the new sorted
+//!   list: no hashing, and no allocation once the buffers have grown.
+//! - **Across slot changes** (grains added, removed, restored) the contacts are held by grain id from
+//!   [`VerletList::detach`] until the next rebuild, as [`ContactRecord`]s hold them: lower id first, history
+//!   oriented from the lower id, sorted. The rebuild maps them to the new slots, dropping pairs with a missing
+//!   grain, fixed–fixed pairs and pairs beyond reach + skin. Where slot and id order disagree the history is
+//!   converted by the laws' transfer factors ([`HistoryLayout::swap_ends`]: the rolling displacement flips
+//!   sign, the tangential spring does not).
+//!
+//! The per-step path (skin bound, force loop) allocates nothing and hashes nothing. A deterministic parallel
+//! force loop could evaluate pairs into per-pair buffers and gather them per grain in ascending pair order,
+//! which reproduces the serial sums bit for bit.
+
+use granpile_hooks::{ContactLaws, HistoryLayout, Real};
+
+use super::{pair, ContactRecord, ContactStats};
+use crate::engine::step::{clear_forces, Predicted};
+use crate::state::Grains;
+
+/// Pairs with their touching flag and history (`stride` values per pair, zero unless touching), as parallel
+/// arrays. Keyed by slots in the live list, by grain ids while detached.
+#[derive(Clone, Debug, Default)]
+pub(crate) struct PairList<F> {
+    /// Lower member of each pair.
+    pub(crate) i: Vec<u32>,
+    /// Higher member of each pair.
+    pub(crate) j: Vec<u32>,
+    /// The pair touched at the last force evaluation (its history is live).
+    pub(crate) touching: Vec<bool>,
+    /// History, `stride` values per pair.
+    pub(crate) history: Vec<F>,
+    /// History values per pair.
+    pub(crate) stride: usize,
+}
+
+/// Sort key of a pair.
+#[inline(always)]
+fn key(i: u32, j: u32) -> u64 {
+    (u64::from(i) << 32) | u64::from(j)
+}
+
+impl<F: Real> PairList<F> {
+    /// An empty list with `stride` history values per pair.
+    fn new(stride: usize) -> Self {
+        Self {
+            stride,
+            ..Default::default()
+        }
+    }
+
+    /// Number of pairs.
+    pub(crate) fn len(&self) -> usize {
+        self.i.len()
+    }
+
+    /// Drops every pair (capacity is kept).
+    fn clear(&mut self) {
+        self.i.clear();
+        self.j.clear();
+        self.touching.clear();
+        self.history.clear();
+    }
+
+    /// History of pair `k`.
+    fn history(&self, k: usize) -> &[F] {
+        &self.history[k * self.stride..(k + 1) * self.stride]
+    }
+
+    /// Once `i`, `j` hold a freshly built sorted list: takes the touching flag and history of every pair that
+    /// also touches in `src` (sorted likewise); all other pairs start fresh (not touching, zero history).
+    fn adopt(&mut self, src: &PairList<F>) {
+        let (n, s) = (self.len(), self.stride);
+        debug_assert_eq!(s, src.stride);
+        self.touching.clear();
+        self.touching.resize(n, false);
+        self.history.clear();
+        self.history.resize(n * s, F::zero());
+        let mut k = 0;
+        for a in 0..src.len() {
+            if !src.touching[a] {
+                continue;
+            }
+            let want = key(src.i[a], src.j[a]);
+            while k < n && key(self.i[k], self.j[k]) < want {
+                k += 1;
+            }
+            if k == n {
+                break;
+            }
+            if key(self.i[k], self.j[k]) == want {
+                self.touching[k] = true;
+                self.history[k * s..(k + 1) * s].copy_from_slice(src.history(a));
+            }
+            // A touching pair missing from the new list has moved beyond its reach + skin in one step: it does
+            // not touch now, and its history would be dropped at this evaluation anyway.
+        }
+    }
+
+    /// Appends a touching pair with its history (missing values zero, extra ones ignored).
+    #[cold]
+    fn push_contact(&mut self, i: u32, j: u32, history: &[F]) {
+        debug_assert!(i < j);
+        self.i.push(i);
+        self.j.push(j);
+        self.touching.push(true);
+        let s = self.stride;
+        let at = self.history.len();
+        self.history.resize(at + s, F::zero());
+        let m = s.min(history.len());
+        self.history[at..at + m].copy_from_slice(&history[..m]);
+    }
+
+    /// Sorts by `(i, j)`, keeping the first of duplicate pairs and only the pairs `keep` accepts.
+    #[cold]
+    fn sorted(&self, keep: impl Fn(u32, u32) -> bool) -> Self {
+        let mut order: Vec<usize> = (0..self.len())
+            .filter(|&k| keep(self.i[k], self.j[k]))
+            .collect();
+        // Stable, so the first of duplicates stays first.
+        order.sort_by_key(|&k| key(self.i[k], self.j[k]));
+        order.dedup_by_key(|k| key(self.i[*k], self.j[*k]));
+        let mut out = PairList::new(self.stride);
+        for &k in &order {
+            out.i.push(self.i[k]);
+            out.j.push(self.j[k]);
+            out.touching.push(self.touching[k]);
+            out.history.extend_from_slice(self.history(k));
+        }
+        out
+    }
+}
+
+/// The Verlet list of one engine with its contact history (see the module docs for the invariants).
+#[derive(Clone, Debug)]
+pub(crate) struct VerletList<F> {
+    /// The list of the last rebuild, by slot; empty while detached.
+    pairs: PairList<F>,
+    /// The previous list, kept for its buffers.
+    spare: PairList<F>,
+    /// Between a slot change and the next rebuild: the touching contacts by grain id.
+    by_id: Option<PairList<F>>,
+    layout: HistoryLayout,
+    skin: f64,
+    /// Free grains' positions at the last rebuild, by slot.
+    anchor_x: Vec<f64>,
+    anchor_y: Vec<f64>,
+    /// Upper bound of the largest displacement since the last rebuild.
+    moved: f64,
+    /// Scratch: sort keys of the candidate pairs.
+    keys: Vec<u64>,
+    rebuilds: u64,
+}
+
+impl<F: Real> VerletList<F> {
+    /// An empty list, detached (the first rebuild builds it). A negative or non-finite skin counts as 0
+    /// (a rebuild after every displacement).
+    pub(crate) fn new(layout: HistoryLayout, skin: f64) -> Self {
+        Self {
+            pairs: PairList::new(layout.len),
+            spare: PairList::new(layout.len),
+            by_id: Some(PairList::new(layout.len)),
+            layout,
+            skin: if skin.is_finite() && skin > 0.0 {
+                skin
+            } else {
+                0.0
+            },
+            anchor_x: Vec::new(),
+            anchor_y: Vec::new(),
+            moved: 0.0,
+            keys: Vec::new(),
+            rebuilds: 0,
+        }
+    }
+
+    /// The skin in use.
+    pub(crate) fn skin(&self) -> f64 {
+        self.skin
+    }
+
+    /// The list of the last rebuild (empty while detached).
+    pub(crate) fn pairs(&self) -> &PairList<F> {
+        &self.pairs
+    }
+
+    /// Free grains' positions at the last rebuild, by slot.
+    #[cfg(test)]
+    pub(crate) fn anchors(&self) -> (&[f64], &[f64]) {
+        (&self.anchor_x, &self.anchor_y)
+    }
+
+    /// Rebuilds so far (the engine's detections).
+    pub(crate) fn rebuilds(&self) -> u64 {
+        self.rebuilds
+    }
+
+    /// Whether the contacts are held by id, waiting for a rebuild at the new slots.
+    #[cfg(test)]
+    pub(crate) fn is_detached(&self) -> bool {
+        self.by_id.is_some()
+    }
+
+    /// Whether the list must be rebuilt before the next force evaluation, given the largest squared
+    /// displacement of this step's drift: detached, or some free grain more than `skin / 2` from its anchor.
+    #[inline]
+    pub(crate) fn needs_rebuild(&mut self, g: &Grains, max_drift2: f64) -> bool {
+        if self.by_id.is_some() {
+            return true;
+        }
+        self.moved += max_drift2.sqrt();
+        self.moved > 0.5 * self.skin && self.measure(g)
+    }
+
+    /// The running bound says a grain may be `skin / 2` away: measure exactly.
+    #[inline(never)]
+    fn measure(&mut self, g: &Grains) -> bool {
+        let mut max2: f64 = 0.0;
+        for s in 0..g.n_free {
+            let (dx, dy) = (g.x[s] - self.anchor_x[s], g.y[s] - self.anchor_y[s]);
+            max2 = max2.max(dx * dx + dy * dy);
+        }
+        self.moved = max2.sqrt();
+        self.moved > 0.5 * self.skin
+    }
+
+    /// Rebuilds the list at the current positions from a source that writes the canonical list itself:
+    /// `fill` appends exactly the pairs of the module docs, in ascending `(i, j)`, to the two (empty) vectors.
+    pub(crate) fn rebuild_sorted(
+        &mut self,
+        g: &Grains,
+        fill: impl FnOnce(&mut Vec<u32>, &mut Vec<u32>),
+    ) {
+        std::mem::swap(&mut self.pairs, &mut self.spare);
+        if let Some(by_id) = self.by_id.take() {
+            self.spare = self.to_slots(g, &by_id);
+        }
+        self.pairs.clear();
+        fill(&mut self.pairs.i, &mut self.pairs.j);
+        debug_assert!(
+            (1..self.pairs.len()).all(|k| key(self.pairs.i[k - 1], self.pairs.j[k - 1])
+                < key(self.pairs.i[k], self.pairs.j[k])),
+            "not canonical"
+        );
+        self.pairs.adopt(&self.spare);
+        self.anchor_x.clear();
+        self.anchor_x.extend_from_slice(&g.x[..g.n_free]);
+        self.anchor_y.clear();
+        self.anchor_y.extend_from_slice(&g.y[..g.n_free]);
+        self.moved = 0.0;
+        self.rebuilds += 1;
+    }
+
+    /// Rebuilds the list from candidate slot pairs (any order, either orientation, duplicates and pairs beyond
+    /// reach allowed): they are filtered in f64 and sorted here.
+    pub(crate) fn rebuild_from_candidates(
+        &mut self,
+        g: &Grains,
+        candidates: impl IntoIterator<Item = (usize, usize)>,
+    ) {
+        let skin = self.skin;
+        let mut keys = std::mem::take(&mut self.keys);
+        keys.clear();
+        keys.extend(candidates.into_iter().filter_map(|(a, b)| {
+            let (i, j) = if a < b { (a, b) } else { (b, a) };
+            // Fixed slots follow the free ones: a fixed `i` is a fixed–fixed pair.
+            if i == j || !g.is_free(i) {
+                return None;
+            }
+            let (dx, dy) = (g.x[j] - g.x[i], g.y[j] - g.y[i]);
+            let reach = g.radius[i] + g.radius[j] + skin;
+            (dx * dx + dy * dy < reach * reach).then(|| key(i as u32, j as u32))
+        }));
+        keys.sort_unstable();
+        keys.dedup();
+        self.rebuild_sorted(g, |i, j| {
+            i.extend(keys.iter().map(|&k| (k >> 32) as u32));
+            j.extend(keys.iter().map(|&k| k as u32));
+        });
+        self.keys = keys;
+    }
+
+    /// Contact forces at the current positions: clears the forces, then [`pair::interact`] over every listed
+    /// pair in order, advancing histories over `dt` (0: initial forces, no advance). Returns the statistics.
+    /// The list must not be detached.
+    pub(crate) fn forces(
+        &mut self,
+        g: &mut Grains,
+        pred: &Predicted,
+        laws: &ContactLaws<F>,
+        dt: F,
+    ) -> ContactStats {
+        debug_assert!(self.by_id.is_none(), "forces on a detached list");
+        clear_forces(g);
+        let mut stats = ContactStats::default();
+        let list = &mut self.pairs;
+        // Constant strides let the compiler drop the slice arithmetic of the common layouts.
+        match list.stride {
+            0 => accumulate(g, pred, laws, list, dt, &mut stats, 0),
+            1 => accumulate(g, pred, laws, list, dt, &mut stats, 1),
+            2 => accumulate(g, pred, laws, list, dt, &mut stats, 2),
+            s => accumulate(g, pred, laws, list, dt, &mut stats, s),
+        }
+        stats
+    }
+
+    /// The touching contacts by grain id, sorted by `(i, j)`.
+    pub(crate) fn contacts(&self, g: &Grains) -> Vec<ContactRecord> {
+        let record = |i, j, h: &[F]| ContactRecord {
+            i,
+            j,
+            history: h.iter().map(|v| Real::to_f64(*v)).collect(),
+        };
+        match &self.by_id {
+            Some(c) => (0..c.len())
+                .filter(|&k| pairable(g, c.i[k], c.j[k]))
+                .map(|k| record(c.i[k], c.j[k], c.history(k)))
+                .collect(),
+            None => {
+                let c = self.to_ids(g);
+                (0..c.len())
+                    .map(|k| record(c.i[k], c.j[k], c.history(k)))
+                    .collect()
+            }
+        }
+    }
+
+    /// Holds the contacts by grain id until the next rebuild: call before the slots change (grains added,
+    /// removed or replaced). Contacts of grains that are gone are dropped.
+    #[cold]
+    pub(crate) fn detach(&mut self, g: &Grains) {
+        let by_id = match &self.by_id {
+            Some(c) => c.sorted(|a, b| pairable(g, a, b)),
+            None => self.to_ids(g),
+        };
+        self.by_id = Some(by_id);
+        self.pairs.clear();
+    }
+
+    /// Replaces every contact by `records` (detached until the next rebuild). A record with `i > j` is read as
+    /// oriented from `i` to `j`; records naming a dead grain, a grain twice or two fixed grains are dropped, and
+    /// of duplicates the first counts. History values beyond the layout are ignored, missing ones are zero.
+    #[cold]
+    pub(crate) fn restore(&mut self, g: &Grains, records: &[ContactRecord]) {
+        let mut src = PairList::new(self.layout.len);
+        let mut h = vec![F::zero(); self.layout.len];
+        for r in records {
+            h.fill(F::zero());
+            for (v, &x) in h.iter_mut().zip(&r.history) {
+                *v = F::of(x);
+            }
+            match r.i.cmp(&r.j) {
+                std::cmp::Ordering::Less => src.push_contact(r.i, r.j, &h),
+                std::cmp::Ordering::Greater => {
+                    self.layout.swap_ends(&mut h);
+                    src.push_contact(r.j, r.i, &h);
+                }
+                std::cmp::Ordering::Equal => {}
+            }
+        }
+        self.by_id = Some(src.sorted(|a, b| pairable(g, a, b)));
+        self.pairs.clear();
+    }
+
+    /// The touching pairs of the live list by grain id, sorted.
+    #[cold]
+    fn to_ids(&self, g: &Grains) -> PairList<F> {
+        self.reorient(&self.pairs, |s| Some(g.id[s as usize]))
+    }
+
+    /// Contacts by id (as held while detached) at the current slots, sorted.
+    #[cold]
+    fn to_slots(&self, g: &Grains, by_id: &PairList<F>) -> PairList<F> {
+        let c = self.reorient(by_id, |id| g.slot(id).map(|s| s as u32));
+        c.sorted(|i, j| g.is_free(i as usize) || g.is_free(j as usize))
+    }
+
+    /// The touching pairs of `src` with both members mapped by `to` (pairs with an unmapped member dropped),
+    /// lower first, history oriented accordingly, sorted.
+    fn reorient(&self, src: &PairList<F>, to: impl Fn(u32) -> Option<u32>) -> PairList<F> {
+        let mut out = PairList::new(src.stride);
+        let mut h = vec![F::zero(); src.stride];
+        for k in 0..src.len() {
+            let (Some(a), Some(b)) = (to(src.i[k]), to(src.j[k])) else {
+                continue;
+            };
+            if !src.touching[k] || a == b {
+                continue;
+            }
+            h.copy_from_slice(src.history(k));
+            if a < b {
+                out.push_contact(a, b, &h);
+            } else {
+                self.layout.swap_ends(&mut h);
+                out.push_contact(b, a, &h);
+            }
+        }
+        out.sorted(|_, _| true)
+    }
+}
+
+/// Whether grains `a` and `b` (ids) are both alive and not both fixed.
+fn pairable(g: &Grains, a: u32, b: u32) -> bool {
+    match (g.slot(a), g.slot(b)) {
+        (Some(s), Some(t)) => s != t && (g.is_free(s) || g.is_free(t)),
+        _ => false,
+    }
+}
+
+/// The force loop: [`pair::interact`] over every listed pair in order. A pair that stops touching has its
+/// history zeroed; one that starts touching is evaluated as fresh.
+#[inline(always)]
+fn accumulate<F: Real>(
+    g: &mut Grains,
+    pred: &Predicted,
+    laws: &ContactLaws<F>,
+    list: &mut PairList<F>,
+    dt: F,
+    stats: &mut ContactStats,
+    stride: usize,
+) {
+    let PairList {
+        i,
+        j,
+        touching,
+        history,
+        ..
+    } = list;
+    if stride == 0 {
+        for ((&i, &j), t) in i.iter().zip(j.iter()).zip(touching.iter_mut()) {
+            *t = pair::interact(
+                g,
+                pred,
+                laws,
+                i as usize,
+                j as usize,
+                &mut [],
+                !*t,
+                dt,
+                stats,
+            );
+        }
+        return;
+    }
+    let pairs = i
+        .iter()
+        .zip(j.iter())
+        .zip(touching.iter_mut())
+        .zip(history.chunks_exact_mut(stride));
+    for (((&i, &j), t), h) in pairs {
+        let was = *t;
+        let now = pair::interact(g, pred, laws, i as usize, j as usize, h, !was, dt, stats);
+        if now != was {
+            if !now {
+                h.fill(F::zero());
+            }
+            *t = now;
+        }
+    }
+}
