@@ -42,7 +42,7 @@ impl<F: Real> NativeEngine<F> {
             stats: ContactStats::default(),
             cells: CellList::default(),
         };
-        e.rebuild();
+        e.detect();
         predict(&e.grains, 0.0, e.clock.gravity, &mut e.pred);
         e.stats = e.verlet.forces(&mut e.grains, &e.pred, &e.laws, F::zero());
         e
@@ -58,8 +58,8 @@ impl<F: Real> NativeEngine<F> {
         self.verlet.skin()
     }
 
-    /// Rebuilds the Verlet list from the cell list at the current positions.
-    fn rebuild(&mut self) {
+    /// Detection: the cell list writes the Verlet list at the current positions.
+    fn detect(&mut self) {
         let (g, cells, skin) = (&self.grains, &mut self.cells, self.verlet.skin());
         self.verlet.rebuild_sorted(g, |i, j| {
             let r_free = g.radius[..g.n_free].iter().copied().fold(0.0, f64::max);
@@ -78,7 +78,7 @@ impl<F: Real> Stages for NativeEngine<F> {
 
     fn detect_stage(&mut self, max_drift2: f64) {
         if self.verlet.needs_rebuild(&self.grains, max_drift2) {
-            self.rebuild();
+            self.detect();
         }
     }
 
@@ -116,7 +116,7 @@ impl<F: Real> Engine for NativeEngine<F> {
         }
         self.verlet.detach(&self.grains);
         let ids = specs.iter().map(|s| self.grains.push(s)).collect();
-        self.rebuild();
+        self.detect();
         ids
     }
 
@@ -128,7 +128,7 @@ impl<F: Real> Engine for NativeEngine<F> {
         for &id in ids {
             self.grains.remove(id);
         }
-        self.rebuild();
+        self.detect();
     }
 
     fn stats(&self) -> &ContactStats {
@@ -141,14 +141,14 @@ impl<F: Real> Engine for NativeEngine<F> {
 
     fn restore_contacts(&mut self, records: &[ContactRecord]) {
         self.verlet.restore(&self.grains, records);
-        self.rebuild();
+        self.detect();
     }
 
     fn restore_grains(&mut self, grains: Grains) {
         self.verlet.detach(&self.grains);
         self.grains = super::consistent(grains);
         self.stats = ContactStats::default();
-        self.rebuild();
+        self.detect();
     }
 
     fn detections(&self) -> u64 {

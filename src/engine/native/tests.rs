@@ -13,7 +13,7 @@ impl<F: Real> Subject for NativeEngine<F> {
 
     fn redetect(&mut self) {
         self.verlet.detach(&self.grains);
-        self.rebuild();
+        self.detect();
     }
 }
 

@@ -26,12 +26,14 @@
 //! bit-identical trajectories. The history map and the manifold-skipping pipeline variant that used to exist
 //! only for such comparisons are gone: the history now lives in the shared Verlet list.
 //!
-//! ## Measured (`detection_benchmark` test: 2000 grains in a 50 × 40 lattice falling on 641 fixed d = 0.1
-//! disks, 4000 steps of dt = 1.04e-3, skin 0.1; shared 2-core machine, ±20%)
+//! ## Measured (`detection_benchmark` test, ignored by default: 2000 grains in a 50 × 40 lattice falling on
+//! 641 fixed d = 0.1 disks, 4000 steps of dt = 1.04e-3, skin 0.1, 168 detections; shared 2-core machine)
 //! | detection | µs per detection (Rapier part) | µs per step: forces | whole step |
 //! |---|---|---|---|
-//! | direct broad phase (default) | 670–830 (570–640) | 20 | 70 µs, 2.8e7 particle-steps/s |
-//! | `CollisionPipeline` | 1390–1600 (1300–1500) | 19 | 95–103 µs |
+//! | direct broad phase (default) | 440–690 (380–560) | 18–24 | 55–77 µs, 2.6–3.7e7 particle-steps/s |
+//! | `CollisionPipeline` | 1170–1580 (1130–1460) | 19–23 | 86–110 µs, 1.8–2.3e7 particle-steps/s |
+//!
+//! `granpile bench` measures the default only.
 
 mod world;
 
