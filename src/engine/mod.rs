@@ -2,7 +2,7 @@
 //!
 //! Every step reads top to bottom as the same stages (see [`crate::engine::step`]):
 //! `half_kick → drift → predict → detect → forces → half_kick`. Both engines keep their pairs and contact
-//! history in the same Verlet list ([`verlet`]) and differ only in where *detect* gets the candidate pairs:
+//! history in the same Verlet list (`verlet.rs`) and differ only in where *detect* gets the candidate pairs:
 //! - [`rapier::RapierEngine`]: rapier2d's broad phase (or its whole collision pipeline, see [`Detection`]),
 //!   its body/collider sets holding the grains; its solver never acts on them;
 //! - [`native::NativeEngine`]: a hand-rolled cell list over the same arrays.
