@@ -14,8 +14,9 @@
 //!   listed. `moved` bounds the largest displacement from above (a sum of per-step maxima), tightened to the
 //!   exact value whenever it passes `skin / 2`.
 //! - **History.** `touching[k]` says pair `k` touched at the last force evaluation; its `stride` history values
-//!   are then live, oriented from slot `i` to slot `j`, and zero otherwise. A pair that stops touching loses
-//!   its history; one that starts touching is *fresh* (zero history, onset correction).
+//!   are then live, oriented from slot `i` to slot `j`; otherwise they are dead (never read, zeroed when the
+//!   pair starts touching). A pair that stops touching loses its history; one that starts touching is *fresh*
+//!   (zero history, onset correction).
 //! - **Across rebuilds** (slots unchanged) history is carried by a linear merge of the old and the new sorted
 //!   list: no hashing, and no allocation once the buffers have grown.
 //! - **Across slot changes** (grains added, removed, restored) the contacts are held by grain id from
@@ -35,8 +36,8 @@ use super::{pair, ContactRecord, ContactStats};
 use crate::engine::step::{clear_forces, Predicted};
 use crate::state::Grains;
 
-/// Pairs with their touching flag and history (`stride` values per pair, zero unless touching), as parallel
-/// arrays. Keyed by slots in the live list, by grain ids while detached.
+/// Pairs with their touching flag and history (`stride` values per pair, live only while touching), as
+/// parallel arrays. Keyed by slots in the live list, by grain ids while detached.
 #[derive(Clone, Debug, Default)]
 pub(crate) struct PairList<F> {
     /// Lower member of each pair.
@@ -298,27 +299,29 @@ impl<F: Real> VerletList<F> {
     }
 
     /// Contact forces at the current positions: clears the forces, then [`pair::interact`] over every listed
-    /// pair in order, advancing histories over `dt` (0: initial forces, no advance). Returns the statistics.
-    /// The list must not be detached.
+    /// pair in order, advancing histories over `dt` (0: initial forces, no advance), counting into `stats`
+    /// (reset first). The list must not be detached. Inlined into each engine's force stage, where grains, laws,
+    /// list and statistics are fields of one struct: as a call of its own the loop measured 2–3% slower.
+    #[inline(always)]
     pub(crate) fn forces(
         &mut self,
         g: &mut Grains,
         pred: &Predicted,
         laws: &ContactLaws<F>,
         dt: F,
-    ) -> ContactStats {
+        stats: &mut ContactStats,
+    ) {
         debug_assert!(self.by_id.is_none(), "forces on a detached list");
         clear_forces(g);
-        let mut stats = ContactStats::default();
+        *stats = ContactStats::default();
         let list = &mut self.pairs;
         // Constant strides let the compiler drop the slice arithmetic of the common layouts.
         match list.stride {
-            0 => accumulate(g, pred, laws, list, dt, &mut stats, 0),
-            1 => accumulate(g, pred, laws, list, dt, &mut stats, 1),
-            2 => accumulate(g, pred, laws, list, dt, &mut stats, 2),
-            s => accumulate(g, pred, laws, list, dt, &mut stats, s),
+            0 => accumulate(g, pred, laws, list, dt, stats, 0),
+            1 => accumulate(g, pred, laws, list, dt, stats, 1),
+            2 => accumulate(g, pred, laws, list, dt, stats, 2),
+            s => accumulate(g, pred, laws, list, dt, stats, s),
         }
-        stats
     }
 
     /// The touching contacts by grain id, sorted by `(i, j)`.
@@ -424,8 +427,8 @@ fn pairable(g: &Grains, a: u32, b: u32) -> bool {
     }
 }
 
-/// The force loop: [`pair::interact`] over every listed pair in order. A pair that stops touching has its
-/// history zeroed; one that starts touching is evaluated as fresh.
+/// The force loop: [`pair::interact`] over every listed pair in order. A pair that starts touching is evaluated
+/// as fresh, from zero history (zeroing there rather than when a contact ends measured a few percent faster).
 #[inline(always)]
 fn accumulate<F: Real>(
     g: &mut Grains,
@@ -465,13 +468,10 @@ fn accumulate<F: Real>(
         .zip(touching.iter_mut())
         .zip(history.chunks_exact_mut(stride));
     for (((&i, &j), t), h) in pairs {
-        let was = *t;
-        let now = pair::interact(g, pred, laws, i as usize, j as usize, h, !was, dt, stats);
-        if now != was {
-            if !now {
-                h.fill(F::zero());
-            }
-            *t = now;
+        let fresh = !*t;
+        if fresh {
+            h.fill(F::zero());
         }
+        *t = pair::interact(g, pred, laws, i as usize, j as usize, h, fresh, dt, stats);
     }
 }

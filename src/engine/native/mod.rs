@@ -44,7 +44,7 @@ impl<F: Real> NativeEngine<F> {
         };
         e.detect();
         predict(&e.grains, 0.0, e.clock.gravity, &mut e.pred);
-        e.stats = e.verlet.forces(&mut e.grains, &e.pred, &e.laws, F::zero());
+        e.force_stage(0.0);
         e
     }
 
@@ -83,9 +83,14 @@ impl<F: Real> Stages for NativeEngine<F> {
     }
 
     fn force_stage(&mut self, dt: f64) {
-        self.stats = self
-            .verlet
-            .forces(&mut self.grains, &self.pred, &self.laws, F::of(dt));
+        let dt = F::of(dt);
+        (self.verlet).forces(
+            &mut self.grains,
+            &self.pred,
+            &self.laws,
+            dt,
+            &mut self.stats,
+        );
     }
 }
 

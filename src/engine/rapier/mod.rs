@@ -91,7 +91,7 @@ impl RapierEngine {
         // advanced (an evaluation with dt = 0).
         step::predict(&e.grains, 0.0, e.clock.gravity, &mut e.pred);
         e.detect();
-        e.stats = e.verlet.forces(&mut e.grains, &e.pred, &e.laws, 0.0);
+        e.force_stage(0.0);
         e
     }
 
@@ -161,9 +161,13 @@ impl Stages for RapierEngine {
     }
 
     fn force_stage(&mut self, dt: f64) {
-        self.stats = self
-            .verlet
-            .forces(&mut self.grains, &self.pred, &self.laws, dt);
+        (self.verlet).forces(
+            &mut self.grains,
+            &self.pred,
+            &self.laws,
+            dt,
+            &mut self.stats,
+        );
     }
 }
 
