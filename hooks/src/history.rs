@@ -71,7 +71,7 @@ mod tests {
             let dx = [0.93 - 0.001 * s, 0.11 + 0.002 * s];
             let half = RelativeMotion {
                 dv: [-0.3 + 0.01 * s, 0.2],
-                w_i: 5.0 - 0.05 * s,
+                w_i: 5.0 - 0.3 * s,
                 w_j: -0.4,
             };
             let now = RelativeMotion {

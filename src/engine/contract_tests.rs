@@ -845,7 +845,7 @@ pub(super) fn resting_grain_forces_match_direct_sum<E: Subject>(build: impl Fn(S
         assert!(fy > 0.0);
 
         // Settled (the rocking in the pocket between two disks decays slowly), the substrate carries the
-        // weight and the grain is at rest (SPEC §5.3 thresholds).
+        // weight and the grain is at rest (MODEL §5.3 thresholds).
         e.run(120_000);
         let g = e.grains();
         let s = g.slot(id).unwrap();

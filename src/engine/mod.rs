@@ -88,7 +88,7 @@ pub struct ContactStats {
     pub contacts: usize,
     /// Largest overlap δ.
     pub max_overlap: f64,
-    /// Contacts at or within 1e-6 of the Coulomb cap (SPEC §5.3).
+    /// Contacts at or within 1e-6 of the Coulomb cap (MODEL §5.3).
     pub sliding: usize,
     /// Contacts at or within 1e-6 of the rolling cap.
     pub rolling_at_cap: usize,
@@ -172,7 +172,7 @@ impl OverlapGuard {
     }
 }
 
-/// Margin under which a contact counts as at its cap (SPEC §5.3: |f_t| < (1 − 1e-6) μ f_n).
+/// Margin under which a contact counts as at its cap (MODEL §5.3: |f_t| < (1 − 1e-6) μ f_n).
 pub const CAP_MARGIN: f64 = 1e-6;
 
 /// A touching contact and its history, identified by grain ids with `i < j`.

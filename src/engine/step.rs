@@ -1,4 +1,4 @@
-//! Velocity Verlet for translation and rotation (SPEC §4), as the stages every engine's step calls:
+//! Velocity Verlet for translation and rotation (MODEL §4), as the stages every engine's step calls:
 //!
 //! ```text
 //! half_kick   v(t + dt/2) = v(t) + (dt/2) a(t)

@@ -1,7 +1,7 @@
 //! The native engine: a hand-rolled cell list over the [`Grains`] arrays supplies the pairs of the shared
 //! Verlet list (`engine/verlet.rs`); the speed reference and the cross-check of the Rapier engine.
 //!
-//! A step is `half_kick → drift → predict → detect → forces → half_kick` (SPEC §4, see
+//! A step is `half_kick → drift → predict → detect → forces → half_kick` (MODEL §4, see
 //! [`crate::engine::step`]). *detect* rebuilds the Verlet list when some grain has moved more than `skin / 2`
 //! since the last rebuild: the cell list (`cells.rs`) bins the grains and writes the canonical list directly.
 //! After grains are added, removed or restored the list is rebuilt at once (a rebuild costs about one step), so
