@@ -82,7 +82,11 @@ pub fn execute(a: StudyArgs) -> Result<()> {
     let analysis = study::run(std::slice::from_ref(&results), &study::Options::default())?;
     let analysis_dir = a.out.join("analysis");
     let written = study::write_outputs(&analysis, &analysis_dir)?;
-    println!("{analysis}");
+    print!("{}", Brief(&analysis));
+    println!(
+        "The full report (every width, PDFs of h, fits): {}",
+        analysis_dir.join(study::MARKDOWN_FILE).display()
+    );
     let data = study::results::load(std::slice::from_ref(&results))?;
     let mut pictures = Vec::new();
     pictures.extend(draw_piles(&cfg, &a.out)?);
@@ -204,4 +208,62 @@ fn draw_one_arch(records: &[Record], out: &Path) -> Result<Vec<PathBuf>> {
         &path,
     )?;
     Ok(vec![path])
+}
+
+/// The quick study's terminal view: ⟨h/h0⟩ against w for each model and L, then w_t(L) and w_c per model.
+struct Brief<'a>(&'a study::Analysis);
+
+impl std::fmt::Display for Brief<'_> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        for m in &self.0.models {
+            writeln!(f, "{}: ⟨h/h0⟩ (σ_h/h0) against w", m.model)?;
+            let mut widths: Vec<f64> = m
+                .lengths
+                .iter()
+                .flat_map(|l| l.widths.iter().map(|w| w.width))
+                .collect();
+            widths.sort_by(f64::total_cmp);
+            widths.dedup();
+            write!(f, "  {:>5}", "w")?;
+            for l in &m.lengths {
+                write!(f, " {:>16}", format!("L = {}", l.length))?;
+            }
+            writeln!(f)?;
+            for w in &widths {
+                write!(f, "  {w:>5}")?;
+                for l in &m.lengths {
+                    let cell = l
+                        .widths
+                        .iter()
+                        .find(|s| s.width == *w)
+                        .and_then(|s| Some(format!("{:.2} ({:.2})", s.mean_h_rel?, s.sd_h_rel?)))
+                        .unwrap_or_default();
+                    write!(f, " {cell:>16}")?;
+                }
+                writeln!(f)?;
+            }
+            for l in &m.lengths {
+                let t = l.threshold.as_ref().map_or("–".to_string(), |t| {
+                    format!("{:.2} ± {:.2}", t.w_t, t.w_t_err)
+                });
+                writeln!(
+                    f,
+                    "  L = {}: {} piles, median h0 = {:.1} d, w_t = {t}{}",
+                    l.length,
+                    l.piles,
+                    l.median_h0,
+                    if l.flagged {
+                        " (piles do not stand: left out of the fit)"
+                    } else {
+                        ""
+                    }
+                )?;
+            }
+            match (m.w_c, m.w_c_err) {
+                (Some(c), Some(e)) => writeln!(f, "  w_c (w_t = w_c + a/L) = {c:.2} ± {e:.2}\n")?,
+                _ => writeln!(f, "  w_c: needs w_t at ≥ 2 lengths where piles stand\n")?,
+            }
+        }
+        Ok(())
+    }
 }
