@@ -117,7 +117,7 @@ pub fn bench_scenario(grains: usize) -> Result<Scenario> {
     Scenario::new(s)
 }
 
-fn median(xs: &[f64]) -> f64 {
+pub(crate) fn median(xs: &[f64]) -> f64 {
     let mut v = xs.to_vec();
     v.sort_by(f64::total_cmp);
     let n = v.len();
@@ -130,8 +130,8 @@ fn median(xs: &[f64]) -> f64 {
 
 /// The bench's side of the driver's stages: nothing but the removal of escaping grains, every
 /// [`REMOVAL_CHECK_EVERY`] steps and at `last` (`None`: no periodic stage at all, the timed blocks).
-struct Heap {
-    last: Option<u64>,
+pub(crate) struct Heap {
+    pub(crate) last: Option<u64>,
 }
 
 impl Protocol for Heap {
@@ -145,6 +145,28 @@ impl Protocol for Heap {
     fn check(&mut self, _: &mut dyn Engine, _: Found) -> Result<Option<Infallible>> {
         Ok(None)
     }
+}
+
+/// Times one block of `steps` steps of `e`: (particle-steps per second, stage split in seconds).
+pub(crate) fn time_block(
+    e: &mut dyn Engine,
+    guard: &Option<Guard>,
+    steps: u64,
+) -> Result<(f64, StageSeconds)> {
+    let before = StageSeconds::of(&e.stage_times());
+    let block = Driver {
+        guard: guard.clone(),
+        until: Until::step(e.steps() + steps),
+        ..Driver::default()
+    }
+    .run(e, &mut Heap { last: None })?;
+    let wall = block.wall.as_secs_f64();
+    let rate = if wall > 0.0 {
+        block.particle_steps as f64 / wall
+    } else {
+        f64::INFINITY
+    };
+    Ok((rate, StageSeconds::of(&e.stage_times()).since(&before)))
 }
 
 /// Benchmarks one engine on `scenario`.
@@ -182,20 +204,9 @@ pub fn bench_engine(
     let mut samples = Vec::with_capacity(opts.repeats);
     let mut stages = Vec::with_capacity(opts.repeats);
     for _ in 0..opts.repeats {
-        let before = StageSeconds::of(&e.stage_times());
-        let block = Driver {
-            guard: guard.clone(),
-            until: Until::step(e.steps() + opts.steps),
-            ..Driver::default()
-        }
-        .run(e.as_mut(), &mut Heap { last: None })?;
-        let wall = block.wall.as_secs_f64();
-        samples.push(if wall > 0.0 {
-            block.particle_steps as f64 / wall
-        } else {
-            f64::INFINITY
-        });
-        stages.push(StageSeconds::of(&e.stage_times()).since(&before));
+        let (rate, split) = time_block(e.as_mut(), &guard, opts.steps)?;
+        samples.push(rate);
+        stages.push(split);
     }
     let rate = median(&samples);
     let at = samples.iter().position(|&x| x == rate).unwrap_or_else(|| {

@@ -30,6 +30,14 @@ pub struct BenchArgs {
     /// Kernel precision of the native engine (the rapier engine is always f64).
     #[arg(long, value_enum, default_value_t = Precision::F64)]
     pub precision: Precision,
+    /// Compare with LAMMPS: the settled heap as a LAMMPS data file with bench/lammps/in.bench (laws matched),
+    /// LAMMPS and the native f64, native f32 and rapier engines timed in alternating rounds (`--repeats`
+    /// rounds of `--steps` steps). Run it pinned to one core: `taskset -c 0 granpile bench --vs-lammps`.
+    #[arg(long)]
+    pub vs_lammps: bool,
+    /// The LAMMPS executable for --vs-lammps (default: $LAMMPS, else lmp on PATH).
+    #[arg(long, requires = "vs_lammps")]
+    pub lammps: Option<std::path::PathBuf>,
     /// Print exactly one JSON object on stdout instead of a table.
     #[arg(long)]
     pub json: bool,
@@ -54,6 +62,15 @@ pub fn execute(a: BenchArgs) -> Result<()> {
         warmup: a.warmup,
         native_precision: a.precision,
     };
+    if a.vs_lammps {
+        let report = crate::app::vs_lammps::vs_lammps(&opts, a.lammps.as_deref())?;
+        if a.json {
+            say_json(&report);
+        } else {
+            say(&report.to_string());
+        }
+        return Ok(());
+    }
     let report = bench::bench(&opts)?;
     if a.json {
         say_json(&report);
