@@ -255,12 +255,38 @@ pub trait Engine: Send {
     }
     /// How many times detection has run.
     fn detections(&self) -> u64;
+    /// Threads of the force loop (1: serial). Trajectories do not depend on it (bit for bit).
+    fn threads(&self) -> usize {
+        1
+    }
+    /// Uses `n` threads in the force loop (0 or 1: serial); the results stay bit-identical.
+    fn set_threads(&mut self, _n: usize) {}
     /// Advances `n` steps.
     fn run(&mut self, n: u64) {
         for _ in 0..n {
             self.step();
         }
     }
+}
+
+static DEFAULT_THREADS: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(1);
+
+/// Threads of the force loop of engines built from now on (see [`set_default_threads`]); 1 unless set.
+pub fn default_threads() -> usize {
+    DEFAULT_THREADS.load(std::sync::atomic::Ordering::Relaxed)
+}
+
+/// Sets the force-loop threads of every engine built from now on (0: all cores; 1: serial, the library
+/// default). The force loop evaluates the pairs in parallel and adds their results in pair order, so the
+/// results are bit-identical whatever the count. An engine stepped inside a rayon task (the sweep's, which
+/// already runs one task per core) stays serial.
+pub fn set_default_threads(n: usize) {
+    let n = if n == 0 {
+        std::thread::available_parallelism().map_or(1, |n| n.get())
+    } else {
+        n
+    };
+    DEFAULT_THREADS.store(n, std::sync::atomic::Ordering::Relaxed);
 }
 
 /// Builds an engine of the given kind (the Rapier engine with the default [`Detection`]).

@@ -30,9 +30,14 @@
 //! force loop could evaluate pairs into per-pair buffers and gather them per grain in ascending pair order,
 //! which reproduces the serial sums bit for bit.
 
-use granpile_hooks::{ContactLaws, HistoryLayout, Real};
+use std::collections::HashMap;
+use std::sync::{Arc, Mutex, OnceLock};
 
-use super::{pair, ContactRecord, ContactStats};
+use granpile_hooks::{ContactLaws, HistoryLayout, Real};
+use rayon::prelude::*;
+
+use super::pair::{self, PairForce};
+use super::{ContactRecord, ContactStats};
 use crate::engine::step::{clear_forces, Predicted};
 use crate::state::Grains;
 
@@ -168,6 +173,10 @@ pub(crate) struct VerletList<F> {
     /// Scratch: sort keys of the candidate pairs.
     keys: Vec<u64>,
     rebuilds: u64,
+    /// The force loop's thread pool (`None`: serial).
+    pool: Option<Arc<rayon::ThreadPool>>,
+    /// Scratch of the parallel force loop: the result of every pair, in pair order.
+    scratch: Vec<Option<PairForce>>,
 }
 
 impl<F: Real> VerletList<F> {
@@ -189,7 +198,26 @@ impl<F: Real> VerletList<F> {
             moved: 0.0,
             keys: Vec::new(),
             rebuilds: 0,
+            pool: None,
+            scratch: Vec::new(),
         }
+        .with_threads(crate::engine::default_threads())
+    }
+
+    /// Uses `n` threads in the force loop (0 or 1: serial). The results do not depend on `n`.
+    pub(crate) fn with_threads(mut self, n: usize) -> Self {
+        self.set_threads(n);
+        self
+    }
+
+    /// Uses `n` threads in the force loop (0 or 1: serial). The results do not depend on `n`.
+    pub(crate) fn set_threads(&mut self, n: usize) {
+        self.pool = (n > 1).then(|| pool(n));
+    }
+
+    /// Threads of the force loop.
+    pub(crate) fn threads(&self) -> usize {
+        self.pool.as_ref().map_or(1, |p| p.current_num_threads())
     }
 
     /// The skin in use.
@@ -315,6 +343,17 @@ impl<F: Real> VerletList<F> {
         clear_forces(g);
         *stats = ContactStats::default();
         let list = &mut self.pairs;
+        // In parallel only from outside any rayon pool (a sweep's tasks already fill the machine) and when
+        // there is enough work to split.
+        if let Some(pool) = &self.pool {
+            if list.len() >= PAR_MIN_PAIRS && rayon::current_thread_index().is_none() {
+                let threads = pool.current_num_threads();
+                pool.install(|| {
+                    accumulate_par(g, pred, laws, list, dt, stats, threads, &mut self.scratch)
+                });
+                return;
+            }
+        }
         // Constant strides let the compiler drop the slice arithmetic of the common layouts.
         match list.stride {
             0 => accumulate(g, pred, laws, list, dt, stats, 0),
@@ -473,5 +512,147 @@ fn accumulate<F: Real>(
             h.fill(F::zero());
         }
         *t = pair::interact(g, pred, laws, i as usize, j as usize, h, fresh, dt, stats);
+    }
+}
+
+/// Fewer pairs than this are evaluated serially even with a pool (the split costs more than it saves).
+const PAR_MIN_PAIRS: usize = if cfg!(test) { 16 } else { 2048 };
+
+/// The shared pool of `n` threads (one per count, built on first use).
+fn pool(n: usize) -> Arc<rayon::ThreadPool> {
+    static POOLS: OnceLock<Mutex<HashMap<usize, Arc<rayon::ThreadPool>>>> = OnceLock::new();
+    let mut pools = POOLS
+        .get_or_init(Default::default)
+        .lock()
+        .unwrap_or_else(|e| e.into_inner());
+    pools
+        .entry(n)
+        .or_insert_with(|| {
+            Arc::new(
+                rayon::ThreadPoolBuilder::new()
+                    .num_threads(n)
+                    .thread_name(|k| format!("granpile-forces-{k}"))
+                    .build()
+                    .expect("a thread pool for the force loop"),
+            )
+        })
+        .clone()
+}
+
+/// The parallel force loop, bit-identical to [`accumulate`] whatever the thread count: every pair is
+/// evaluated ([`pair::evaluate`], which reads the grains only and writes the pair's own history) in parallel
+/// over chunks of the list, its result kept in `scratch`; then the results are added to the grains and the
+/// statistics serially in pair order ([`pair::apply`]), the same additions in the same order as the serial loop.
+#[allow(clippy::too_many_arguments)]
+fn accumulate_par<F: Real>(
+    g: &mut Grains,
+    pred: &Predicted,
+    laws: &ContactLaws<F>,
+    list: &mut PairList<F>,
+    dt: F,
+    stats: &mut ContactStats,
+    threads: usize,
+    scratch: &mut Vec<Option<PairForce>>,
+) {
+    let n = list.len();
+    let stride = list.stride;
+    scratch.clear();
+    scratch.resize(n, None);
+    let chunk = n.div_ceil(4 * threads).max(256);
+    let PairList {
+        i,
+        j,
+        touching,
+        history,
+        ..
+    } = list;
+    {
+        let g: &Grains = g;
+        let work = scratch
+            .par_chunks_mut(chunk)
+            .zip(touching.par_chunks_mut(chunk))
+            .zip(i.par_chunks(chunk).zip(j.par_chunks(chunk)));
+        if stride == 0 {
+            work.for_each(|((out, t), (ci, cj))| {
+                for k in 0..out.len() {
+                    let p = pair::evaluate(
+                        g,
+                        pred,
+                        laws,
+                        ci[k] as usize,
+                        cj[k] as usize,
+                        &mut [],
+                        !t[k],
+                        dt,
+                    );
+                    t[k] = p.is_some();
+                    out[k] = p;
+                }
+            });
+        } else {
+            work.zip(history.par_chunks_mut(chunk * stride)).for_each(
+                |(((out, t), (ci, cj)), hs)| {
+                    for (k, h) in hs.chunks_exact_mut(stride).enumerate() {
+                        let fresh = !t[k];
+                        if fresh {
+                            h.fill(F::zero());
+                        }
+                        let p = pair::evaluate(
+                            g,
+                            pred,
+                            laws,
+                            ci[k] as usize,
+                            cj[k] as usize,
+                            h,
+                            fresh,
+                            dt,
+                        );
+                        t[k] = p.is_some();
+                        out[k] = p;
+                    }
+                },
+            );
+        }
+    }
+    for ((p, &a), &b) in scratch.iter().zip(i.iter()).zip(j.iter()) {
+        if let Some(p) = p {
+            pair::apply(g, a as usize, b as usize, p, stats);
+        }
+    }
+}
+
+#[cfg(test)]
+mod parallel_tests {
+    use crate::app::bench::bench_scenario;
+    use crate::engine::{build, EngineKind, Precision};
+
+    /// 1, 2 and 3 force-loop threads give the same state, bit for bit, on both engines and both precisions.
+    #[test]
+    fn thread_count_does_not_change_the_pile() {
+        let s = bench_scenario(120).unwrap();
+        for (kind, precision) in [
+            (EngineKind::Native, Precision::F64),
+            (EngineKind::Native, Precision::F32),
+            (EngineKind::Rapier, Precision::F64),
+        ] {
+            let hashes: Vec<(u64, usize)> = [1, 2, 3]
+                .into_iter()
+                .map(|threads| {
+                    let mut e = build(kind, precision, s.prepare().unwrap().setup);
+                    e.set_threads(threads);
+                    assert_eq!(e.threads(), threads);
+                    e.run(1500);
+                    (e.grains().state_hash(), e.stats().contacts)
+                })
+                .collect();
+            assert!(
+                hashes[0].1 > 50,
+                "{kind} {precision:?}: a pile, not a lattice in flight"
+            );
+            assert!(
+                hashes.iter().all(|h| *h == hashes[0]),
+                "{kind} {precision:?}: {hashes:?}"
+            );
+        }
     }
 }

@@ -38,6 +38,9 @@ pub struct BenchArgs {
     /// The LAMMPS executable for --vs-lammps (default: $LAMMPS, else lmp on PATH).
     #[arg(long, requires = "vs_lammps")]
     pub lammps: Option<std::path::PathBuf>,
+    /// Threads of the force loop (0: all cores). Results are bit-identical whatever the count.
+    #[arg(long, default_value_t = 0, allow_negative_numbers = true, value_parser = whole(0, 1024))]
+    pub threads: u64,
     /// Print exactly one JSON object on stdout instead of a table.
     #[arg(long)]
     pub json: bool,
@@ -51,6 +54,7 @@ pub fn execute(a: BenchArgs) -> Result<()> {
             "f32 is available with the native engine only; use --engine native or drop --precision",
         ));
     }
+    crate::engine::set_default_threads(a.threads as usize);
     let opts = BenchOptions {
         engines: match a.engine {
             Some(e) => vec![e],

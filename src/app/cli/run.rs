@@ -22,6 +22,9 @@ pub struct RunArgs {
     /// both step the same contact laws.
     #[arg(long, value_enum)]
     pub engine: Option<EngineKind>,
+    /// Threads of the force loop (0: all cores). Results are bit-identical whatever the count.
+    #[arg(long, default_value_t = 0)]
+    pub threads: usize,
     /// Kernel precision, overriding the scenario's (f32 needs the native engine).
     #[arg(long, value_enum)]
     pub precision: Option<Precision>,
@@ -35,6 +38,7 @@ pub struct RunArgs {
 
 /// Runs `granpile run`.
 pub fn execute(a: RunArgs) -> Result<()> {
+    crate::engine::set_default_threads(a.threads);
     let scenario = match &a.scenario {
         Some(path) => Scenario::load(path)?,
         None => Scenario::default_scenario(),

@@ -159,6 +159,14 @@ impl<F: Real> Engine for NativeEngine<F> {
     fn detections(&self) -> u64 {
         self.verlet.rebuilds()
     }
+
+    fn threads(&self) -> usize {
+        self.verlet.threads()
+    }
+
+    fn set_threads(&mut self, n: usize) {
+        self.verlet.set_threads(n);
+    }
 }
 
 #[cfg(test)]

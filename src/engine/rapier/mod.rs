@@ -240,4 +240,12 @@ impl Engine for RapierEngine {
     fn detections(&self) -> u64 {
         self.verlet.rebuilds()
     }
+
+    fn threads(&self) -> usize {
+        self.verlet.threads()
+    }
+
+    fn set_threads(&mut self, n: usize) {
+        self.verlet.set_threads(n);
+    }
 }
