@@ -130,8 +130,8 @@ fn run_lammps(
     // The last "Loop time of T on P procs for N steps with M atoms" is the timed run.
     let parsed = text
         .lines()
-        .filter(|l| l.starts_with("Loop time of"))
-        .last()
+        .rev()
+        .find(|l| l.starts_with("Loop time of"))
         .and_then(|l| {
             let w: Vec<&str> = l.split_whitespace().collect();
             Some((w.get(11)?.parse().ok()?, w.get(3)?.parse().ok()?))
