@@ -30,6 +30,17 @@ pub struct BenchArgs {
     /// Kernel precision of the native engine (the rapier engine is always f64).
     #[arg(long, value_enum, default_value_t = Precision::F64)]
     pub precision: Precision,
+    /// Compare with LAMMPS: the settled heap as a LAMMPS data file with bench/lammps/in.bench (laws matched),
+    /// LAMMPS and the native f64, native f32 and rapier engines timed in alternating rounds (`--repeats`
+    /// rounds of `--steps` steps). Run it pinned to one core: `taskset -c 0 granpile bench --vs-lammps`.
+    #[arg(long)]
+    pub vs_lammps: bool,
+    /// The LAMMPS executable for --vs-lammps (default: $LAMMPS, else lmp on PATH).
+    #[arg(long, requires = "vs_lammps")]
+    pub lammps: Option<std::path::PathBuf>,
+    /// Threads of the force loop (0: all cores). Results are bit-identical whatever the count.
+    #[arg(long, default_value_t = 0, allow_negative_numbers = true, value_parser = whole(0, 1024))]
+    pub threads: u64,
     /// Print exactly one JSON object on stdout instead of a table.
     #[arg(long)]
     pub json: bool,
@@ -43,6 +54,7 @@ pub fn execute(a: BenchArgs) -> Result<()> {
             "f32 is available with the native engine only; use --engine native or drop --precision",
         ));
     }
+    crate::engine::set_default_threads(a.threads as usize);
     let opts = BenchOptions {
         engines: match a.engine {
             Some(e) => vec![e],
@@ -54,6 +66,15 @@ pub fn execute(a: BenchArgs) -> Result<()> {
         warmup: a.warmup,
         native_precision: a.precision,
     };
+    if a.vs_lammps {
+        let report = crate::app::vs_lammps::vs_lammps(&opts, a.lammps.as_deref())?;
+        if a.json {
+            say_json(&report);
+        } else {
+            say(&report.to_string());
+        }
+        return Ok(());
+    }
     let report = bench::bench(&opts)?;
     if a.json {
         say_json(&report);
