@@ -1,5 +1,6 @@
 //! The error type of granpile. Bad input (scenario, command line, checkpoint) exits with code 2 and names the
-//! field at fault and the fix; I/O failures exit with code 1.
+//! field at fault and the fix; I/O failures exit with code 1; a run stopped on request (SIGINT, SIGTERM, a
+//! [`crate::protocol::Cancel`]) exits with code 130 and says what it kept and how to continue.
 
 use std::path::PathBuf;
 
@@ -30,7 +31,20 @@ pub enum Error {
         /// The cause.
         source: std::io::Error,
     },
+    /// A run stopped on request before its end: not a failure; exit code [`INTERRUPTED_EXIT`].
+    #[error("interrupted: {message}")]
+    Interrupted {
+        /// Where it stopped, what was kept and how to continue, e.g. `the deposition stopped at step 4200
+        /// (t = 4.83); checkpoint written to pile.ckpt`.
+        message: String,
+        /// The resumable state written at the stop, if any.
+        checkpoint: Option<PathBuf>,
+    },
 }
+
+/// Exit code of an interrupted run: 128 + SIGINT, the shell's code for a command stopped by Ctrl-C (SIGTERM
+/// exits with it too, so that a script sees one code for "stopped, resumable").
+pub const INTERRUPTED_EXIT: i32 = 130;
 
 impl Error {
     /// A bad-input error about `field`.
@@ -49,11 +63,26 @@ impl Error {
         }
     }
 
-    /// Process exit code: 2 for bad input (including unreadable checkpoints), 1 for I/O failures.
+    /// An interruption that kept `checkpoint` (if any); `message` says where the run stopped.
+    pub fn interrupted(message: impl Into<String>, checkpoint: Option<PathBuf>) -> Self {
+        Error::Interrupted {
+            message: message.into(),
+            checkpoint,
+        }
+    }
+
+    /// Whether this is an [`Error::Interrupted`].
+    pub fn is_interrupted(&self) -> bool {
+        matches!(self, Error::Interrupted { .. })
+    }
+
+    /// Process exit code: 2 for bad input (including unreadable checkpoints), 1 for I/O failures, 130 for an
+    /// interruption.
     pub fn exit_code(&self) -> i32 {
         match self {
             Error::Input { .. } | Error::Checkpoint { .. } => 2,
             Error::Io { .. } => 1,
+            Error::Interrupted { .. } => INTERRUPTED_EXIT,
         }
     }
 }

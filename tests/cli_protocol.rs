@@ -585,14 +585,15 @@ fn bad_deposit_arguments_are_refused() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("x.ckpt");
     let o = p(&out);
-    // clap's own refusal of an unknown model: exit 2, lists the models.
+    // An unknown model: exit 2, one line naming the flag and listing the models in their one spelling.
     let r = granpile(&[
         "deposit", "--model", "bogus", "--length", "12", "--seed", "1", "--out", o,
     ]);
     let stderr = String::from_utf8_lossy(&r.stderr);
     assert_eq!(r.status.code(), Some(2), "{stderr}");
     assert!(
-        stderr.starts_with("error: ") && stderr.contains("contact-length"),
+        stderr.starts_with("error: --model: \"bogus\" is not one of none, fixed, contact_length")
+            && stderr.lines().count() == 1,
         "{stderr}"
     );
     assert!(!stderr.contains("panicked"));

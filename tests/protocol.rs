@@ -303,7 +303,7 @@ fn presets_load_and_match_the_models() {
         Model::ContactLength.laws()
     );
     let e = protocol::laws_for_model("rolling").unwrap_err().to_string();
-    assert!(e.contains("model") && e.contains("contact-length"), "{e}");
+    assert!(e.contains("model") && e.contains("contact_length"), "{e}");
 }
 
 #[test]
@@ -479,9 +479,11 @@ fn a_cancelled_deposition_resumes_to_the_same_pile() {
     opts.cancel.cancel();
     let e = d.run(&opts).unwrap_err();
     assert!(
-        matches!(&e, Error::Input { field, .. } if field == "cancelled"),
+        matches!(&e, Error::Interrupted { checkpoint: Some(p), .. } if *p == path),
         "{e}"
     );
+    assert_eq!(e.exit_code(), 130);
+    assert!(e.to_string().contains("checkpoint written to"), "{e}");
     let cp = Checkpoint::load(&path).unwrap();
     assert!((cp.time - 5.0).abs() < cp.settings.dt, "{}", cp.time);
     let resumed = protocol::resume_deposition(&cp, &ProtocolOptions::default()).unwrap();

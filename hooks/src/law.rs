@@ -47,21 +47,23 @@ use crate::rolling::{self, ContactLength, RollingConfig};
 use crate::slider::{capped_spring, OnsetWeight};
 use crate::tangential::{self, TangentialConfig};
 
-/// Scenario section `laws`. `Default` is the paper's law set with the onset correction on, the same as an
-/// empty `{}` in a scenario.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+/// Scenario section `laws`: the contact laws (MODEL §3). `Default` is the paper's law set with the onset
+/// correction on, the same as an empty `{}` in a scenario.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct LawConfig {
-    /// Normal spring-dashpot.
+    /// Normal law: linear spring-dashpot (MODEL §3.1). Default: k_n = 1000, e_n = 0.5.
     #[serde(default)]
     pub normal: NormalConfig,
-    /// Tangential spring with Coulomb cap, or none.
+    /// Tangential law: Cundall–Strack spring with Coulomb cap, or none (MODEL §3.2). Default: cundall_strack
+    /// with μ = 0.5.
     #[serde(default)]
     pub tangential: TangentialConfig,
-    /// Rolling resistance model.
+    /// Rolling resistance (MODEL §3.3): none, fixed or contact_length. Default: none.
     #[serde(default)]
     pub rolling: RollingConfig,
-    /// Weight the dashpots of a contact's first step by the time it really existed (see the module docs).
+    /// Weight the dashpots of a contact's first step by the fraction of the step it really existed (MODEL §4).
+    /// Default true.
     #[serde(default = "default_true")]
     pub onset_correction: bool,
 }

@@ -9,17 +9,20 @@ use std::f64::consts::PI;
 
 use crate::error::LawError;
 
-/// Scenario section `laws.normal`.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+/// Scenario section `laws.normal`: f_n = max(0, k_n δ − γ_n v_n), never attractive (MODEL §3.1). Give `e_n` or
+/// `zeta`, not both.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct NormalConfig {
-    /// Spring stiffness k_n in m_max g / d (paper: 1000).
+    /// Spring stiffness k_n, in m_max g / d; finite, > 0. Default 1000 (the paper's).
     #[serde(default = "default_k_n")]
     pub k_n: f64,
-    /// Target normal restitution coefficient e_n in (0, 1]. Default 0.5 when neither `e_n` nor `zeta` is given.
+    /// Target normal restitution coefficient e_n, dimensionless, in (exp(−2) ≈ 0.1353, 1] (the underdamped
+    /// clipped law). Default 0.5 when neither `e_n` nor `zeta` is given.
     #[serde(default)]
     pub e_n: Option<f64>,
-    /// Damping ratio ζ in [0, 1/√2); an alternative to `e_n`.
+    /// Damping ratio ζ = γ_n / (2 sqrt(m_eff k_n)), dimensionless, in [0, 1); an alternative to `e_n`. Default:
+    /// none (from e_n).
     #[serde(default)]
     pub zeta: Option<f64>,
 }

@@ -10,28 +10,32 @@ use crate::error::LawError;
 use crate::geometry::ContactGeometry;
 use crate::real::Real;
 
-/// Scenario section `laws.rolling`.
-#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+/// Scenario section `laws.rolling`, chosen by `model`: `none` (default), `fixed` or `contact_length`
+/// (`contact-length` is accepted too). Rolling resistance needs friction (μ > 0): its cap is μ l_c f_el.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(tag = "model", rename_all = "snake_case", deny_unknown_fields)]
 pub enum RollingConfig {
-    /// No rolling resistance (the earlier study's model): no history, no work.
+    /// `none`: no rolling resistance (the earlier study's model): no history, no work.
     #[default]
     None,
-    /// The same contact length for every contact at every time.
+    /// `fixed`: the same contact length l_c for every contact at every time.
     Fixed {
-        /// Contact length l_c in d (paper: 0.05).
+        /// Contact length l_c, in d; in (0, 1]. Default 0.05 (the paper's).
         #[serde(default = "default_l_c")]
         l_c: f64,
-        /// Optional rolling damping γ_r (off in the paper).
+        /// Rolling damping γ_r: torque −γ_r (ω_i − ω_j), in m_max g d sqrt(d/g); finite, ≥ 0. Default 0 (off,
+        /// as in the paper).
         #[serde(default)]
         gamma_r: f64,
     },
-    /// l_c follows the contact geometry.
+    /// `contact_length`: l_c follows the contact geometry, read by `rule`.
+    #[serde(alias = "contact-length")]
     ContactLength {
-        /// How l_c is read off the contact.
+        /// How l_c is read off the contact: `chord` or `overlap`. Default `chord`.
         #[serde(default)]
         rule: ContactLengthRule,
-        /// Optional rolling damping γ_r (off in the paper).
+        /// Rolling damping γ_r: torque −γ_r (ω_i − ω_j), in m_max g d sqrt(d/g); finite, ≥ 0. Default 0 (off,
+        /// as in the paper).
         #[serde(default)]
         gamma_r: f64,
     },
@@ -41,15 +45,17 @@ fn default_l_c() -> f64 {
     0.05
 }
 
-/// How a contact-length dependent rolling law measures l_c.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+/// How a contact-length dependent rolling law measures l_c: `chord` (default) or `overlap`.
+#[derive(
+    Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize, schemars::JsonSchema,
+)]
 #[serde(rename_all = "snake_case")]
 pub enum ContactLengthRule {
-    /// The geometric chord of the two overlapping circles (default: the paper's figure spreads the force over
-    /// the overlap segment).
+    /// `chord`: the geometric chord of the two overlapping circles (the default: the paper's figure spreads
+    /// the force over the overlap segment).
     #[default]
     Chord,
-    /// The overlap depth, l_c = δ (the second reading, for comparison).
+    /// `overlap`: the overlap depth, l_c = δ (the second reading, for comparison).
     Overlap,
 }
 

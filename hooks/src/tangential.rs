@@ -8,21 +8,22 @@ use serde::{Deserialize, Serialize};
 
 use crate::error::LawError;
 
-/// Scenario section `laws.tangential`.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+/// Scenario section `laws.tangential`, chosen by `model`: `cundall_strack` (default) or `none`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(tag = "model", rename_all = "snake_case", deny_unknown_fields)]
 pub enum TangentialConfig {
-    /// Frictionless contacts: no tangential force, no history.
+    /// `none`: frictionless contacts, no tangential force, no history.
     None,
-    /// Cundall–Strack spring with Coulomb cap.
+    /// `cundall_strack`: a tangential spring-dashpot on the accumulated slip, capped at μ f_n (MODEL §3.2).
     CundallStrack {
-        /// Coulomb friction coefficient μ ≥ 0 (paper: 0.5).
+        /// Coulomb friction coefficient μ, dimensionless, finite, ≥ 0. Default 0.5 (the paper's).
         #[serde(default = "default_mu")]
         mu: f64,
-        /// Tangential stiffness; default k_n / 2.
+        /// Tangential stiffness k_t, in m_max g / d; finite, > 0. Default k_n / 2.
         #[serde(default)]
         k_t: Option<f64>,
-        /// Tangential damping as a fraction of γ_n (γ_t = ratio · γ_n); default 1.
+        /// Tangential damping as a fraction of the normal one, γ_t = ratio · γ_n; dimensionless, finite, ≥ 0.
+        /// Default 1.
         #[serde(default = "default_gamma_ratio")]
         gamma_t_ratio: f64,
     },

@@ -45,8 +45,8 @@ pub const SERIES_HEADER: &str = "step,t,kinetic_energy,contacts,max_overlap";
 pub struct RunOptions {
     /// Folder for the outputs; `None` keeps everything in memory.
     pub out_dir: Option<PathBuf>,
-    /// Show a progress bar on stderr (never drawn when stderr is not a terminal).
-    pub progress: bool,
+    /// Progress on stderr over the run's steps (default none).
+    pub progress: crate::progress::ProgressMode,
     /// Stops the run before its next step once set (the run then returns the cancellation error).
     pub cancel: Cancel,
 }

@@ -16,77 +16,85 @@ use crate::state::mass_for_diameter;
 /// Gravity in the protocol's units (MODEL §1: g = 1 along −y).
 pub const GRAVITY: [f64; 2] = [0.0, -1.0];
 
-/// Scenario section `deposition` (MODEL §5.1).
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+/// Scenario section `deposition` (MODEL §5.1): the rain of rows onto the substrate, then the relaxation to
+/// mechanical equilibrium (§5.3). Lengths in d, times in sqrt(d/g).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct DepositionConfig {
-    /// Substrate length L in d (required; the study's grid is 25, 50, 100, 200).
+    /// Substrate length L, in d; > 0 and a whole number (≥ 2) of substrate diameters. Required (the study's
+    /// grid is 25, 50, 100, 200).
     pub length: f64,
-    /// Substrate disk diameter d_s (MODEL §2: 0.1 d). L/d_s must be an integer: the substrate is L/d_s touching
-    /// disks whose surfaces span exactly [−L/2, L/2].
+    /// Substrate disk diameter d_s, in d; > 0, with L / d_s a whole number: the substrate is L / d_s touching
+    /// disks whose surfaces span exactly [−L/2, L/2]. Default 0.1 (MODEL §2).
     #[serde(default = "default_substrate_diameter")]
     pub substrate_diameter: f64,
-    /// Height of the release line (the centre line of every new row) above the substrate; default L
-    /// (MODEL §5.1: "at height L", read as the row's centre line).
+    /// Height of the release line (the centre line of every new row) above the substrate, in d; > d_max.
+    /// Default L (MODEL §5.1: "at height L", read as the row's centre line).
     #[serde(default)]
     pub release_height: Option<f64>,
-    /// Filling ratio of a row: sum of diameters / L (MODEL: 0.5).
+    /// Filling ratio of a row, sum of diameters / L; in (0, 1), with room for one grain and a free length
+    /// above d_max. Default 0.5 (MODEL §5.1).
     #[serde(default = "default_filling")]
     pub filling: f64,
-    /// Smallest free-grain diameter (MODEL §2: 0.95 d).
+    /// Smallest free-grain diameter, in d; > 0, ≤ d_max. Default 0.95 (MODEL §2).
     #[serde(default = "default_d_min")]
     pub d_min: f64,
-    /// Largest free-grain diameter (MODEL §2: 1.05 d); the heaviest grain has mass 1.
+    /// Largest free-grain diameter, in d; > 0. The heaviest grain has mass 1. Default 1.05 (MODEL §2).
     #[serde(default = "default_d_max")]
     pub d_max: f64,
-    /// Time between rows; default sqrt(2 d_max / g), the time a row takes to fall d_max from rest (MODEL §5.1).
+    /// Time between rows, in sqrt(d/g); > 0. Default sqrt(2 d_max / g), the time a row takes to fall d_max
+    /// from rest (MODEL §5.1).
     #[serde(default)]
     pub row_interval: Option<f64>,
-    /// Free grains whose centre is below y = −removal_depth leave the system (MODEL §5.1 choice: 1 d).
+    /// Free grains whose centre is below y = −removal_depth leave the system; in d, > 0. Default 1 (MODEL
+    /// §5.1 choice).
     #[serde(default = "default_removal_depth")]
     pub removal_depth: f64,
     /// The rain stops once the pile count changed by less than this fraction over the last
-    /// `stationary_rows` rows (MODEL §5.1 choice: 1%).
+    /// `stationary_rows` rows; dimensionless, > 0. Default 0.01 (MODEL §5.1 choice).
     #[serde(default = "default_stationary_tolerance")]
     pub stationary_tolerance: f64,
-    /// Number of rows over which stationarity is judged (MODEL §5.1 choice: 20).
+    /// Number of rows over which stationarity is judged, ≥ 1. Default 20 (MODEL §5.1 choice).
     #[serde(default = "default_stationary_rows")]
     pub stationary_rows: usize,
-    /// Longest simulated time of the rain phase (sqrt(d/g)); reaching it ends the run as `time_limit`.
+    /// Longest simulated time of the rain phase, in sqrt(d/g); > 0. Reaching it ends the run as
+    /// `time_limit`. Default 3000.
     #[serde(default = "default_rain_max_time")]
     pub max_time: f64,
-    /// Longest simulated time of the relaxation after the rain; reaching it ends the run as `time_limit`.
-    /// Generous by default: without rolling damping (the paper's γ_r = 0) a grain balanced on one contact
-    /// rocks on its rolling spring almost undamped (pure rolling leaves the tangential dashpot idle); such a
-    /// rocker decays with a time constant of ~750 sqrt(d/g) and can hold a pile off equilibrium for
-    /// thousands of time units, where most piles relax in under 100.
+    /// Longest simulated time of the relaxation after the rain, in sqrt(d/g); > 0. Reaching it ends the run
+    /// as `time_limit`. Default 5000, generous: without rolling damping (the paper's γ_r = 0) a grain
+    /// balanced on one contact rocks on its rolling spring almost undamped, with a time constant of ~750,
+    /// where most piles relax in under 100.
     #[serde(default = "default_relax_max_time")]
     pub relax_max_time: f64,
-    /// Mechanical equilibrium criteria (MODEL §5.3).
+    /// Mechanical equilibrium criteria (MODEL §5.3). Default: the MODEL's thresholds, checked every 200 steps.
     #[serde(default)]
     pub equilibrium: EquilibriumConfig,
-    /// Free-surface measurement.
+    /// Free-surface angle measurement. Default: 1 d columns, 2 d left out at the apex, 1 d at each foot.
     #[serde(default)]
     pub surface: SurfaceConfig,
-    /// Time step; default the laws' default (MODEL §4: t_c(min)/50 or smaller). Checked against every
-    /// stability bound.
+    /// Time step, in sqrt(d/g); > 0 and within every stability bound of the laws. Default: the laws' default
+    /// (MODEL §4: t_c(min)/50 or smaller).
     #[serde(default)]
     pub dt: Option<f64>,
-    /// Verlet skin passed to the engine (d).
+    /// Verlet skin passed to the engine, in d; ≥ 0. Default 0.2.
     #[serde(default = "default_skin")]
     pub skin: f64,
-    /// Float type of the native engine's kernel.
+    /// Kernel precision of the native engine: `f64` or `f32`. Default `f64`.
     #[serde(default)]
     pub precision: Precision,
-    /// Overlap (d) at which a contact-length rolling stiffness is evaluated for the stability bound.
+    /// Overlap, in d, at which a contact_length rolling stiffness is evaluated for the stability bound; > 0.
+    /// Default 0.05.
     #[serde(default = "default_stability_overlap")]
     pub stability_overlap: f64,
-    /// Simulated time between intermediate checkpoints (written to the run's checkpoint path, if any);
-    /// none by default.
+    /// Simulated time between periodic checkpoints, in sqrt(d/g); > 0. Each overwrites the deposition's
+    /// checkpoint file (`deposit --out`; a sweep's `piles/<pile>.partial.ckpt`) atomically with the state so
+    /// far, which `granpile deposit --resume FILE` (or the rerun sweep) continues bit for bit: a killed run
+    /// loses at most this much. Default: none (the checkpoint is written at the end, and on SIGINT/SIGTERM).
     #[serde(default)]
     pub checkpoint_every: Option<f64>,
-    /// A contact deeper than these fractions of its smaller radius stops the run (MODEL §3.1, §5.1; the defaults
-    /// leave the study's rain alone up to L = 200, see [`OverlapGuard`]).
+    /// The overlap guard: a contact deeper than these fractions of its smaller radius stops the run (MODEL
+    /// §3.1, §5.1). Default: free 1.25, fixed 4, which leave the study's rain alone up to L = 200.
     #[serde(default)]
     pub overlap_guard: OverlapGuard,
 }
@@ -125,26 +133,28 @@ fn default_stability_overlap() -> f64 {
     0.05
 }
 
-/// Criteria of mechanical equilibrium (MODEL §5.3). Each threshold is a scenario field.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+/// Criteria of mechanical equilibrium (MODEL §5.3): all must hold (and no contact sliding or at its rolling
+/// cap). Each threshold is a scenario field.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct EquilibriumConfig {
-    /// Steps between two checks (removal of fallen grains happens at the same cadence).
+    /// Steps between two checks, ≥ 1 (removal of fallen grains happens at the same cadence). Default 200.
     #[serde(default = "default_check_every")]
     pub check_every: u64,
-    /// Kinetic energy per free grain, in m_max g d (MODEL: 1e-8).
+    /// Largest kinetic energy per free grain, in m_max g d; > 0. Default 1e-8 (MODEL).
     #[serde(default = "default_kinetic_energy")]
     pub kinetic_energy: f64,
-    /// Net force on each grain (contacts + weight), in its own weight m_i g (MODEL: 1e-4).
+    /// Largest net force on a grain (contacts + weight), in its own weight m_i g; > 0. Default 1e-4 (MODEL).
     #[serde(default = "default_force")]
     pub force: f64,
-    /// Net torque on each grain, in m_max g d (MODEL: 1e-4).
+    /// Largest net torque on a grain, in m_max g d; > 0. Default 1e-4 (MODEL).
     #[serde(default = "default_torque")]
     pub torque: f64,
-    /// |vertical substrate reaction − total weight| / total weight (MODEL: 1e-3).
+    /// Largest |vertical substrate reaction − total weight| / total weight, dimensionless; > 0. Default 1e-3
+    /// (MODEL).
     #[serde(default = "default_substrate")]
     pub substrate_vertical: f64,
-    /// |horizontal substrate reaction| / total weight (MODEL "≈ 0"; choice 1e-3).
+    /// Largest |horizontal substrate reaction| / total weight, dimensionless; > 0. Default 1e-3 (MODEL "≈ 0").
     #[serde(default = "default_substrate")]
     pub substrate_horizontal: f64,
 }
@@ -200,17 +210,20 @@ impl EquilibriumConfig {
     }
 }
 
-/// How the free-surface angle is measured (see [`crate::protocol::measure::surface_angle`]).
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+/// How the free-surface angle is measured: a line fitted to the highest grain top of each column, on each
+/// side (see [`crate::protocol::measure::surface_angle`]).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct SurfaceConfig {
-    /// Width of the columns in which the highest grain top is taken (d).
+    /// Width of the columns in which the highest grain top is taken, in d; > 0. Default 1.
     #[serde(default = "default_bin")]
     pub bin: f64,
-    /// Columns whose centre lies within this distance of x = 0 are left out (the rounded apex).
+    /// Columns whose centre lies within this distance of x = 0 are left out (the rounded apex); in d, ≥ 0.
+    /// Default 2.
     #[serde(default = "default_central")]
     pub central_exclusion: f64,
-    /// Columns whose centre lies within this distance of a substrate end are left out (the rounded foot).
+    /// Columns whose centre lies within this distance of a substrate end are left out (the rounded foot); in
+    /// d, ≥ 0. Default 1.
     #[serde(default = "default_edge")]
     pub edge_exclusion: f64,
 }
@@ -389,38 +402,39 @@ impl DepositionConfig {
     }
 }
 
-/// Scenario section `discharge` (MODEL §5.2).
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+/// Discharge settings (MODEL §5.2): a sweep's `discharge` patch is laid over them. Times in sqrt(d/g).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct DischargeConfig {
-    /// Longest simulated time of a discharge; reaching it ends the run as `time_limit`.
+    /// Longest simulated time of a discharge, in sqrt(d/g); > 0. Reaching it ends the run as `time_limit`.
+    /// Default 1000.
     #[serde(default = "default_discharge_max_time")]
     pub max_time: f64,
-    /// Grains below y = −removal_depth leave the system; default: the deposition's value.
+    /// Grains below y = −removal_depth leave the system; in d, > 0. Default: the deposition's value.
     #[serde(default)]
     pub removal_depth: Option<f64>,
-    /// The pile above the orifice counts as gone once no grain has covered x = 0 for this long (sqrt(d/g)):
-    /// a single instant without a grain over the orifice can happen inside a flow.
+    /// The pile above the orifice counts as gone once no grain has covered x = 0 for this long, in
+    /// sqrt(d/g); ≥ 0 (a single instant without a grain over the orifice can happen inside a flow). Default 1.
     #[serde(default = "default_empty_hold")]
     pub empty_hold: f64,
-    /// Mechanical equilibrium criteria (MODEL §5.3) for the clogged state.
+    /// Mechanical equilibrium criteria (MODEL §5.3) of the clogged state. Default: the MODEL's thresholds.
     #[serde(default)]
     pub equilibrium: EquilibriumConfig,
-    /// Run the discharge with another engine than the one that deposited the pile.
+    /// Run the discharge with another engine than the one that deposited the pile. Default: the pile's.
     #[serde(default)]
     pub engine: Option<EngineOverride>,
-    /// A contact deeper than these fractions of its smaller radius stops the run (MODEL §3.1, §5.1).
+    /// The overlap guard (MODEL §3.1, §5.1). Default: free 1.25, fixed 4.
     #[serde(default)]
     pub overlap_guard: OverlapGuard,
 }
 
 /// Engine and precision of a discharge, when they differ from the checkpoint's.
-#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct EngineOverride {
-    /// Engine kind.
+    /// Engine: `native` or `rapier`. Required.
     pub kind: crate::engine::EngineKind,
-    /// Kernel precision.
+    /// Kernel precision: `f64` or `f32` (native only). Default `f64`.
     #[serde(default)]
     pub precision: Precision,
 }

@@ -53,6 +53,7 @@ use crate::engine::EngineSettings;
 use crate::engine::{Engine, EngineKind, Precision};
 use crate::error::{Error, Result};
 use crate::io::checkpoint::Checkpoint;
+use crate::progress::Total;
 use crate::state::{mass_for_diameter, GrainSpec, Grains};
 
 /// A uniform number in [0, 1) from the top 53 bits of one 64-bit draw.
@@ -102,6 +103,16 @@ pub fn rain_row(cfg: &DepositionConfig, rng: &mut ChaCha8Rng) -> Vec<GrainSpec> 
             GrainSpec::at_rest([x, y], 0.5 * d, mass_for_diameter(d, cfg.d_max), false)
         })
         .collect()
+}
+
+/// About how many rows a deposition releases, for its progress display (shown as `≈`): the rows that grow
+/// the pile to its steady size, L / (2 filling d_max) (at the defaults one row per 1.05 d of substrate: the
+/// steady heap holds about L² tan θ / 4 of area and most of a late row bounces off), then the
+/// `stationary_rows` over which the count must stay steady. Within 15% of the study's piles at L = 12–50
+/// (27–63 rows); the rain ends when the count is stationary, not at this number.
+pub fn expected_rows(cfg: &DepositionConfig) -> u64 {
+    let fill = 0.5 * cfg.length / (cfg.filling * cfg.d_max);
+    cfg.stationary_rows as u64 + fill.ceil().max(1.0) as u64
 }
 
 /// Phase of a deposition.
@@ -358,8 +369,7 @@ impl Deposition {
     pub fn from_checkpoint(cp: &Checkpoint) -> Result<Self> {
         let scenario: DepositionScenario = serde_json::from_value(cp.scenario.clone())
             .map_err(|e| Error::input("checkpoint", format!("not a deposition checkpoint: {e}")))?;
-        let progress: DepositionProgress = serde_json::from_value(cp.protocol.clone())
-            .map_err(|e| Error::input("checkpoint", format!("not a deposition checkpoint: {e}")))?;
+        let progress = progress_of(cp)?;
         let rng = cp.rng.clone().ok_or_else(|| {
             Error::input(
                 "checkpoint",
@@ -411,7 +421,7 @@ impl Deposition {
                 step: None,
             },
             cancel: opts.cancel.clone(),
-            display: driver::spinner(opts.progress, "deposition"),
+            display: driver::rows(opts.progress, "deposition", expected_rows(cfg)),
         };
         let rain = &mut self.rain;
         rain.checkpoint_path = opts.checkpoint.clone();
@@ -431,7 +441,7 @@ impl Deposition {
 
     /// Runs to the end and returns the report and the final state, writing it to `opts.checkpoint`. A
     /// cancelled run writes its state there too (resume it with [`crate::protocol::resume_deposition`]) and
-    /// returns the cancellation error.
+    /// returns [`Error::Interrupted`] naming where it stopped and the checkpoint.
     pub fn run(mut self, opts: &ProtocolOptions) -> Result<DepositionOutcome> {
         let report = self.advance(None, opts)?;
         let checkpoint = self.checkpoint();
@@ -440,9 +450,40 @@ impl Deposition {
         }
         match report {
             Some(report) => Ok(DepositionOutcome { report, checkpoint }),
-            None => Err(driver::cancelled(self.engine.as_ref(), "the deposition")),
+            None => Err(self.interrupted(opts.checkpoint.clone())),
         }
     }
+
+    /// The interruption of this deposition where it stands, with the checkpoint written at the stop (if any).
+    pub fn interrupted(&self, checkpoint: Option<PathBuf>) -> Error {
+        let e = self.engine.as_ref();
+        let p = &self.rain.progress;
+        let kept = match &checkpoint {
+            Some(path) => format!("checkpoint written to {}", path.display()),
+            None => "no checkpoint written".to_string(),
+        };
+        Error::interrupted(
+            format!(
+                "the deposition stopped at step {} (t = {:.2}, {} phase, {} rows released); {kept}",
+                e.steps(),
+                e.time(),
+                p.phase,
+                p.rows
+            ),
+            checkpoint,
+        )
+    }
+}
+
+/// The deposition state a checkpoint holds (its `protocol` section); an error if it is not a deposition's (a
+/// discharge's remaining pile, another tool's checkpoint).
+pub fn progress_of(cp: &Checkpoint) -> Result<DepositionProgress> {
+    serde_json::from_value(cp.protocol.clone()).map_err(|e| {
+        Error::input(
+            "checkpoint",
+            format!("not a deposition checkpoint (a discharge's remaining pile?): {e}"),
+        )
+    })
 }
 
 impl Rain {
@@ -593,6 +634,19 @@ impl Protocol for Rain {
             Phase::Done => unreachable!("a finished deposition returns before driving"),
         };
         Ok(end)
+    }
+
+    /// Rows against [`expected_rows`] while it rains (never below the rows so far); rows alone while relaxing,
+    /// which has no useful bound (most piles relax in under 100 time units, a rocking grain can take thousands).
+    fn position(&self, _engine: &dyn Engine) -> Option<(u64, Total)> {
+        let rows = self.progress.rows;
+        Some(match self.progress.phase {
+            Phase::Rain => (
+                rows,
+                Total::About(expected_rows(&self.scenario.deposition).max(rows + 1)),
+            ),
+            _ => (rows, Total::Unknown),
+        })
     }
 
     fn status(&self, engine: &dyn Engine) -> String {

@@ -160,36 +160,7 @@ pub fn discharge(
                 format!("not a deposition checkpoint (scenario: {e})"),
             )
         })?;
-    let progress: DepositionProgress =
-        serde_json::from_value(source.protocol.clone()).map_err(|e| {
-            Error::input(
-                "checkpoint",
-                format!("not a deposition checkpoint (progress: {e})"),
-            )
-        })?;
-    match &progress.report {
-        Some(r) if r.outcome == DepositionEnd::Equilibrium => {}
-        Some(r) => {
-            return Err(Error::input(
-                "checkpoint",
-                format!(
-                    "the deposition ended by {} in its {} phase, not at equilibrium; deposit again with \
-                     a longer max_time / relax_max_time",
-                    r.outcome,
-                    r.time_limit_phase.map_or("last".to_string(), |p| p.to_string())
-                ),
-            ))
-        }
-        None => {
-            return Err(Error::input(
-                "checkpoint",
-                format!(
-                    "the deposition is unfinished (phase {}); resume it before discharging",
-                    progress.phase
-                ),
-            ))
-        }
-    }
+    pile_at_equilibrium(&super::deposit::progress_of(source)?, "its checkpoint")?;
     let dep = &scenario.deposition;
     let depth = cfg.removal_depth.unwrap_or(dep.removal_depth);
     let (kind, precision) = match cfg.engine {
@@ -233,7 +204,14 @@ pub fn discharge(
     let outcome = match driver.run(engine.as_mut(), &mut flow)?.stop {
         Stop::Finished(end) => end,
         Stop::Paused | Stop::Cancelled => {
-            return Err(driver::cancelled(engine.as_ref(), "the discharge"))
+            return Err(Error::interrupted(
+                format!(
+                    "the discharge stopped {} steps (t = {:.2}) after the opening",
+                    engine.steps() - flow.start.1,
+                    engine.time() - flow.start.0
+                ),
+                None,
+            ))
         }
     };
     let g = engine.grains();
@@ -270,6 +248,31 @@ pub fn discharge(
         checkpoint.save(path)?;
     }
     Ok(DischargeOutcome { result, checkpoint })
+}
+
+/// Refuses a deposition that is not finished at equilibrium: an unfinished one names the command that finishes
+/// it (`file` names its checkpoint: a path, or "its checkpoint"), a time-limited one the fix.
+pub fn pile_at_equilibrium(progress: &DepositionProgress, file: &str) -> Result<()> {
+    match &progress.report {
+        Some(r) if r.outcome == DepositionEnd::Equilibrium => Ok(()),
+        Some(r) => Err(Error::input(
+            "checkpoint",
+            format!(
+                "the deposition ended by {} in its {} phase, not at equilibrium; deposit again with \
+                 a longer max_time / relax_max_time",
+                r.outcome,
+                r.time_limit_phase.map_or("last".to_string(), |p| p.to_string())
+            ),
+        )),
+        None => Err(Error::input(
+            "checkpoint",
+            format!(
+                "the deposition is unfinished ({} phase, {} rows released); finish it first with \
+                 `granpile deposit --resume {file}`",
+                progress.phase, progress.rows
+            ),
+        )),
+    }
 }
 
 /// The discharge's side of the driver's stages.

@@ -19,18 +19,16 @@
 //!
 //! A new tool (a sweep, a trade-off study) is one more [`Protocol`]; `app::bench` shows the smallest.
 
-use std::io::IsTerminal;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
-
-use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 
 use super::config::EquilibriumConfig;
 use super::equilibrium::{self, EquilibriumReport};
 pub use super::overlap::{Guard, MaxOverlap};
 use crate::engine::Engine;
 use crate::error::{Error, Result};
+use crate::progress::{Progress, ProgressMode, Total};
 use crate::state::GrainId;
 
 /// A cancel request, shared by clones: set it from anywhere (a SIGINT handler, another thread) and the run
@@ -57,15 +55,23 @@ impl Cancel {
     }
 }
 
-/// The error of a cancelled run (one place, so that the command line can give it its own exit code).
+impl From<Arc<AtomicBool>> for Cancel {
+    /// A request set through `flag` (a sweep's, a signal handler's).
+    fn from(flag: Arc<AtomicBool>) -> Self {
+        Self(flag)
+    }
+}
+
+/// The error of a cancelled run, [`Error::Interrupted`] (exit code 130): `what` stopped at the engine's step
+/// and time; nothing kept (a protocol that writes a checkpoint says so with its own message).
 pub fn cancelled(engine: &dyn Engine, what: &str) -> Error {
-    Error::input(
-        "cancelled",
+    Error::interrupted(
         format!(
-            "{what} stopped on request at step {} (t = {:.4})",
+            "{what} stopped at step {} (t = {:.4})",
             engine.steps(),
             engine.time()
         ),
+        None,
     )
 }
 
@@ -104,6 +110,11 @@ pub trait Protocol {
     /// Stage 2.4: one line for the progress display.
     fn status(&self, _engine: &dyn Engine) -> String {
         String::new()
+    }
+    /// Stage 2.4: units done and their total for the progress display (a deposition's rows); `None` counts the
+    /// session's steps against the display's own total ([`bar`], [`spinner`]).
+    fn position(&self, _engine: &dyn Engine) -> Option<(u64, Total)> {
+        None
     }
     /// Stage 2.5: writes a checkpoint if one is due.
     fn checkpoint(&mut self, _engine: &dyn Engine) -> Result<()> {
@@ -174,8 +185,8 @@ pub struct Driver {
     pub until: Until,
     /// Stops the run before its next step once set.
     pub cancel: Cancel,
-    /// Progress display ([`spinner`], [`bar`], or hidden).
-    pub display: Option<ProgressBar>,
+    /// Progress display ([`spinner`], [`bar`], [`rows`], or hidden).
+    pub display: Option<Progress>,
 }
 
 impl Driver {
@@ -189,7 +200,7 @@ impl Driver {
         let mut particle_steps = 0;
         let stop = self.stages(engine, protocol, &mut particle_steps);
         if let Some(d) = &self.display {
-            d.finish_and_clear();
+            d.finish();
         }
         Ok(Session {
             stop: stop?,
@@ -197,6 +208,14 @@ impl Driver {
             particle_steps,
             wall: wall.elapsed(),
         })
+    }
+
+    /// The session's steps as a total: exact when [`Until::step`] bounds it, else unknown (the protocol ends
+    /// the run).
+    fn steps_total(&self, first: u64) -> Total {
+        self.until
+            .step
+            .map_or(Total::Unknown, |s| Total::Exact(s.saturating_sub(first)))
     }
 
     /// The loop of the module docs.
@@ -224,8 +243,10 @@ impl Driver {
                     return Ok(Stop::Finished(end));
                 }
                 if let Some(d) = &self.display {
-                    d.set_position(engine.steps() - first);
-                    d.set_message(protocol.status(engine));
+                    let (done, total) = protocol
+                        .position(engine)
+                        .unwrap_or((engine.steps() - first, self.steps_total(first)));
+                    d.set(done, total, &protocol.status(engine));
                 }
                 protocol.checkpoint(engine)?;
             }
@@ -267,31 +288,37 @@ fn remove_below(engine: &mut dyn Engine, y: f64) -> Vec<Fallen> {
     fallen
 }
 
-/// A spinner on stderr with a message, hidden unless asked for and stderr is a terminal.
-pub fn spinner(show: bool, prefix: &str) -> Option<ProgressBar> {
-    if !(show && std::io::stderr().is_terminal()) {
-        return None;
-    }
-    let bar = ProgressBar::new_spinner();
-    bar.set_style(
-        ProgressStyle::with_template("{spinner} {prefix} [{elapsed_precise}] {msg}")
-            .expect("valid template"),
-    );
-    bar.set_prefix(prefix.to_string());
-    bar.enable_steady_tick(Duration::from_millis(250));
-    Some(bar)
+/// A display of unknown length (a discharge, which ends when it clogs or empties), labelled `label`; `None`
+/// when `mode` shows nothing.
+pub fn spinner(mode: impl Into<ProgressMode>, label: &str) -> Option<Progress> {
+    shown(Progress::with_total(
+        mode.into(),
+        label,
+        "steps",
+        Total::Unknown,
+    ))
 }
 
-/// A bar of `steps` steps on stderr, hidden unless asked for and stderr is a terminal.
-pub fn bar(show: bool, steps: u64) -> Option<ProgressBar> {
-    if !(show && std::io::stderr().is_terminal()) {
-        return None;
-    }
-    let bar = ProgressBar::with_draw_target(Some(steps), ProgressDrawTarget::stderr());
-    if let Ok(style) = ProgressStyle::with_template(
-        "{spinner} [{elapsed_precise}] {wide_bar} {human_pos}/{human_len} steps (eta {eta})",
-    ) {
-        bar.set_style(style);
-    }
-    Some(bar)
+/// A display of `steps` steps (a run of known duration).
+pub fn bar(mode: impl Into<ProgressMode>, steps: u64) -> Option<Progress> {
+    shown(Progress::with_total(
+        mode.into(),
+        "run",
+        "steps",
+        Total::Exact(steps),
+    ))
+}
+
+/// A display of rows against an estimate (a deposition; the protocol reports the position).
+pub fn rows(mode: impl Into<ProgressMode>, label: &str, expected: u64) -> Option<Progress> {
+    shown(Progress::with_total(
+        mode.into(),
+        label,
+        "rows",
+        Total::About(expected),
+    ))
+}
+
+fn shown(p: Progress) -> Option<Progress> {
+    p.is_shown().then_some(p)
 }

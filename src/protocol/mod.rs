@@ -37,6 +37,7 @@ use granpile_hooks::LawConfig;
 use crate::engine::EngineKind;
 use crate::error::{Error, Result};
 use crate::io::checkpoint::Checkpoint;
+use crate::progress::ProgressMode;
 use crate::scenario::{parse, DEFAULT_ENGINE};
 
 pub use config::{DepositionConfig, DischargeConfig, EquilibriumConfig, SurfaceConfig};
@@ -48,28 +49,33 @@ pub use equilibrium::EquilibriumReport;
 /// How a protocol run (deposition, discharge) shows progress, records itself and is stopped.
 #[derive(Clone, Debug, Default)]
 pub struct ProtocolOptions {
-    /// Show progress on stderr (only when it is a terminal).
-    pub progress: bool,
+    /// Progress on stderr ([`ProgressMode`]; default none).
+    pub progress: ProgressMode,
     /// Where to write the final state (and intermediate ones, if the config asks for them).
     pub checkpoint: Option<PathBuf>,
     /// Stops the run before its next step once set (a deposition writes its checkpoint, resumable).
     pub cancel: Cancel,
 }
 
-/// A deposition scenario as written, `{"deposition": {...}, "laws": {...}, "engine": "native", "seed": 1}`.
+/// A deposition scenario (`granpile deposit --scenario FILE`), `{"deposition": {...}, "laws": {...},
+/// "engine": "native", "seed": 1}`: one pile by the dense rain, relaxed to equilibrium (MODEL §5.1, §5.3).
 /// Not checked; [`DepositionScenario::new`] checks it.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct DepositionSpec {
-    /// The rain and relaxation.
+    /// Free text, ignored by granpile. Default: none.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub description: Option<String>,
+    /// The rain and the relaxation. Required (at least `length`).
     pub deposition: DepositionConfig,
-    /// Contact laws (default: the paper's normal and tangential laws, no rolling resistance).
+    /// Contact laws (MODEL §3). Default: the paper's normal and tangential laws, no rolling resistance.
     #[serde(default)]
     pub laws: LawConfig,
-    /// Engine (default [`DEFAULT_ENGINE`], as for every command).
+    /// Engine: `native` or `rapier` (both give the same pile bit for bit). Default `native`, as for every
+    /// command.
     #[serde(default = "default_engine")]
     pub engine: EngineKind,
-    /// Seed of the rain's random generator.
+    /// Seed of the rain's random generator (ChaCha8), a whole number ≥ 0. Default 0.
     #[serde(default)]
     pub seed: u64,
 }
@@ -82,6 +88,7 @@ impl DepositionSpec {
     /// The defaults of MODEL §5 for a model and length.
     pub fn preset(model: Model, length: f64, engine: EngineKind, seed: u64) -> Self {
         Self {
+            description: None,
             deposition: DepositionConfig::new(length),
             laws: model.laws(),
             engine,
@@ -166,18 +173,30 @@ impl DepositionScenario {
     }
 }
 
-/// The three rolling-resistance models of the study (MODEL §3.3). On the command line and in file names
-/// `contact-length`; `contact_length`, the spelling of `laws.rolling.model` in JSON, is accepted too.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize, clap::ValueEnum)]
-#[serde(rename_all = "kebab-case")]
+/// The three rolling-resistance models of the study (MODEL §3.3), spelt as `laws.rolling.model` in JSON:
+/// `none`, `fixed`, `contact_length` (on the command line, in sweep files and in records alike;
+/// `contact-length` is accepted too).
+#[derive(
+    Clone,
+    Copy,
+    Debug,
+    PartialEq,
+    Eq,
+    Hash,
+    Serialize,
+    Deserialize,
+    clap::ValueEnum,
+    schemars::JsonSchema,
+)]
+#[serde(rename_all = "snake_case")]
 pub enum Model {
-    /// No rolling resistance (the earlier study's model).
+    /// `none`: no rolling resistance (the earlier study's model).
     None,
-    /// l_c = 0.05 d for every contact.
+    /// `fixed`: l_c = 0.05 d for every contact.
     Fixed,
-    /// l_c = the overlap chord of the contact.
-    #[serde(alias = "contact_length")]
-    #[value(alias = "contact_length")]
+    /// `contact_length`: l_c read off each contact (the rule: chord by default).
+    #[serde(alias = "contact-length")]
+    #[value(name = "contact_length", alias = "contact-length")]
     ContactLength,
 }
 
@@ -185,12 +204,12 @@ impl Model {
     /// All models.
     pub const ALL: [Model; 3] = [Model::None, Model::Fixed, Model::ContactLength];
 
-    /// The name used in file names and on the command line.
+    /// The name on the command line, in JSON and in records: `none`, `fixed`, `contact_length`.
     pub fn name(self) -> &'static str {
         match self {
             Model::None => "none",
             Model::Fixed => "fixed",
-            Model::ContactLength => "contact-length",
+            Model::ContactLength => "contact_length",
         }
     }
 
@@ -218,17 +237,17 @@ impl FromStr for Model {
     fn from_str(s: &str) -> Result<Self> {
         Model::ALL
             .into_iter()
-            .find(|m| m.name() == s || m.name().replace('-', "_") == s)
+            .find(|m| m.name() == s || m.name().replace('_', "-") == s)
             .ok_or_else(|| {
                 Error::input(
                     "model",
-                    format!("unknown model {s:?}; use none, fixed or contact-length"),
+                    format!("unknown model {s:?}; use none, fixed or contact_length"),
                 )
             })
     }
 }
 
-/// The laws of a model given by name (`none`, `fixed`, `contact-length`).
+/// The laws of a model given by name (`none`, `fixed`, `contact_length`; `contact-length` too).
 pub fn laws_for_model(name: &str) -> Result<LawConfig> {
     Ok(name.parse::<Model>()?.laws())
 }
@@ -244,6 +263,7 @@ pub fn deposit(
 ) -> Result<DepositionOutcome> {
     deposit_scenario(
         &DepositionScenario::new(DepositionSpec {
+            description: None,
             deposition: cfg.clone(),
             laws: laws.clone(),
             engine,

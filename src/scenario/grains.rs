@@ -22,11 +22,12 @@ pub const MAX_GRAINS: usize = 20_000_000;
 /// Attempts per grain before random placement gives up.
 pub const PLACEMENT_ATTEMPTS: usize = 10_000;
 
-/// Scenario section `grains`: exactly one of `list`, `random`, `lattice`.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+/// Scenario section `grains`: exactly one of `list`, `random`, `lattice`. Masses are m = (d/d_max)² with
+/// d_max the largest free diameter of a list, or the upper diameter bound of `random` and `lattice`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(rename_all = "snake_case", deny_unknown_fields)]
 pub enum GrainSet {
-    /// Explicit grains. Overlaps are allowed (a valid initial compression).
+    /// Explicit grains, at least one free; overlaps are allowed (a valid initial compression).
     List(Vec<GrainEntry>),
     /// `count` non-overlapping grains placed at random in a box.
     Random(RandomGrains),
@@ -35,66 +36,69 @@ pub enum GrainSet {
 }
 
 /// One explicit grain of `grains.list`.
-#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct GrainEntry {
-    /// Centre x.
+    /// Centre x, in d; finite. Required.
     pub x: f64,
-    /// Centre y.
+    /// Centre y, in d; finite. Required.
     pub y: f64,
-    /// Diameter (> 0).
+    /// Diameter, in d; finite, > 0. Required.
     pub d: f64,
-    /// Initial velocity x (default 0).
+    /// Initial velocity x, in sqrt(g d); finite. Default 0.
     #[serde(default)]
     pub vx: f64,
-    /// Initial velocity y (default 0).
+    /// Initial velocity y, in sqrt(g d); finite. Default 0.
     #[serde(default)]
     pub vy: f64,
-    /// Initial angular velocity, counter-clockwise positive (default 0).
+    /// Initial angular velocity, counter-clockwise positive, in sqrt(g/d); finite. Default 0.
     #[serde(default)]
     pub omega: f64,
-    /// A fixed grain never moves (default false).
+    /// A fixed grain never moves. Default false.
     #[serde(default)]
     pub fixed: bool,
-    /// Constant external force on a free grain, like LAMMPS `fix addforce` (default none: a scene without
-    /// loads stores and computes nothing for them).
+    /// Constant external force [f_x, f_y] on a free grain, in m_max g, like LAMMPS `fix addforce`; finite.
+    /// Default: none (a scene without loads stores and computes nothing for them).
     #[serde(default)]
     pub force: Option<[f64; 2]>,
-    /// Constant external torque on a free grain (default none).
+    /// Constant external torque on a free grain, counter-clockwise positive, in m_max g d; finite. Default:
+    /// none.
     #[serde(default)]
     pub torque: Option<f64>,
 }
 
-/// `grains.random`: random sequential placement without overlap, seeded by the scenario's `seed`.
-#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+/// `grains.random`: random sequential placement without overlap (10 000 attempts per grain), seeded by the
+/// scenario's `seed`; the substrate, if any, is avoided.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct RandomGrains {
-    /// Number of grains.
+    /// Number of grains, 1 to 20 000 000. Required.
     pub count: usize,
-    /// Range of the centres' x, `[lo, hi]`.
+    /// Range of the centres' x, [lo, hi] in d with lo ≤ hi. Required.
     pub x: [f64; 2],
-    /// Range of the centres' y, `[lo, hi]`.
+    /// Range of the centres' y, [lo, hi] in d with lo ≤ hi. Required.
     pub y: [f64; 2],
-    /// Diameters are uniform in `[lo, hi]`.
+    /// Range of the diameters, drawn uniformly in [lo, hi] (in d, 0 < lo ≤ hi). Required.
     pub d: [f64; 2],
 }
 
 /// `grains.lattice`: centres at `origin + (c, r) · spacing`, columns along x, rows along +y.
-#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct LatticeGrains {
-    /// Grains per row.
+    /// Grains per row, ≥ 1. Required.
     pub columns: usize,
-    /// Number of rows.
+    /// Number of rows, ≥ 1 (columns × rows ≤ 20 000 000). Required.
     pub rows: usize,
-    /// Centre-to-centre distance (≥ the largest diameter).
+    /// Centre-to-centre distance, in d; ≥ the largest diameter d[1]. Required.
     pub spacing: f64,
-    /// Centre of the first grain (lowest row, leftmost column).
+    /// Centre [x, y] of the first grain (lowest row, leftmost column), in d. Required.
     pub origin: [f64; 2],
-    /// Diameters are uniform in `[lo, hi]`, seeded by the scenario's `seed`.
+    /// Range of the diameters, drawn uniformly in [lo, hi] (in d, 0 < lo ≤ hi), seeded by the scenario's
+    /// `seed`. Required.
     pub d: [f64; 2],
-    /// Initial velocity components drawn uniformly in `[−velocity, velocity]` (default 0): breaks the
-    /// lattice's symmetry (an exact lattice of disks falls as balanced columns), like LAMMPS's
+    /// Initial velocity components drawn uniformly in [−velocity, velocity], in sqrt(g d); ≥ 0. Default 0.
+    /// Breaks the lattice's symmetry (an exact lattice of disks falls as balanced columns), like LAMMPS's
     /// `velocity create` in the reference inputs.
     #[serde(default)]
     pub velocity: f64,
@@ -102,31 +106,31 @@ pub struct LatticeGrains {
 
 /// Scenario section `substrate` (MODEL §2.2): fixed disks of diameter `diameter`, touching (pitch = diameter),
 /// centres on y = `y`, spanning x ∈ [−length/2, length/2].
-#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct Substrate {
-    /// Length L; must be a whole number of diameters.
+    /// Length L, in d; > 0 and a whole number of disk diameters. Required.
     pub length: f64,
-    /// Disk diameter d_s (default 0.1).
+    /// Disk diameter d_s, in d; > 0. Default 0.1.
     #[serde(default = "default_substrate_diameter")]
     pub diameter: f64,
-    /// Height of the centres (default 0).
+    /// Height of the disks' centres, in d; finite. Default 0.
     #[serde(default)]
     pub y: f64,
-    /// Optional side walls: a column of touching fixed disks just beyond each end of the substrate, making
-    /// it a container (MODEL §2.3; default none: an open pile, MODEL §5).
+    /// Side walls: a column of touching fixed disks just beyond each end of the substrate, making it a
+    /// container (MODEL §2.3). Default: none (an open pile, MODEL §5).
     #[serde(default)]
     pub walls: Option<Walls>,
 }
 
 /// `substrate.walls`: fixed disks of diameter `diameter` stacked at pitch `diameter` from the substrate up to
 /// `height`, centred at x = ±(L/2 + diameter/2).
-#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct Walls {
-    /// Height of the walls above the substrate's centre line.
+    /// Height of the walls above the substrate's centre line, in d; > 0. Required.
     pub height: f64,
-    /// Wall disk diameter (default 1).
+    /// Wall disk diameter, in d; > 0. Default 1.
     #[serde(default = "default_wall_diameter")]
     pub diameter: f64,
 }

@@ -9,7 +9,9 @@
 //! [`ScenarioSpec`], [`GrainSet`], [`Substrate`], [`Outputs`] and the hooks' [`LawConfig`].
 
 mod grains;
+pub mod kind;
 pub mod parse;
+pub mod schema;
 
 use std::ops::Deref;
 use std::path::Path;
@@ -17,6 +19,8 @@ use std::path::Path;
 use serde::{Deserialize, Serialize};
 
 use granpile_hooks::{ContactLaws, GrainExtremes, LawConfig, ModeBound};
+
+pub use kind::Kind;
 
 pub use grains::{
     GrainEntry, GrainSet, LatticeGrains, RandomGrains, Substrate, Walls, MAX_GRAINS,
@@ -41,68 +45,73 @@ pub const MAX_STEPS: f64 = 1e12;
 /// `granpile bench`); both engines step the same contact laws.
 pub const DEFAULT_ENGINE: EngineKind = EngineKind::Native;
 
-/// One scene as written: grains, laws, time stepping and outputs. Not checked; [`Scenario::new`] checks it.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+/// A run scenario (`granpile run FILE`): one scene as written, its grains, laws, time stepping and outputs.
+/// Lengths are in d (the largest free diameter), times in sqrt(d/g), masses in m_max. Not checked;
+/// [`Scenario::new`] checks it.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct ScenarioSpec {
-    /// Name (letters, digits, `-`, `_`, `.`); the default output folder is `out/<name>`.
+    /// Name: letters, digits, `-`, `_` and `.` (not first); the default output folder is `out/<name>`.
+    /// Required.
     pub name: String,
-    /// Free text.
+    /// Free text, ignored by granpile. Default: none.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub description: Option<String>,
-    /// Engine (default [`DEFAULT_ENGINE`]).
+    /// Engine: `native` or `rapier`. Default `native` (the faster; both step the same laws).
     #[serde(default = "default_engine")]
     pub engine: EngineKind,
-    /// Kernel precision (default f64; f32 only with the native engine).
+    /// Kernel precision: `f64` or `f32` (native engine only). Default `f64`.
     #[serde(default)]
     pub precision: Precision,
-    /// Seed of every random draw of the scene (ChaCha8).
+    /// Seed of every random draw of the scene (ChaCha8), a whole number ≥ 0. Default 0.
     #[serde(default)]
     pub seed: u64,
-    /// Contact laws (default: the paper's, MODEL §3, without rolling resistance).
+    /// Contact laws (MODEL §3). Default: the paper's normal and tangential laws, no rolling resistance.
     #[serde(default)]
     pub laws: LawConfig,
-    /// Gravity vector (default [0, −1]).
+    /// Gravity vector [g_x, g_y], in g; finite. Default [0, −1].
     #[serde(default = "default_gravity")]
     pub gravity: [f64; 2],
-    /// Time step; default: the laws' default (MODEL §4, t_c(min)/50 or the fastest mode's equivalent).
+    /// Time step, in sqrt(d/g); > 0 and within every stability bound (MODEL §4). Default: the laws' default,
+    /// t_c(min)/50 or the fastest mode's equivalent.
     #[serde(default)]
     pub dt: Option<f64>,
-    /// Simulated time to run (> 0).
+    /// Simulated time to run, in sqrt(d/g); > 0, at most 1e12 steps. Required.
     pub duration: f64,
-    /// Verlet skin (0 < skin < 1 d; default 0.1).
+    /// Verlet skin, in d; in (0, 1). Default 0.1.
     #[serde(default = "default_skin")]
     pub skin: f64,
-    /// Overlap (in d) at which the contact-length rolling stiffness is bounded for the stability check
-    /// (default 0.05).
+    /// Overlap, in d, at which a contact_length rolling stiffness is evaluated for the stability bound; in
+    /// (0, 1) and below the largest free diameter. Default 0.05.
     #[serde(default = "default_stability_overlap")]
     pub stability_overlap: f64,
-    /// The grains.
+    /// The grains: exactly one of `list`, `random`, `lattice`. Required.
     pub grains: GrainSet,
-    /// Optional substrate of fixed disks.
+    /// A substrate of fixed disks (MODEL §2.2), with optional side walls. Default: none.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub substrate: Option<Substrate>,
-    /// Free grains whose centre falls below this height leave the system (MODEL §5.1 uses −d: grains that
-    /// fall past the substrate's ends). Default: none are removed.
+    /// Free grains whose centre falls below this height, in d, leave the system (MODEL §5.1 uses −1: grains
+    /// that fall past the substrate's ends); finite. Default: none are removed.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub remove_below: Option<f64>,
-    /// What to record.
+    /// What to record. Default: a series row every 100 steps and final_state.json.
     #[serde(default)]
     pub outputs: Outputs,
-    /// A contact deeper than these fractions of its smaller radius stops the run (MODEL §3.1, §5.1; see
-    /// [`crate::engine::OverlapGuard`]).
+    /// The overlap guard: a contact deeper than these fractions of its smaller radius stops the run
+    /// (MODEL §3.1, §5.1). Default: free 1.25, fixed 4.
     #[serde(default)]
     pub overlap_guard: crate::engine::OverlapGuard,
 }
 
-/// Scenario section `outputs`.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+/// Scenario section `outputs`: what a run records besides summary.json.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct Outputs {
-    /// Steps between two rows of the time series (default 100; the first and last step are always recorded).
+    /// Steps between two rows of series.csv, a whole number ≥ 1 (the first and last step are always
+    /// recorded). Default 100.
     #[serde(default = "default_series_every")]
     pub series_every: u64,
-    /// Write final_state.json (default true).
+    /// Write final_state.json. Default true.
     #[serde(default = "default_true")]
     pub final_state: bool,
 }

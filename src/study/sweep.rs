@@ -47,9 +47,10 @@ use crate::io::checkpoint::Checkpoint;
 use crate::io::fsio;
 use crate::progress::{Progress, ProgressMode};
 use crate::protocol::arch::find_arch;
+use crate::protocol::deposit::Deposition;
 use crate::protocol::{
-    self, DepositionEnd, DepositionScenario, DepositionSpec, DischargeConfig, DischargeEnd, Model,
-    ProtocolOptions,
+    self, Cancel, DepositionEnd, DepositionOutcome, DepositionScenario, DepositionSpec,
+    DischargeConfig, DischargeEnd, Model, ProtocolOptions,
 };
 
 /// The version written into every record.
@@ -60,41 +61,50 @@ pub const RESULTS_FILE: &str = "results.jsonl";
 /// Name of the pile records file.
 pub const PILES_FILE: &str = "depositions.jsonl";
 
-/// A sweep file (`scenarios/sweeps/*.json`).
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+/// A sweep file (`granpile sweep FILE`; `scenarios/sweeps/*.json`): models × lengths × seeds × widths
+/// (× variants), each pile deposited once and discharged at every width (MODEL §5.2, §6).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct SweepConfig {
-    /// Free text.
+    /// Free text, ignored by granpile. Default: empty.
     #[serde(default)]
     pub description: String,
-    /// Rolling-resistance models (MODEL §3.3): `none`, `fixed`, `contact_length`.
+    /// Rolling-resistance models (MODEL §3.3), at least one: `none`, `fixed`, `contact_length`
+    /// (`contact-length` is accepted too). Required.
     pub models: Vec<Model>,
-    /// Contact-length readings the `contact_length` model is run with (default: the model's default, chord).
+    /// Contact-length readings the `contact_length` model is run with, at least one: `chord`, `overlap`.
+    /// Default ["chord"].
     #[serde(default = "default_rules")]
     pub rules: Vec<ContactLengthRule>,
-    /// Substrate lengths L (d).
+    /// Substrate lengths L, in d; at least one, each > 0 and a whole number of substrate diameters.
+    /// Required.
     pub lengths: Vec<f64>,
-    /// Seeds of the rain: a list, or `{"first": 1, "count": 16}`.
+    /// Seeds of the rain: a list of whole numbers ≥ 0, or `{"first": 1, "count": 16}`; at least one.
+    /// Required.
     pub seeds: SeedSpec,
-    /// Orifice widths w (d): a list, or `{"from": 1, "to": 9, "step": 0.4}` (both ends included).
+    /// Orifice widths w, in d, each > 0: a list, or `{"from": 1, "to": 9, "step": 0.4}` (both ends included,
+    /// at most 10 000 widths). Required.
     pub widths: WidthSpec,
-    /// Optional refinement near the σ_h peak.
+    /// Refinement near the σ_h peak of each (model, variant, L): widths added at `step` within `span` of it.
+    /// Default: none.
     #[serde(default)]
     pub refine: Option<RefineSpec>,
-    /// Engine of every pile (default native: the faster one; both give bit-identical piles).
+    /// Engine of every pile: `native` or `rapier` (both give bit-identical piles). Default `native`.
     #[serde(default = "default_engine")]
     pub engine: EngineKind,
-    /// A JSON merge patch (RFC 7386) applied to every pile's deposition scenario
-    /// (`{"deposition": {...}, "laws": {...}}`), after the model preset.
+    /// A JSON merge patch (RFC 7386) applied to every pile's deposition scenario (a deposition scenario's
+    /// fields: `{"deposition": {...}, "laws": {...}}`), after the model preset. Default: none.
     #[serde(default)]
     pub scenario: Option<serde_json::Value>,
-    /// A JSON merge patch applied to the discharge settings (`max_time`, `equilibrium`, ...).
+    /// A JSON merge patch applied to the discharge settings (`max_time`, `removal_depth`, `empty_hold`,
+    /// `equilibrium`, `engine`, `overlap_guard`). Default: none.
     #[serde(default)]
     pub discharge: Option<serde_json::Value>,
-    /// Run the unmodified protocol too (default true); false runs only the variants.
+    /// Run the unmodified protocol too; false runs only the variants (then at least one is needed). Default
+    /// true.
     #[serde(default = "default_true")]
     pub baseline: bool,
-    /// Parameter variations, each run through the whole sweep beside the baseline.
+    /// Parameter variations, each run through the whole sweep beside the baseline. Default: none.
     #[serde(default)]
     pub variants: Vec<Variant>,
 }
@@ -109,61 +119,62 @@ fn default_true() -> bool {
     true
 }
 
-/// Seeds of a sweep.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+/// Seeds of a sweep: a list, or a range `{"first": F, "count": N}`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(untagged)]
 pub enum SeedSpec {
-    /// Explicit seeds.
+    /// Explicit seeds, whole numbers ≥ 0.
     List(Vec<u64>),
     /// `first, first + 1, ..., first + count − 1`.
     Range {
-        /// First seed.
+        /// First seed, a whole number ≥ 0. Required.
         first: u64,
-        /// Number of seeds.
+        /// Number of seeds, ≥ 1. Required.
         count: u64,
     },
 }
 
-/// Widths of a sweep.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+/// Widths of a sweep: a list, or a range `{"from": A, "to": B, "step": S}`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(untagged)]
 pub enum WidthSpec {
-    /// Explicit widths.
+    /// Explicit widths, in d, each > 0.
     List(Vec<f64>),
     /// `from, from + step, ...` up to `to` (included when on the grid).
     Range {
-        /// First width.
+        /// First width, in d; > 0. Required.
         from: f64,
-        /// Last width.
+        /// Last width, in d; ≥ from. Required.
         to: f64,
-        /// Spacing.
+        /// Spacing, in d; > 0. Required.
         step: f64,
     },
 }
 
 /// Refinement near the σ_h peak.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct RefineSpec {
-    /// Spacing of the added widths (d).
+    /// Spacing of the added widths, in d; > 0. Required.
     pub step: f64,
-    /// Half-width of the refined window around the coarse peak (d).
+    /// Half-width of the refined window around the coarse peak, in d; > 0. Required.
     pub span: f64,
 }
 
 /// A named parameter variation.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct Variant {
-    /// Name, used in file names and records (letters, digits, `-`, `_`, `.`).
+    /// Name, used in file names and records: letters, digits, `-`, `_`, `.`; unique. Required.
     pub name: String,
-    /// Free text.
+    /// Free text, ignored by granpile. Default: empty.
     #[serde(default)]
     pub description: String,
-    /// Merge patch over the pile's deposition scenario (after the sweep's own `scenario` patch).
+    /// Merge patch over the pile's deposition scenario (after the sweep's own `scenario` patch). Default:
+    /// none.
     #[serde(default)]
     pub scenario: Option<serde_json::Value>,
-    /// Merge patch over the discharge settings (after the sweep's own `discharge` patch).
+    /// Merge patch over the discharge settings (after the sweep's own `discharge` patch). Default: none.
     #[serde(default)]
     pub discharge: Option<serde_json::Value>,
 }
@@ -410,7 +421,9 @@ pub struct SweepOptions {
     pub shard: Shard,
     /// Progress display.
     pub progress: ProgressMode,
-    /// Set to stop at the next task boundary (SIGINT); finished lines are kept.
+    /// Set to stop (SIGINT, SIGTERM): the running depositions stop before their next step and leave their
+    /// state in `piles/<pile>.partial.ckpt` (a rerun resumes them bit for bit), the running discharges stop
+    /// and write no line, no task starts; finished lines are kept.
     pub cancel: Arc<AtomicBool>,
 }
 
@@ -472,7 +485,8 @@ impl fmt::Display for SweepSummary {
             self.results.display(),
             self.wall_s,
             if self.interrupted {
-                "; interrupted: rerun the same command to continue"
+                "; interrupted: rerun the same command to continue (unfinished piles resume from \
+                 piles/*.partial.ckpt)"
             } else {
                 ""
             }
@@ -495,10 +509,13 @@ impl SweepConfig {
     pub fn load(path: &Path) -> Result<Self> {
         let text = fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
         Self::from_json(&text).map_err(|e| match e {
-            Error::Input { field, message } => Error::Input {
-                field: format!("{}: {field}", path.display()),
-                message,
-            },
+            Error::Input { field, message } => crate::scenario::Kind::Sweep.of_file(
+                path,
+                Error::Input {
+                    field: format!("{}: {field}", path.display()),
+                    message,
+                },
+            ),
             e => e,
         })
     }
@@ -920,13 +937,19 @@ pub fn run(cfg: &SweepConfig, opts: &SweepOptions) -> Result<SweepSummary> {
         let label = if pass == 0 { "sweep" } else { "refine" };
         let progress = Progress::new(opts.progress, label, total as u64);
         let counts = Mutex::new((0usize, 0usize, 0usize));
+        let cancel = Cancel::from(Arc::clone(&opts.cancel));
         let outcome: Result<()> = pool.install(|| {
             todo.par_iter()
                 .try_for_each(|(plan, widths)| -> Result<()> {
                     if opts.cancel.load(Ordering::Relaxed) {
                         return Ok(());
                     }
-                    let pile = ensure_pile(plan, &piles_dir, &pile_sink, &piles_path)?;
+                    let pile = match ensure_pile(plan, &piles_dir, &pile_sink, &piles_path, &cancel)
+                    {
+                        // Stopped mid-rain: its state is in the partial checkpoint, nothing else written.
+                        Err(e) if e.is_interrupted() => return Ok(()),
+                        other => other?,
+                    };
                     progress.inc(1, &plan.key.stem());
                     let Some((cp, h0_wall)) = pile else {
                         counts.lock().unwrap().2 += 1;
@@ -940,7 +963,11 @@ pub fn run(cfg: &SweepConfig, opts: &SweepOptions) -> Result<SweepSummary> {
                         if opts.cancel.load(Ordering::Relaxed) {
                             return Ok(());
                         }
-                        let record = discharge_one(plan, &cp, w, h0_wall)?;
+                        let record = match discharge_one(plan, &cp, w, h0_wall, &cancel) {
+                            // Cut mid-flow: no line (a rerun runs this width again).
+                            Err(e) if e.is_interrupted() => return Ok(()),
+                            other => other?,
+                        };
                         sink.append(&record, &results_path)?;
                         counts.lock().unwrap().1 += 1;
                         progress.inc(1, &format!("{} w={w}", plan.key.stem()));
@@ -963,30 +990,58 @@ pub fn run(cfg: &SweepConfig, opts: &SweepOptions) -> Result<SweepSummary> {
     Ok(summary)
 }
 
-/// The pile's checkpoint, deposited now or reused; `None` if its deposition did not reach equilibrium.
-/// The f64 is the deposition's wall time (0 when reused).
+/// The pile's checkpoint, deposited now (or finished from its partial checkpoint) or reused; `None` if its
+/// deposition did not reach equilibrium. The f64 is the deposition's wall time (0 when reused). Cancelled,
+/// the deposition leaves its state in `piles/<pile>.partial.ckpt` (also where `deposition.checkpoint_every`
+/// writes) and returns [`Error::Interrupted`].
 fn ensure_pile(
     plan: &PilePlan,
     dir: &Path,
     sink: &LineSink,
     sink_path: &Path,
+    cancel: &Cancel,
 ) -> Result<Option<(Checkpoint, f64)>> {
     let path = dir.join(format!("{}.ckpt", plan.key.stem()));
+    let partial = dir.join(format!("{}.partial.ckpt", plan.key.stem()));
     let expected = serde_json::to_value(&plan.scenario).expect("serialisable");
-    if path.exists() {
-        let cp = Checkpoint::load(&path)?;
-        if cp.scenario != expected {
-            return Err(Error::input(
+    let same_scenario = |cp: &Checkpoint, file: &Path| {
+        if cp.scenario == expected {
+            Ok(())
+        } else {
+            Err(Error::input(
                 "--out",
                 format!(
                     "{} holds a pile of another scenario (the sweep file changed?); use a new --out folder",
-                    path.display()
+                    file.display()
                 ),
-            ));
+            ))
         }
+    };
+    if path.exists() {
+        let cp = Checkpoint::load(&path)?;
+        same_scenario(&cp, &path)?;
         return Ok(Some((cp, 0.0)));
     }
-    let outcome = protocol::deposit_scenario(&plan.scenario, &ProtocolOptions::default())?;
+    let mut deposition = if partial.exists() {
+        let cp = Checkpoint::load(&partial)?;
+        same_scenario(&cp, &partial)?;
+        Deposition::from_checkpoint(&cp)?
+    } else {
+        Deposition::new(&plan.scenario)?
+    };
+    let opts = ProtocolOptions {
+        checkpoint: Some(partial.clone()),
+        cancel: cancel.clone(),
+        ..ProtocolOptions::default()
+    };
+    let Some(report) = deposition.advance(None, &opts)? else {
+        deposition.checkpoint().save(&partial)?;
+        return Err(deposition.interrupted(Some(partial)));
+    };
+    let outcome = DepositionOutcome {
+        report,
+        checkpoint: deposition.checkpoint(),
+    };
     let r = &outcome.report;
     let record = PileRecord {
         model: plan.key.model.clone(),
@@ -1005,11 +1060,13 @@ fn ensure_pile(
     fsio::write_json(&dir.join(format!("{}.json", plan.key.stem())), r)?;
     if r.outcome != DepositionEnd::Equilibrium {
         sink.append(&record, sink_path)?;
+        let _ = fs::remove_file(&partial);
         return Ok(None);
     }
     // The checkpoint is the proof the pile is done: written last, atomically.
     outcome.checkpoint.save(&path)?;
     sink.append(&record, sink_path)?;
+    let _ = fs::remove_file(&partial);
     Ok(Some((
         outcome.checkpoint,
         r.wall_time_s.max(f64::MIN_POSITIVE),
@@ -1021,8 +1078,13 @@ fn discharge_one(
     cp: &Checkpoint,
     width: f64,
     dep_wall: f64,
+    cancel: &Cancel,
 ) -> Result<DischargeRecord> {
-    let o = protocol::discharge(cp, width, &plan.discharge, &ProtocolOptions::default())?;
+    let opts = ProtocolOptions {
+        cancel: cancel.clone(),
+        ..ProtocolOptions::default()
+    };
+    let o = protocol::discharge(cp, width, &plan.discharge, &opts)?;
     let r = o.result;
     let arch = (r.outcome == DischargeEnd::Clogged)
         .then(|| find_arch(&o.checkpoint.grains))

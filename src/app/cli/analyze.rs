@@ -6,6 +6,7 @@ use std::path::PathBuf;
 
 use clap::Args;
 
+use super::{check_output, whole, OutputKind};
 use crate::error::{Error, Result};
 use crate::study::{self, analyze, Options, PeakMethod};
 
@@ -31,21 +32,22 @@ pub struct AnalyzeArgs {
         allow_negative_numbers = true
     )]
     pub pdf_widths: Vec<f64>,
-    /// Bootstrap replicates for the error of w_t.
+    /// Bootstrap replicates for the error of w_t, 2 to 1 000 000.
     #[arg(long, value_name = "B", default_value_t = analyze::DEFAULT_BOOTSTRAP as u64,
-          value_parser = clap::value_parser!(u64).range(2..=1_000_000))]
+          allow_negative_numbers = true, value_parser = whole(2, 1_000_000))]
     pub bootstrap: u64,
-    /// Seed of the bootstrap generator (the output is reproducible for a given seed).
-    #[arg(long = "bootstrap-seed", value_name = "S", default_value_t = analyze::DEFAULT_SEED)]
+    /// Seed of the bootstrap generator, a whole number ≥ 0 (the output is reproducible for a given seed).
+    #[arg(long = "bootstrap-seed", value_name = "S", default_value_t = analyze::DEFAULT_SEED,
+          allow_negative_numbers = true, value_parser = whole(0, u64::MAX))]
     pub bootstrap_seed: u64,
     /// Lengths whose median h0 is below H (in d) do not stand: flagged and left out of the fits
     /// (default 3: above the one- and two-layer heights 1 and 2).
     #[arg(long = "min-h0", value_name = "H", default_value_t = analyze::DEFAULT_MIN_H0,
           allow_negative_numbers = true)]
     pub min_h0: f64,
-    /// Histogram bins of the PDFs of h.
+    /// Histogram bins of the PDFs of h, 1 to 10 000.
     #[arg(long, value_name = "N", default_value_t = analyze::DEFAULT_BINS as u64,
-          value_parser = clap::value_parser!(u64).range(1..=10_000))]
+          allow_negative_numbers = true, value_parser = whole(1, 10_000))]
     pub bins: u64,
     /// Which estimate of w_t is reported and fitted (both are computed).
     #[arg(long, value_enum, default_value_t = PeakMethod::Parabola)]
@@ -93,12 +95,7 @@ fn say(text: &str) {
 pub fn execute(args: AnalyzeArgs) -> Result<()> {
     let opts = args.options()?;
     if let Some(dir) = &args.out {
-        if dir.is_file() {
-            return Err(Error::input(
-                "--out",
-                format!("{} is a file; give a folder for the outputs", dir.display()),
-            ));
-        }
+        check_output("--out", dir, OutputKind::Folder { what: "outputs" })?;
     }
     let analysis = study::run(&args.results, &opts)?;
     let written = match &args.out {

@@ -1,4 +1,10 @@
-//! `granpile deposit`: one pile by the dense rain, relaxed to equilibrium, written as a checkpoint.
+//! `granpile deposit`: one pile by the dense rain, relaxed to equilibrium, written as a checkpoint; or, with
+//! `--resume FILE`, the rest of an interrupted one.
+//!
+//! Ctrl-C (SIGINT) or SIGTERM stops the deposition before its next step and writes its state to `--out`;
+//! `granpile deposit --resume FILE` continues it to the same pile, bit for bit, as if it had never stopped.
+//! With `deposition.checkpoint_every` the same file is also written every that much simulated time, so a
+//! SIGKILL (a node lost) costs at most that much.
 
 use std::fmt;
 use std::path::PathBuf;
@@ -8,17 +14,21 @@ use clap::Args;
 use granpile_hooks::rolling::{ContactLengthRule, RollingConfig};
 use granpile_hooks::LawConfig;
 
-use super::{check_out_file, check_picture, precision_name, say, say_json, whole};
+use super::{
+    cancel_on_signals, check_output, check_picture, precision_name, say, say_json, whole,
+    ProgressArgs, CHECKPOINT,
+};
 use crate::check;
 use crate::engine::EngineKind;
 use crate::error::{Error, Result};
+use crate::io::checkpoint::Checkpoint;
 use crate::io::render::{self, RenderOptions};
-use crate::protocol::deposit::Phase;
+use crate::protocol::deposit::{Deposition, Phase};
 use crate::protocol::equilibrium::Criterion;
 use crate::protocol::{
-    self, DepositionEnd, DepositionReport, DepositionScenario, DepositionSpec, Model,
+    DepositionEnd, DepositionReport, DepositionScenario, DepositionSpec, Model, ProtocolOptions,
 };
-use crate::scenario::DEFAULT_ENGINE;
+use crate::scenario::{Kind, DEFAULT_ENGINE};
 
 /// `granpile deposit`.
 #[derive(Debug, Args)]
@@ -39,35 +49,79 @@ pub struct DepositArgs {
     /// explicitly override it.
     #[arg(long, value_name = "FILE")]
     pub scenario: Option<PathBuf>,
-    /// Checkpoint file to write the final pile to (atomically).
+    /// Continue the interrupted deposition in this checkpoint (written by an interrupted `deposit` or by
+    /// `deposition.checkpoint_every`) to its end; the result is the pile of an uninterrupted run, bit for bit.
+    #[arg(long, value_name = "FILE", conflicts_with_all = ["model", "length", "seed", "engine", "scenario"])]
+    pub resume: Option<PathBuf>,
+    /// Checkpoint file (.ckpt) for the final pile, written atomically; also where an interrupted deposition
+    /// and `deposition.checkpoint_every` write its state. Required, except with --resume (default: that file).
     #[arg(long, value_name = "FILE")]
-    pub out: PathBuf,
+    pub out: Option<PathBuf>,
     /// Also draw the final pile (.png or .svg).
     #[arg(long, value_name = "FILE")]
     pub picture: Option<PathBuf>,
     /// Print exactly one JSON object (the deposition report) on stdout instead of a summary.
     #[arg(long)]
     pub json: bool,
-    /// No progress display.
-    #[arg(long)]
-    pub quiet: bool,
+    /// Progress display.
+    #[command(flatten)]
+    pub progress: ProgressArgs,
 }
 
 /// Runs `granpile deposit`.
 pub fn execute(a: DepositArgs) -> Result<()> {
-    check_out_file("--out", &a.out)?;
+    let out = match (&a.out, &a.resume) {
+        (Some(out), _) => out.clone(),
+        (None, Some(resume)) => resume.clone(),
+        (None, None) => {
+            return Err(Error::input(
+                "--out",
+                "is required: the checkpoint file (.ckpt) to write the pile to",
+            ))
+        }
+    };
+    check_output("--out", &out, CHECKPOINT).map_err(|e| match e {
+        // A picture name given as --out: say where a picture goes.
+        Error::Input { field, message } if super::check_picture("--out", &out).is_ok() => {
+            Error::Input {
+                field,
+                message: format!(
+                    "{message} (to draw the pile too, add --picture {})",
+                    out.display()
+                ),
+            }
+        }
+        e => e,
+    })?;
     if let Some(p) = &a.picture {
         check_picture("--picture", p)?;
     }
-    let scenario = scenario(&a)?;
-    let outcome = protocol::deposit_scenario(
-        &scenario,
-        &protocol::ProtocolOptions {
-            progress: !a.quiet,
-            checkpoint: Some(a.out.clone()),
-            ..Default::default()
-        },
-    )?;
+    let (deposition, scenario) = match &a.resume {
+        Some(path) => resumable(path)?,
+        None => {
+            let scenario = scenario(&a)?;
+            (Deposition::new(&scenario)?, scenario)
+        }
+    };
+    let outcome = deposition
+        .run(&ProtocolOptions {
+            progress: a.progress.mode(),
+            checkpoint: Some(out.clone()),
+            cancel: cancel_on_signals()?,
+        })
+        .map_err(|e| match e {
+            Error::Interrupted {
+                message,
+                checkpoint: Some(cp),
+            } => Error::Interrupted {
+                message: format!(
+                    "{message}; continue with `granpile deposit --resume {}`",
+                    cp.display()
+                ),
+                checkpoint: Some(cp),
+            },
+            e => e,
+        })?;
     let r = &outcome.report;
     if let Some(p) = &a.picture {
         let opts = RenderOptions {
@@ -87,13 +141,13 @@ pub fn execute(a: DepositArgs) -> Result<()> {
             "warning: the deposition reached its time limit before equilibrium ({}); the checkpoint {} is \
              written but `granpile discharge` refuses it: raise deposition.max_time / relax_max_time",
             r.equilibrium.summary(),
-            a.out.display()
+            out.display()
         );
     }
     if a.json {
         say_json(r);
     } else {
-        let mut text = format!("{}wrote {}", Report(&scenario.laws, r), a.out.display());
+        let mut text = format!("{}wrote {}", Report(&scenario.laws, r), out.display());
         if let Some(p) = &a.picture {
             text += &format!(" and {}", p.display());
         }
@@ -101,6 +155,44 @@ pub fn execute(a: DepositArgs) -> Result<()> {
         say(&text);
     }
     Ok(())
+}
+
+/// The deposition of an unfinished checkpoint, and its scenario; a finished one is refused (there is nothing
+/// to resume), as is a checkpoint that is not a deposition's.
+fn resumable(path: &std::path::Path) -> Result<(Deposition, DepositionScenario)> {
+    let named = |e: Error| match e {
+        Error::Input { field, message } if field == "checkpoint" => Error::Input {
+            field: "--resume".into(),
+            message: format!("{}: {message}", path.display()),
+        },
+        e => e,
+    };
+    let cp = Checkpoint::load(path)?;
+    let deposition = Deposition::from_checkpoint(&cp).map_err(named)?;
+    if let Some(r) = &deposition.progress().report {
+        return Err(Error::input(
+            "--resume",
+            match r.outcome {
+                DepositionEnd::Equilibrium => format!(
+                    "{} holds a finished deposition (equilibrium at t = {:.2}): nothing to resume; \
+                     discharge it with `granpile discharge {} --width W`",
+                    path.display(),
+                    r.simulated_time,
+                    path.display()
+                ),
+                DepositionEnd::TimeLimit => format!(
+                    "{} holds a finished deposition that reached its time limit (t = {:.2}) before \
+                     equilibrium: nothing to resume; deposit again with a longer deposition.max_time / \
+                     relax_max_time",
+                    path.display(),
+                    r.simulated_time
+                ),
+            },
+        ));
+    }
+    let scenario: DepositionScenario = serde_json::from_value(cp.scenario.clone())
+        .map_err(|e| named(Error::input("checkpoint", format!("bad scenario: {e}"))))?;
+    Ok((deposition, scenario))
 }
 
 /// The deposition scenario of the command line: the file (if any) with the flags given laid over it, checked
@@ -116,10 +208,12 @@ fn scenario(a: &DepositArgs) -> Result<DepositionScenario> {
         check::positive("--length", l)?;
     }
     let mut spec = match &a.scenario {
-        Some(path) => DepositionScenario::load(path)?.into_spec(),
+        Some(path) => Kind::Deposition
+            .load(path, DepositionScenario::load)?
+            .into_spec(),
         None => DepositionSpec::preset(
             a.model
-                .ok_or_else(|| missing("--model", "none, fixed or contact-length"))?,
+                .ok_or_else(|| missing("--model", "none, fixed or contact_length"))?,
             a.length
                 .ok_or_else(|| missing("--length", "the substrate length L in d"))?,
             a.engine.unwrap_or(DEFAULT_ENGINE),
@@ -163,7 +257,7 @@ impl fmt::Display for Rolling<'_> {
             RollingConfig::Fixed { l_c, .. } => write!(f, "fixed rolling resistance, l_c = {l_c}"),
             RollingConfig::ContactLength { rule, .. } => write!(
                 f,
-                "contact-length rolling resistance, l_c = {}",
+                "contact_length rolling resistance, l_c = {}",
                 match rule {
                     ContactLengthRule::Chord => "chord",
                     ContactLengthRule::Overlap => "overlap",

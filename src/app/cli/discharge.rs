@@ -6,10 +6,11 @@ use std::path::{Path, PathBuf};
 
 use clap::Args;
 
-use super::{check_out_dir, say, say_json};
+use super::{cancel_on_signals, check_output, say, say_json, OutputKind, ProgressArgs};
 use crate::check;
 use crate::error::{Error, Result};
 use crate::io::checkpoint::Checkpoint;
+use crate::protocol::discharge::pile_at_equilibrium;
 use crate::protocol::orifice::{orifice, widest_orifice};
 use crate::protocol::{self, DischargeConfig, DischargeEnd, DischargeResult};
 
@@ -31,20 +32,31 @@ pub struct DischargeArgs {
     /// Print exactly one JSON array, one object per width in the order given, instead of a table.
     #[arg(long)]
     pub json: bool,
-    /// No progress display.
-    #[arg(long)]
-    pub quiet: bool,
+    /// Progress display.
+    #[command(flatten)]
+    pub progress: ProgressArgs,
     /// Write each remaining pile as `DIR/w<W>.ckpt`.
     #[arg(long, value_name = "DIR")]
     pub keep: Option<PathBuf>,
 }
 
-/// Runs `granpile discharge`.
+/// Runs `granpile discharge`. Interrupted (SIGINT, SIGTERM), it stops the running width before its next step
+/// and writes nothing for it; the table shows the widths finished before (`--json` prints nothing: a partial
+/// array would read as the whole answer).
 pub fn execute(a: DischargeArgs) -> Result<()> {
     if let Some(dir) = &a.keep {
-        check_out_dir("--keep", dir, "piles")?;
+        check_output("--keep", dir, OutputKind::Folder { what: "kept piles" })?;
     }
     let source = Checkpoint::load(&a.checkpoint)?;
+    let shown = a.checkpoint.display().to_string();
+    pile_at_equilibrium(&protocol::deposit::progress_of(&source)?, &shown).map_err(
+        |e| match e {
+            Error::Input { field, message } if field == "checkpoint" => {
+                Error::input(format!("CHECKPOINT {shown}"), message)
+            }
+            e => e,
+        },
+    )?;
     // Every width is checked before the first discharge runs.
     let mut seen = HashSet::new();
     for &w in &a.widths {
@@ -67,14 +79,40 @@ pub fn execute(a: DischargeArgs) -> Result<()> {
         }
     }
     let cfg = DischargeConfig::default();
+    let cancel = cancel_on_signals()?;
     let mut results: Vec<DischargeResult> = Vec::with_capacity(a.widths.len());
     for &w in &a.widths {
         let opts = protocol::ProtocolOptions {
-            progress: !a.quiet,
+            progress: a.progress.mode(),
             checkpoint: a.keep.as_ref().map(|d| d.join(kept_name(w))),
-            ..Default::default()
+            cancel: cancel.clone(),
         };
-        results.push(protocol::discharge(&source, w, &cfg, &opts)?.result);
+        match protocol::discharge(&source, w, &cfg, &opts) {
+            Ok(o) => results.push(o.result),
+            Err(Error::Interrupted { message, .. }) => {
+                if !a.json {
+                    say(&Table(&a.checkpoint, &results).to_string());
+                }
+                let done: Vec<String> = results.iter().map(|r| r.width.to_string()).collect();
+                return Err(Error::interrupted(
+                    format!(
+                        "{message} at w = {w}; nothing written for it; finished before it: {}; run the \
+                         remaining widths again",
+                        if done.is_empty() {
+                            "none".to_string()
+                        } else {
+                            format!(
+                                "w = {}{}",
+                                done.join(", "),
+                                if a.json { "" } else { " (table above)" }
+                            )
+                        }
+                    ),
+                    None,
+                ));
+            }
+            Err(e) => return Err(e),
+        }
     }
     if a.json {
         say_json(&results);

@@ -1,6 +1,11 @@
 //! The command line (clap derive): one file per command, each an `Args` struct and an `execute` that returns
-//! [`Result`]; `main` prints an error as `error: <field>: <message>` on stderr and exits with
-//! [`crate::error::Error::exit_code`] (2 for bad input; clap's own usage errors exit 2 as well).
+//! [`Result`]; `main` prints an error as `error: <field>: <message>` on stderr (a bad flag value too, see
+//! [`value_error`]) and exits with [`crate::error::Error::exit_code`]: 2 for bad input (clap's own usage
+//! errors exit 2 as well), 1 for I/O failures, 130 for a run interrupted by SIGINT or SIGTERM, which prints
+//! `interrupted: …` with what it kept and how to continue.
+//!
+//! Every command checks every output path before any work ([`check_output`]), and the long ones (`run`,
+//! `deposit`, `discharge`, `sweep`) stop at the next step on SIGINT or SIGTERM ([`cancel_on_signals`]).
 //!
 //! - [`run`](mod@run), [`bench`](mod@bench): a scenario for its duration; the engine benchmark;
 //! - [`deposit`](mod@deposit), [`discharge`](mod@discharge): the study's protocol ([`crate::protocol`]);
@@ -16,12 +21,13 @@ pub mod discharge;
 pub mod export;
 pub mod render;
 pub mod run;
+pub mod schema;
 pub mod sweep;
 
 use std::io::Write;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
-use clap::{Parser, Subcommand, ValueEnum};
+use clap::{Args, Parser, Subcommand, ValueEnum};
 
 pub use bench::BenchArgs;
 pub use deposit::DepositArgs;
@@ -31,7 +37,9 @@ pub use render::RenderArgs;
 pub use run::RunArgs;
 
 use crate::engine::Precision;
-use crate::error::{Error, Result};
+use crate::error::{Error, Result, INTERRUPTED_EXIT};
+use crate::progress::ProgressMode;
+use crate::protocol::Cancel;
 
 /// granpile: two-dimensional granular piles with rolling resistance.
 #[derive(Debug, Parser)]
@@ -61,6 +69,8 @@ pub enum Command {
     Sweep(sweep::SweepArgs),
     /// Analyse results files of a sweep: <h>, σ_h, P_clog per width; w_t(L) and the critical width w_c.
     Analyze(analyze::AnalyzeArgs),
+    /// Print (or write) the JSON Schema of a scenario kind: run scenario, deposition scenario, sweep.
+    Schema(schema::SchemaArgs),
 }
 
 /// Runs a parsed command line.
@@ -74,6 +84,86 @@ pub fn execute(cli: Cli) -> Result<()> {
         Command::Export(a) => export::execute(a),
         Command::Sweep(a) => sweep::execute(a),
         Command::Analyze(a) => analyze::execute(a),
+        Command::Schema(a) => schema::execute(a),
+    }
+}
+
+/// `--progress` and its alias `--quiet`, shared by the long commands.
+#[derive(Clone, Copy, Debug, Args)]
+pub struct ProgressArgs {
+    /// Progress on stderr: auto = a bar on a terminal, else a log line every 10 s (phase, rows, grains,
+    /// simulated time, ETA where bounded); always = as auto, plus a first and a last line however short the
+    /// work; never = none.
+    #[arg(long, value_enum, value_name = "WHEN", default_value_t = ProgressMode::Auto)]
+    pub progress: ProgressMode,
+    /// Same as --progress never.
+    #[arg(long, conflicts_with = "progress")]
+    pub quiet: bool,
+}
+
+impl ProgressArgs {
+    /// The mode asked for (`--quiet` is `never`).
+    pub fn mode(&self) -> ProgressMode {
+        if self.quiet {
+            ProgressMode::Never
+        } else {
+            self.progress
+        }
+    }
+}
+
+/// A cancel request that SIGINT (Ctrl-C) and SIGTERM (`kill`, Slurm's time limit) set: the run stops before
+/// its next step and says what it kept. A second signal ends the process at once with exit code 130.
+pub fn cancel_on_signals() -> Result<Cancel> {
+    use signal_hook::consts::{SIGINT, SIGTERM};
+    let cancel = Cancel::new();
+    for signal in [SIGINT, SIGTERM] {
+        // The shutdown hook is registered first: it sees the flag as it was before this signal set it.
+        signal_hook::flag::register_conditional_shutdown(signal, INTERRUPTED_EXIT, cancel.flag())
+            .and_then(|_| signal_hook::flag::register(signal, cancel.flag()))
+            .map_err(|e| Error::io("<signal handlers>", e))?;
+    }
+    Ok(cancel)
+}
+
+/// The one-line form of clap's refusal of a flag's value, `--seed: must be a whole number ≥ 0, got -1` or
+/// `--model: "bogus" is not one of none, fixed, contact_length`, for `main` to print after `error: ` (exit
+/// code 2). `None` for what clap reports best itself: usage errors, unknown flags, help and version.
+pub fn value_error(e: &clap::Error) -> Option<String> {
+    use clap::error::{ContextKind, ContextValue, ErrorKind};
+    let arg = match e.get(ContextKind::InvalidArg) {
+        Some(ContextValue::String(s)) => s.clone(),
+        _ => return None,
+    };
+    // `--seed <S>` → `--seed`; a positional `<STATE>...` → `STATE`.
+    let flag = match arg.split_whitespace().next() {
+        Some(f) if f.starts_with('-') => f.to_string(),
+        _ => arg
+            .trim_matches(|c| matches!(c, '<' | '>' | '.'))
+            .to_string(),
+    };
+    match e.kind() {
+        ErrorKind::ValueValidation => {
+            let why = std::error::Error::source(e).map(|s| s.to_string())?;
+            Some(format!("{flag}: {why}"))
+        }
+        ErrorKind::InvalidValue => {
+            let value = match e.get(ContextKind::InvalidValue) {
+                Some(ContextValue::String(v)) => v.clone(),
+                _ => String::new(),
+            };
+            let valid = match e.get(ContextKind::ValidValue) {
+                Some(ContextValue::Strings(v)) => v.join(", "),
+                _ => String::new(),
+            };
+            Some(match (value.is_empty(), valid.is_empty()) {
+                (true, true) => format!("{flag}: needs a value"),
+                (true, false) => format!("{flag}: needs a value: one of {valid}"),
+                (false, true) => format!("{flag}: {value:?} is not allowed"),
+                (false, false) => format!("{flag}: {value:?} is not one of {valid}"),
+            })
+        }
+        _ => None,
     }
 }
 
@@ -114,45 +204,156 @@ fn precision_name(p: Precision) -> String {
         .map_or_else(|| format!("{p:?}"), |v| v.get_name().to_string())
 }
 
-/// Refuses an output path that is an existing folder (the atomic rename would fail late, after the work).
-fn check_out_file(field: &str, path: &Path) -> Result<()> {
-    if path.is_dir() {
-        return Err(Error::input(
-            field,
-            format!("{} is a folder; give a file name", path.display()),
-        ));
-    }
-    Ok(())
+/// What an output path must be ([`check_output`]).
+#[derive(Clone, Copy, Debug)]
+pub enum OutputKind<'a> {
+    /// A folder, created if missing; `what` goes in it (for messages: "outputs", "kept piles").
+    Folder {
+        /// What the folder is for.
+        what: &'a str,
+    },
+    /// A file whose name ends in one of `extensions` (lower case, no dot; matched in any case).
+    File {
+        /// What the file is, for messages ("checkpoint", "picture").
+        what: &'a str,
+        /// The allowed extensions.
+        extensions: &'a [&'a str],
+    },
 }
 
-/// Refuses an output folder that is an existing file.
-fn check_out_dir(field: &str, path: &Path, what: &str) -> Result<()> {
-    if path.is_file() {
-        return Err(Error::input(
-            field,
-            format!("{} is a file; give a folder for the {what}", path.display()),
-        ));
-    }
-    Ok(())
+/// The extension of a checkpoint: `deposit --out` and `discharge --keep DIR/w<W>.ckpt` write `.ckpt` files,
+/// and every command reads any `*.ckpt` as a checkpoint.
+pub const CHECKPOINT_EXTENSION: &str = "ckpt";
+
+/// A checkpoint file ([`CHECKPOINT_EXTENSION`]).
+pub const CHECKPOINT: OutputKind<'static> = OutputKind::File {
+    what: "checkpoint",
+    extensions: &[CHECKPOINT_EXTENSION],
+};
+
+/// A picture: PNG or SVG.
+pub const PICTURE: OutputKind<'static> = OutputKind::File {
+    what: "picture",
+    extensions: &["png", "svg"],
+};
+
+/// Refuses, before any work, an output path that could not be written at the end: a file of the wrong
+/// kind or extension, an existing folder where a file goes (or the reverse), a path under a regular file, a
+/// place this process cannot write. Creates nothing (a probe file is made and removed in the nearest
+/// existing folder).
+pub fn check_output(field: &str, path: &Path, kind: OutputKind) -> Result<()> {
+    let shown = path.display();
+    let folder = match kind {
+        OutputKind::Folder { what } => {
+            if path.exists() && !path.is_dir() {
+                return Err(Error::input(
+                    field,
+                    format!("{shown} is a file; give a folder for the {what}"),
+                ));
+            }
+            path.to_path_buf()
+        }
+        OutputKind::File { what, extensions } => {
+            if path.is_dir() {
+                return Err(Error::input(
+                    field,
+                    format!(
+                        "{shown} is a folder; give a file name ending in {}",
+                        dotted(extensions)
+                    ),
+                ));
+            }
+            let ext = path
+                .extension()
+                .map(|e| e.to_string_lossy().to_ascii_lowercase());
+            if !ext.as_deref().is_some_and(|e| extensions.contains(&e)) {
+                let got = ext.map_or("a file without extension".to_string(), |e| format!(".{e}"));
+                return Err(Error::input(
+                    field,
+                    if what == "picture" {
+                        format!(
+                            "cannot draw a picture as {got}: use a file name ending in {}",
+                            dotted(extensions)
+                        )
+                    } else {
+                        format!(
+                            "a {what} is written as {}, got {got} ({shown}): use a file name ending in {}",
+                            dotted(extensions),
+                            dotted(extensions)
+                        )
+                    },
+                ));
+            }
+            match path.parent() {
+                Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
+                _ => PathBuf::from("."),
+            }
+        }
+    };
+    writable(field, &folder, path)
 }
 
-/// Refuses a picture path whose extension is neither .png nor .svg, before any work is done.
-fn check_picture(field: &str, path: &Path) -> Result<()> {
-    check_out_file(field, path)?;
-    match path
-        .extension()
-        .map(|e| e.to_string_lossy().to_ascii_lowercase())
-        .as_deref()
-    {
-        Some("png") | Some("svg") => Ok(()),
-        other => Err(Error::input(
+/// `.a or .b` / `.a, .b or .c`.
+fn dotted(extensions: &[&str]) -> String {
+    let d: Vec<String> = extensions.iter().map(|e| format!(".{e}")).collect();
+    match d.split_last() {
+        Some((last, rest)) if !rest.is_empty() => format!("{} or {last}", rest.join(", ")),
+        Some((last, _)) => last.clone(),
+        None => String::new(),
+    }
+}
+
+/// Whether `folder` (the one `target` goes in) exists as a writable folder or can be made in one: the
+/// nearest existing ancestor must be a folder this process can create a file in.
+fn writable(field: &str, folder: &Path, target: &Path) -> Result<()> {
+    let mut existing = folder;
+    while !existing.exists() {
+        match existing.parent() {
+            Some(p) if !p.as_os_str().is_empty() => existing = p,
+            _ => {
+                existing = Path::new(".");
+                break;
+            }
+        }
+    }
+    if !existing.is_dir() {
+        return Err(Error::input(
             field,
             format!(
-                "cannot draw a picture as {}: use a file name ending in .png or .svg",
-                other.map_or("a file without extension".to_string(), |e| format!(".{e}"))
+                "{} is a file, not a folder, so {} cannot be written under it",
+                existing.display(),
+                target.display()
+            ),
+        ));
+    }
+    // The one reliable test (permissions, read-only mounts, root, ACLs): make a file and remove it.
+    let probe = existing.join(format!(".granpile-write-probe.{}", std::process::id()));
+    match std::fs::OpenOptions::new()
+        .write(true)
+        .create_new(true)
+        .open(&probe)
+    {
+        Ok(_) => {
+            let _ = std::fs::remove_file(&probe);
+            Ok(())
+        }
+        // A probe left by an earlier process of the same id: the folder took a file once.
+        Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => Ok(()),
+        Err(e) => Err(Error::input(
+            field,
+            format!(
+                "cannot write {}: {} is not writable ({e})",
+                target.display(),
+                existing.display()
             ),
         )),
     }
+}
+
+/// Refuses a picture path whose extension is neither .png nor .svg, or that could not be written, before any
+/// work is done.
+fn check_picture(field: &str, path: &Path) -> Result<()> {
+    check_output(field, path, PICTURE)
 }
 
 #[cfg(test)]
@@ -183,7 +384,7 @@ mod tests {
     }
 
     #[test]
-    fn the_json_spelling_of_a_rolling_model_is_accepted() {
+    fn both_spellings_of_a_rolling_model_are_accepted() {
         for spelling in ["contact-length", "contact_length"] {
             let cli = Cli::try_parse_from([
                 "granpile", "deposit", "--model", spelling, "--length", "12", "--seed", "1",

@@ -5,13 +5,13 @@ use std::path::PathBuf;
 
 use clap::Args;
 
-use super::{check_out_dir, precision_name, say};
+use super::{cancel_on_signals, check_output, precision_name, say, OutputKind, ProgressArgs};
 use crate::app::run::{
     self, RunOptions, Summary, ENERGY_PLOT_FILE, FINAL_STATE_FILE, SERIES_FILE, SUMMARY_FILE,
 };
 use crate::engine::{EngineKind, Precision};
-use crate::error::Result;
-use crate::scenario::Scenario;
+use crate::error::{Error, Result};
+use crate::scenario::{Kind, Scenario};
 
 /// `granpile run`.
 #[derive(Debug, Args)]
@@ -28,15 +28,18 @@ pub struct RunArgs {
     /// Output folder (default `out/<scenario name>`).
     #[arg(long, value_name = "DIR")]
     pub out: Option<PathBuf>,
-    /// No progress bar.
-    #[arg(long)]
-    pub quiet: bool,
+    /// Progress display.
+    #[command(flatten)]
+    pub progress: ProgressArgs,
 }
 
 /// Runs `granpile run`.
 pub fn execute(a: RunArgs) -> Result<()> {
+    if let Some(out) = &a.out {
+        check_output("--out", out, OutputKind::Folder { what: "outputs" })?;
+    }
     let scenario = match &a.scenario {
-        Some(path) => Scenario::load(path)?,
+        Some(path) => Scenario::load(path).map_err(|e| Kind::Run.of_file(path, e))?,
         None => Scenario::default_scenario(),
     };
     let scenario = if a.engine.is_some() || a.precision.is_some() {
@@ -51,15 +54,26 @@ pub fn execute(a: RunArgs) -> Result<()> {
         .out
         .clone()
         .unwrap_or_else(|| PathBuf::from("out").join(&scenario.name));
-    check_out_dir("--out", &out, "outputs")?;
+    check_output("--out", &out, OutputKind::Folder { what: "outputs" })?;
     let report = run::run(
         &scenario,
         &RunOptions {
             out_dir: Some(out.clone()),
-            progress: !a.quiet,
-            ..RunOptions::default()
+            progress: a.progress.mode(),
+            cancel: cancel_on_signals()?,
         },
-    )?;
+    )
+    .map_err(|e| match e {
+        // A run has no checkpoint: say that nothing was written and how to get the outputs.
+        Error::Interrupted { message, .. } => Error::interrupted(
+            format!(
+                "{message}; no outputs written (a run is not resumable: run it again for series.csv, \
+                 summary.json and final_state.json)"
+            ),
+            None,
+        ),
+        e => e,
+    })?;
     let mut files = vec![SERIES_FILE, SUMMARY_FILE];
     if out.join(ENERGY_PLOT_FILE).exists() {
         files.push(ENERGY_PLOT_FILE);

@@ -1,13 +1,11 @@
 //! `granpile sweep`: a sweep file run locally (threads), as one shard of a cluster job, or merged.
 
 use std::path::PathBuf;
-use std::sync::atomic::AtomicBool;
-use std::sync::Arc;
 
 use clap::Args;
 
+use super::{cancel_on_signals, check_output, whole, OutputKind, ProgressArgs};
 use crate::error::{Error, Result};
-use crate::progress::ProgressMode;
 use crate::study::sweep::{self, Shard, SweepConfig, SweepOptions};
 
 /// `granpile sweep`.
@@ -18,25 +16,27 @@ pub struct SweepArgs {
     /// Output folder (default `out/sweep-<file stem>`); a rerun into the same folder continues the sweep.
     #[arg(long, value_name = "DIR")]
     pub out: Option<PathBuf>,
-    /// Worker threads (default: all cores). Results do not depend on it.
-    #[arg(long, value_name = "N")]
-    pub jobs: Option<usize>,
+    /// Worker threads, ≥ 1 (default: all cores). Results do not depend on it.
+    #[arg(long, value_name = "N", allow_negative_numbers = true, value_parser = whole(1, 4096))]
+    pub jobs: Option<u64>,
     /// Run only shard K of N (piles whose index mod N is K). Default: from SLURM_ARRAY_TASK_ID and
     /// SLURM_ARRAY_TASK_COUNT inside a Slurm job array, else the whole sweep.
     #[arg(long, value_name = "K/N")]
     pub shard: Option<String>,
-    /// Write a Slurm job-array script for N tasks (DIR/slurm/sweep.sbatch and submit.sh) instead of running.
-    #[arg(long, value_name = "N")]
-    pub emit_slurm: Option<usize>,
-    /// Cores per Slurm task, with --emit-slurm.
-    #[arg(long, value_name = "C", default_value_t = 1)]
-    pub cpus_per_task: usize,
+    /// Write a Slurm job-array script for N ≥ 1 tasks (DIR/slurm/sweep.sbatch and submit.sh) instead of
+    /// running.
+    #[arg(long, value_name = "N", allow_negative_numbers = true, value_parser = whole(1, 1_000_000))]
+    pub emit_slurm: Option<u64>,
+    /// Cores per Slurm task, ≥ 1, with --emit-slurm.
+    #[arg(long, value_name = "C", default_value_t = 1, allow_negative_numbers = true,
+          value_parser = whole(1, 4096))]
+    pub cpus_per_task: u64,
     /// Merge every shard's results in DIR into DIR/results.jsonl (sorted, duplicates removed) and stop.
     #[arg(long)]
     pub merge: bool,
-    /// Progress display: a bar on a terminal, log lines elsewhere, or none.
-    #[arg(long, value_enum, default_value_t = ProgressMode::Auto)]
-    pub progress: ProgressMode,
+    /// Progress display.
+    #[command(flatten)]
+    pub progress: ProgressArgs,
 }
 
 /// Runs `granpile sweep`.
@@ -54,6 +54,13 @@ pub fn execute(a: SweepArgs) -> Result<()> {
             .map(|s| s.to_string_lossy().into_owned());
         PathBuf::from("out").join(format!("sweep-{}", stem.unwrap_or_else(|| "sweep".into())))
     });
+    check_output(
+        "--out",
+        &out,
+        OutputKind::Folder {
+            what: "sweep's files",
+        },
+    )?;
     if a.merge {
         let n = sweep::merge(&out)?;
         println!(
@@ -63,13 +70,13 @@ pub fn execute(a: SweepArgs) -> Result<()> {
         return Ok(());
     }
     if let Some(tasks) = a.emit_slurm {
-        if tasks == 0 {
-            return Err(Error::input(
-                "--emit-slurm",
-                "give the number of array tasks, ≥ 1",
-            ));
-        }
-        let submit = sweep::emit_slurm(&a.sweep, &cfg, &out, tasks, a.cpus_per_task.max(1))?;
+        let submit = sweep::emit_slurm(
+            &a.sweep,
+            &cfg,
+            &out,
+            tasks as usize,
+            a.cpus_per_task as usize,
+        )?;
         println!(
             "wrote {}; submit with: bash {}",
             submit.display(),
@@ -78,21 +85,40 @@ pub fn execute(a: SweepArgs) -> Result<()> {
         return Ok(());
     }
     let jobs = match a.jobs {
-        Some(0) => return Err(Error::input("--jobs", "give at least 1 thread")),
-        Some(n) => n,
+        Some(n) => n as usize,
         None => std::thread::available_parallelism().map_or(1, |n| n.get()),
     };
-    let cancel = Arc::new(AtomicBool::new(false));
+    let cancel = cancel_on_signals()?;
     let summary = sweep::run(
         &cfg,
         &SweepOptions {
-            out,
+            out: out.clone(),
             jobs,
             shard,
-            progress: a.progress,
-            cancel,
+            progress: a.progress.mode(),
+            cancel: cancel.flag(),
         },
     )?;
     println!("{summary}");
+    if summary.interrupted {
+        let mut again = format!(
+            "granpile sweep {} --out {}",
+            a.sweep.display(),
+            out.display()
+        );
+        if let Some(s) = &a.shard {
+            again += &format!(" --shard {s}");
+        }
+        return Err(Error::interrupted(
+            format!(
+                "the sweep stopped: {} discharges written to {} (each line whole), unfinished piles \
+                 checkpointed in {}; continue with `{again}`",
+                summary.discharged,
+                summary.results.display(),
+                out.join("piles").join("*.partial.ckpt").display()
+            ),
+            None,
+        ));
+    }
     Ok(())
 }
