@@ -296,7 +296,7 @@ fn a_time_limit_is_reported_and_the_pile_refused_for_discharge() {
     assert!(ckpt.exists());
     refused(
         &["discharge", p(&ckpt), "--width", "2", "--quiet"],
-        "checkpoint: ",
+        &format!("checkpoint {}: ", p(&ckpt)),
         &["not at equilibrium"],
     );
 }
@@ -757,4 +757,47 @@ fn bad_render_and_export_arguments_are_refused() {
     ]);
     assert_eq!(r.status.code(), Some(2));
     assert!(!String::from_utf8_lossy(&r.stderr).contains("panicked"));
+}
+
+/// `--progress always` logs rows against the ≈ estimate outside a terminal; `never` and `--quiet` are silent;
+/// both together are refused.
+#[test]
+fn deposition_progress_is_logged_against_the_expected_rows() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("p.ckpt");
+    let args = |mode: &[&'static str]| {
+        let mut v = vec![
+            "deposit", "--model", "fixed", "--length", "12", "--seed", "1", "--out",
+        ];
+        v.push(p(&out));
+        v.extend_from_slice(mode);
+        v
+    };
+    let o = granpile(&args(&["--progress", "always"]));
+    assert!(o.status.success());
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    let lines: Vec<&str> = stderr.lines().collect();
+    assert!(lines.len() >= 2, "a first and a last line: {stderr}");
+    assert!(
+        lines[0].starts_with("deposition: rows ")
+            && lines[0].contains("/≈")
+            && lines[0].contains("ETA ≈"),
+        "{stderr}"
+    );
+    assert!(
+        lines.iter().all(|l| l.starts_with("deposition: rows ")),
+        "{stderr}"
+    );
+    assert!(stderr.contains("rain t = "), "{stderr}");
+    for quiet in [&["--progress", "never"][..], &["--quiet"][..]] {
+        let o = granpile(&args(quiet));
+        assert!(o.status.success());
+        assert!(
+            o.stderr.is_empty(),
+            "{quiet:?}: {}",
+            String::from_utf8_lossy(&o.stderr)
+        );
+    }
+    let o = granpile(&args(&["--quiet", "--progress", "always"]));
+    assert_eq!(o.status.code(), Some(2));
 }

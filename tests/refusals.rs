@@ -586,12 +586,13 @@ fn deposition_dt_beyond_the_stability_bound_is_refused_at_parse_time() {
     );
 }
 
-/// A command line refused by clap or by the command: exit 2, `error: ` with `needles`, no panic.
+/// A command line refused by clap or by the command: exit 2, one line `error: ` with `needles`, no panic.
 fn refuse_flags(args: &[&str], needles: &[&str]) {
     let out = Command::new(BIN).args(args).output().unwrap();
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert_eq!(out.status.code(), Some(2), "{args:?}: {stderr}");
     assert!(stderr.starts_with("error: "), "{args:?}: {stderr}");
+    assert_eq!(stderr.lines().count(), 1, "{args:?}: {stderr}");
     for n in needles {
         assert!(stderr.contains(n), "{args:?}: expected {n:?} in: {stderr}");
     }
@@ -615,9 +616,109 @@ fn negative_seed_names_the_flag() {
             "--out",
             ckpt.to_str().unwrap(),
         ],
-        &["--seed", "must be a whole number ≥ 0, got -1"],
+        &["error: --seed: must be a whole number ≥ 0, got -1"],
     );
     assert!(!ckpt.exists());
+}
+
+#[test]
+fn bad_flag_values_are_one_line_naming_the_flag() {
+    refuse_flags(
+        &["sweep", "x.json", "--jobs", "-1"],
+        &["error: --jobs: must be a whole number from 1 to 4096, got -1"],
+    );
+    refuse_flags(
+        &["analyze", "r.jsonl", "--bootstrap-seed", "-2"],
+        &["error: --bootstrap-seed: must be a whole number ≥ 0, got -2"],
+    );
+    refuse_flags(
+        &["run", "--engine", "box2d"],
+        &["error: --engine: \"box2d\" is not one of rapier, native"],
+    );
+    refuse_flags(
+        &["deposit", "--progress", "sometimes", "--out", "x.ckpt"],
+        &["error: --progress: \"sometimes\" is not one of auto, always, never"],
+    );
+}
+
+#[test]
+fn both_spellings_of_the_contact_length_model_are_accepted_and_one_is_printed() {
+    let dir = tempfile::tempdir().unwrap();
+    for spelling in ["contact_length", "contact-length"] {
+        let out = dir.path().join(format!("{spelling}.ckpt"));
+        let o = Command::new(BIN)
+            .args([
+                "deposit", "--model", spelling, "--length", "12", "--seed", "1", "--quiet",
+            ])
+            .arg("--out")
+            .arg(&out)
+            .output()
+            .unwrap();
+        let stdout = String::from_utf8_lossy(&o.stdout);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        assert!(
+            stdout.contains("contact_length rolling resistance"),
+            "{stdout}"
+        );
+        assert!(!stdout.contains("contact-length"), "{stdout}");
+    }
+    // The JSON spelling in a file, either way.
+    let s = dir.path().join("s.json");
+    std::fs::write(
+        &s,
+        r#"{"deposition": {"length": 12}, "laws": {"rolling": {"model": "contact-length"}}, "seed": 1}"#,
+    )
+    .unwrap();
+    let o = Command::new(BIN)
+        .args(["deposit", "--quiet", "--json", "--scenario"])
+        .arg(&s)
+        .arg("--out")
+        .arg(dir.path().join("f.ckpt"))
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+}
+
+/// Each command given a file of another kind names the kind and the command that reads it.
+#[test]
+fn a_file_of_the_wrong_kind_is_named_as_such() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios");
+    let dep = root.join("deposition/deposit-fixed-L25.json");
+    let run = root.join("small-heap.json");
+    let sweep = root.join("sweeps/quick.json");
+    let (d, r, w) = (
+        dep.to_str().unwrap(),
+        run.to_str().unwrap(),
+        sweep.to_str().unwrap(),
+    );
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("x.ckpt");
+    let o = out.to_str().unwrap();
+    refuse_flags(
+        &["run", d, "--quiet"],
+        &[&format!(
+            "error: {d}: this is a deposition scenario, not a run scenario; use `granpile deposit --scenario {d}`"
+        )],
+    );
+    refuse_flags(
+        &["deposit", "--scenario", r, "--out", o],
+        &[&format!(
+            "error: {r}: this is a run scenario, not a deposition scenario; use `granpile run {r}`"
+        )],
+    );
+    refuse_flags(
+        &["deposit", "--scenario", w, "--out", o],
+        &[
+            "this is a sweep file, not a deposition scenario",
+            &format!("`granpile sweep {w}`"),
+        ],
+    );
+    refuse_flags(
+        &["sweep", d, "--out", dir.path().join("s").to_str().unwrap()],
+        &["this is a deposition scenario, not a sweep file"],
+    );
+    refuse_flags(&["run", w], &["this is a sweep file, not a run scenario"]);
+    assert!(!out.exists());
 }
 
 #[test]

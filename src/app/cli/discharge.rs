@@ -52,7 +52,7 @@ pub fn execute(a: DischargeArgs) -> Result<()> {
     pile_at_equilibrium(&protocol::deposit::progress_of(&source)?, &shown).map_err(
         |e| match e {
             Error::Input { field, message } if field == "checkpoint" => {
-                Error::input(format!("CHECKPOINT {shown}"), message)
+                Error::input(format!("checkpoint {shown}"), message)
             }
             e => e,
         },

@@ -41,12 +41,11 @@ pub struct SweepArgs {
 
 /// Runs `granpile sweep`.
 pub fn execute(a: SweepArgs) -> Result<()> {
-    // Command-line values first: a bad flag is refused before any file is read.
+    // Command-line values and the output folder first: refused before any file is read.
     let shard = match &a.shard {
         Some(s) => Shard::parse(s)?,
         None => Shard::from_slurm_env().unwrap_or(Shard::ALL),
     };
-    let cfg = SweepConfig::load(&a.sweep)?;
     let out = a.out.clone().unwrap_or_else(|| {
         let stem = a
             .sweep
@@ -61,6 +60,7 @@ pub fn execute(a: SweepArgs) -> Result<()> {
             what: "sweep's files",
         },
     )?;
+    let cfg = SweepConfig::load(&a.sweep)?;
     if a.merge {
         let n = sweep::merge(&out)?;
         println!(
