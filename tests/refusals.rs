@@ -644,8 +644,8 @@ fn bad_flag_values_are_one_line_naming_the_flag() {
 #[test]
 fn both_spellings_of_the_contact_length_model_are_accepted_and_one_is_printed() {
     let dir = tempfile::tempdir().unwrap();
-    for spelling in ["contact_length", "contact-length"] {
-        let out = dir.path().join(format!("{spelling}.ckpt"));
+    for (k, spelling) in ["contact_length", "contact-length"].into_iter().enumerate() {
+        let out = dir.path().join(format!("pile{k}.ckpt"));
         let o = Command::new(BIN)
             .args([
                 "deposit", "--model", spelling, "--length", "12", "--seed", "1", "--quiet",

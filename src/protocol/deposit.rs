@@ -108,7 +108,7 @@ pub fn rain_row(cfg: &DepositionConfig, rng: &mut ChaCha8Rng) -> Vec<GrainSpec> 
 /// About how many rows a deposition releases, for its progress display (shown as `≈`): the rows that grow
 /// the pile to its steady size, L / (2 filling d_max) (at the defaults one row per 1.05 d of substrate: the
 /// steady heap holds about L² tan θ / 4 of area and most of a late row bounces off), then the
-/// `stationary_rows` over which the count must stay steady. Within 15% of the study's piles at L = 12–50
+/// `stationary_rows` over which the count must stay steady. Within 20% of the piles measured at L = 12–50
 /// (27–63 rows); the rain ends when the count is stationary, not at this number.
 pub fn expected_rows(cfg: &DepositionConfig) -> u64 {
     let fill = 0.5 * cfg.length / (cfg.filling * cfg.d_max);
@@ -652,10 +652,14 @@ impl Protocol for Rain {
     fn status(&self, engine: &dyn Engine) -> String {
         let t = engine.time();
         match (&self.progress.phase, &self.last_eq) {
-            (Phase::Relax, Some(eq)) => format!("relax t = {t:.1}: {}", eq.summary()),
+            // The rows are the display's position; the status says the rest.
+            (Phase::Relax, Some(eq)) => format!(
+                "relax t = {t:.1}, free {}: {}",
+                engine.grains().n_free,
+                eq.summary()
+            ),
             _ => format!(
-                "rain t = {t:.1}, rows {}, pile {}, free {}",
-                self.progress.rows,
+                "rain t = {t:.1}, pile {}, free {}",
                 self.progress.pile_counts.last().copied().unwrap_or(0),
                 engine.grains().n_free
             ),

@@ -246,7 +246,14 @@ impl Driver {
                     let (done, total) = protocol
                         .position(engine)
                         .unwrap_or((engine.steps() - first, self.steps_total(first)));
-                    d.set(done, total, &protocol.status(engine));
+                    let status = protocol.status(engine);
+                    // A protocol without a status line still shows where the clock is.
+                    let status = if status.is_empty() {
+                        format!("t = {:.2}", engine.time())
+                    } else {
+                        status
+                    };
+                    d.set(done, total, &status);
                 }
                 protocol.checkpoint(engine)?;
             }
