@@ -3,13 +3,12 @@
 //! the piles and one clogging arch as pictures, and the h(w) plots, all in one folder.
 
 use std::path::{Path, PathBuf};
-use std::sync::atomic::AtomicBool;
-use std::sync::Arc;
 
 use clap::Args;
 
 use granpile_hooks::rolling::ContactLengthRule;
 
+use super::{cancel_on_signals, check_output, OutputKind};
 use crate::error::{Error, Result};
 use crate::io::checkpoint::Checkpoint;
 use crate::io::render::{self, ColourBy, RenderOptions};
@@ -44,15 +43,13 @@ pub fn execute(a: StudyArgs) -> Result<()> {
         Some(p) => SweepConfig::load(p)?,
         None => SweepConfig::from_json(QUICK_STUDY)?,
     };
-    if a.out.is_file() {
-        return Err(Error::input(
-            "--out",
-            format!(
-                "{} is a file; give a folder for the outputs",
-                a.out.display()
-            ),
-        ));
-    }
+    check_output(
+        "--out",
+        &a.out,
+        OutputKind::Folder {
+            what: "the study's outputs",
+        },
+    )?;
     let jobs = match a.jobs {
         Some(0) => return Err(Error::input("--jobs", "give at least 1 thread")),
         Some(n) => n,
@@ -74,7 +71,7 @@ pub fn execute(a: StudyArgs) -> Result<()> {
             jobs,
             shard: Shard::ALL,
             progress: a.progress,
-            cancel: Arc::new(AtomicBool::new(false)),
+            cancel: cancel_on_signals()?.flag(),
         },
     )?;
     println!("{summary}\n");
