@@ -10,7 +10,11 @@ use std::path::{Path, PathBuf};
 
 use granpile::error::Error;
 use granpile::io::export::{contact_counts, elastic_force_sums, overlapping_pairs};
-use granpile::io::render::{colour_scale, orifice, render, render_many, ColourBy, RenderOptions};
+use granpile::io::render::{
+    arch_fill, colour_scale, orifice, render, render_many, render_views, ArchMark, ColourBy,
+    PileView, RenderOptions,
+};
+use granpile::protocol::arch::find_arch;
 use granpile::state::{GrainSpec, Grains};
 use svg::node::element::tag;
 use svg::parser::Event;
@@ -75,8 +79,19 @@ impl Svg {
             size,
         }
     }
+    /// The shapes of the grains: those without a `class` (the furniture has one).
     fn of(&self, tag: &str) -> Vec<&Shape> {
-        self.shapes.iter().filter(|s| s.tag == tag).collect()
+        self.shapes
+            .iter()
+            .filter(|s| s.tag == tag && !s.attrs.contains_key("class"))
+            .collect()
+    }
+    /// The furniture of one class (`axes`, `scale`, `orifice`, `arch`, `legend`).
+    fn class(&self, tag: &str, class: &str) -> Vec<&Shape> {
+        self.shapes
+            .iter()
+            .filter(|s| s.tag == tag && s.attrs.get("class").is_some_and(|c| c == class))
+            .collect()
     }
 }
 
@@ -167,7 +182,7 @@ fn parse_hex(s: &str) -> [u8; 3] {
 fn orifice_bar<'a>(svg: &'a Svg, m: &Map, (l, r): (f64, f64)) -> Option<&'a Shape> {
     let (x0, y_sub) = m.px(l, 0.0);
     let (x1, _) = m.px(r, 0.0);
-    svg.of("rect").into_iter().find(|s| {
+    svg.class("rect", "orifice").into_iter().find(|s| {
         s.attrs.contains_key("x")
             && (s.f("x") - x0).abs() < 0.02
             && (s.f("width") - (x1 - x0)).abs() < 0.05
@@ -225,8 +240,8 @@ fn svg_and_png_draw_the_pile_to_scale_with_the_orifice_marked() {
         "a pile wider than tall gives a landscape picture"
     );
     let m = fit_map(&g, &circles);
-    // The whole substrate (12.1 d) fits in the width.
-    assert!(m.s * 12.1 < 800.0 && m.s * 12.1 > 700.0, "{} px/d", m.s);
+    // The whole substrate (12.1 d) fits in the width, beside the y axis's labels.
+    assert!(m.s * 12.1 < 800.0 && m.s * 12.1 > 620.0, "{} px/d", m.s);
 
     // Free grains share one fill, the substrate another.
     let fills = |r: std::ops::Range<usize>| -> Vec<&String> {
@@ -243,7 +258,7 @@ fn svg_and_png_draw_the_pile_to_scale_with_the_orifice_marked() {
     assert!(svg
         .texts
         .iter()
-        .any(|t| t == &format!("w = {:.2} d", gap.1 - gap.0)));
+        .any(|t| t == &format!("orifice gap {:.2} d", gap.1 - gap.0)));
 
     // The PNG has the same layout: pixel colours at grain centres are the SVG fills.
     let png = Pixmap::decode_png(&std::fs::read(&png_path).unwrap()).unwrap();
@@ -275,9 +290,10 @@ fn a_closed_substrate_has_no_marker() {
     let p = out(dir.path(), "closed.svg");
     render(&g, &RenderOptions::default(), &p).unwrap();
     let svg = Svg::read(&p);
-    // Only the background rectangle.
+    // Only the background rectangle, and no orifice.
     assert_eq!(svg.of("rect").len(), 1);
-    assert!(svg.texts.iter().all(|t| !t.starts_with("w = ")));
+    assert!(svg.class("rect", "orifice").is_empty());
+    assert!(svg.texts.iter().all(|t| !t.starts_with("orifice")));
     fit_map(&g, &svg.of("circle"));
 }
 
@@ -523,6 +539,241 @@ fn bad_inputs_name_the_field_and_write_nothing() {
     );
     assert_eq!(input_field(render_many(&[], &o, &p).unwrap_err()), "state");
     assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 0);
+}
+
+#[test]
+fn axes_scale_bar_and_header_say_where_and_what() {
+    let dir = tempfile::tempdir().unwrap();
+    let g = pile::pile(true);
+    let view = PileView {
+        label: "sample".into(),
+        caption: "w = 2 d · clogged, h = 4.3 d (h0 = 4.3 d)".into(),
+        ..PileView::new(&g)
+    };
+    let opts = RenderOptions {
+        width: 800,
+        title: Some("a title".into()),
+        ..RenderOptions::default()
+    };
+    let (svg_path, png_path) = (out(dir.path(), "axes.svg"), out(dir.path(), "axes.png"));
+    render_views(std::slice::from_ref(&view), &opts, &svg_path).unwrap();
+    render_views(std::slice::from_ref(&view), &opts, &png_path).unwrap();
+    pile::keep(&svg_path);
+    pile::keep(&png_path);
+    let svg = Svg::read(&svg_path);
+    for t in [
+        "a title",
+        "sample",
+        "w = 2 d · clogged, h = 4.3 d (h0 = 4.3 d)",
+        "x, y in d",
+    ] {
+        assert!(svg.texts.iter().any(|x| x == t), "{t:?} in {:?}", svg.texts);
+    }
+    let m = fit_map(&g, &svg.of("circle"));
+    // Tick labels every d (the pile is 60 px/d wide): under the x axis at their x, left of the y axis at
+    // their y; negative values with a true minus sign.
+    let texts: Vec<&Shape> = svg.class("text", "axes");
+    let label_at = |label: &str| texts.iter().find(|t| svg_text(&svg, t) == label).copied();
+    for x in [-6.0_f64, -1.0, 0.0, 3.0, 6.0] {
+        let label = if x < 0.0 {
+            format!("−{}", -x)
+        } else {
+            format!("{x}")
+        };
+        let t = label_at(&label).unwrap_or_else(|| panic!("x tick {label}"));
+        assert!((t.f("x") - m.px(x, 0.0).0).abs() < 0.05, "tick {label}");
+    }
+    let (_, y0) = m.px(0.0, 0.0);
+    let five = texts
+        .iter()
+        .filter(|t| svg_text(&svg, t) == "4")
+        .map(|t| t.f("y"))
+        .collect::<Vec<_>>();
+    assert!(
+        five.iter()
+            .any(|&y| (y - 4.0 - m.px(0.0, 4.0).1).abs() < 0.05),
+        "y tick 4 at its height: {five:?}"
+    );
+    // The axis lines: one along the bottom, below the substrate; one up the left side.
+    let lines = svg.class("line", "axes");
+    assert!(lines
+        .iter()
+        .any(|l| l.f("y1") == l.f("y2") && l.f("y1") > y0 && l.f("x2") - l.f("x1") > 12.0 * m.s));
+    assert!(lines
+        .iter()
+        .any(|l| l.f("x1") == l.f("x2") && l.f("y1") - l.f("y2") < -4.0 * m.s));
+    // The scale bar: 1 d for a pile narrower than 15 d, as long as one d on the axes.
+    let bar = svg.class("rect", "scale");
+    assert_eq!(bar.len(), 1);
+    assert!(
+        (bar[0].f("width") - m.s).abs() < 0.05,
+        "{} px",
+        bar[0].f("width")
+    );
+    assert!(svg.texts.iter().any(|t| t == "1 d"));
+    // The PNG: the axis line is drawn in grey under the pile.
+    let png = Pixmap::decode_png(&std::fs::read(&png_path).unwrap()).unwrap();
+    let axis_y = lines
+        .iter()
+        .find(|l| l.f("y1") == l.f("y2"))
+        .unwrap()
+        .f("y1");
+    let [r, gr, b] = pixel(&png, m.px(2.5, 0.0).0, axis_y);
+    assert!(r < 200 && r == gr && gr == b, "axis pixel {r} {gr} {b}");
+    // Without axes: none of that.
+    let bare = RenderOptions {
+        axes: false,
+        ..opts
+    };
+    render_views(&[view], &bare, &svg_path).unwrap();
+    let svg = Svg::read(&svg_path);
+    assert!(svg.class("line", "axes").is_empty() && svg.class("rect", "scale").is_empty());
+}
+
+/// The text content of a `<text>` shape (texts are read in drawing order).
+fn svg_text(svg: &Svg, shape: &Shape) -> String {
+    let k = svg
+        .shapes
+        .iter()
+        .filter(|s| s.tag == "text")
+        .position(|s| std::ptr::eq(s, shape))
+        .unwrap();
+    svg.texts[k].clone()
+}
+
+/// A hand-built clog: a substrate with a 2 d gap, an arch of five grains over it and two grains above.
+fn arch_pile() -> Grains {
+    let mut g = Grains::new();
+    for k in -40..=40 {
+        let x = k as f64 * 0.1;
+        if x.abs() >= 1.0 {
+            g.push(&GrainSpec::at_rest([x, 0.0], 0.05, 0.0, true));
+        }
+    }
+    // Lowest first and highest last (the map fit reads them there); the first grain rests alone.
+    for (x, y) in [
+        (-2.6, 0.54),
+        (-1.4, 0.54),
+        (-0.73, 1.25),
+        (0.0, 1.55),
+        (0.73, 1.25),
+        (1.4, 0.54),
+        (0.0, 2.54),
+    ] {
+        g.push(&GrainSpec::at_rest([x, y], 0.5, 1.0, false));
+    }
+    g
+}
+
+/// Distance from p to the segment ab.
+fn to_segment(p: (f64, f64), a: (f64, f64), b: (f64, f64)) -> f64 {
+    let (dx, dy) = (b.0 - a.0, b.1 - a.1);
+    let t = (((p.0 - a.0) * dx + (p.1 - a.1) * dy) / (dx * dx + dy * dy)).clamp(0.0, 1.0);
+    ((p.0 - a.0 - t * dx).powi(2) + (p.1 - a.1 - t * dy).powi(2)).sqrt()
+}
+
+#[test]
+fn the_arch_is_highlighted_grain_by_grain() {
+    let dir = tempfile::tempdir().unwrap();
+    let g = arch_pile();
+    let arch = find_arch(&g).expect("the hand-built arch spans the gap");
+    assert_eq!(arch.grains.len(), 5);
+    let caption = format!(
+        "arch: {} grains, span {:.1} d",
+        arch.grains.len(),
+        arch.span
+    );
+    let view = PileView {
+        arch: Some(ArchMark {
+            grains: arch.grains.clone(),
+            caption: caption.clone(),
+        }),
+        ..PileView::new(&g)
+    };
+    let opts = RenderOptions {
+        width: 800,
+        ..RenderOptions::default()
+    };
+    let (svg_path, png_path) = (out(dir.path(), "arch.svg"), out(dir.path(), "arch.png"));
+    render_views(std::slice::from_ref(&view), &opts, &svg_path).unwrap();
+    render_views(std::slice::from_ref(&view), &opts, &png_path).unwrap();
+    pile::keep(&svg_path);
+    pile::keep(&png_path);
+    let svg = Svg::read(&svg_path);
+    assert!(svg.texts.iter().any(|t| t == &caption), "{:?}", svg.texts);
+    let circles = svg.of("circle");
+    let m = fit_map(&g, &circles);
+    let n_fixed = g.len() - g.n_free;
+    let in_arch = |slot: usize| arch.grains.contains(&g.id[slot]);
+    let arch_hex = hex(arch_fill());
+    for slot in 0..g.n_free {
+        let fill = &circles[n_fixed + slot].attrs["fill"];
+        assert_eq!(fill == &arch_hex, in_arch(slot), "slot {slot}: {fill}");
+    }
+    // The chain through the centres, foot to foot.
+    let chain = svg.class("polyline", "arch");
+    assert_eq!(chain.len(), 1);
+    let points: Vec<(f64, f64)> = chain[0].attrs["points"]
+        .split(' ')
+        .map(|p| {
+            let (x, y) = p.split_once(',').unwrap();
+            (x.parse().unwrap(), y.parse().unwrap())
+        })
+        .collect();
+    assert_eq!(points.len(), 5);
+    for (p, id) in points.iter().zip(&arch.grains) {
+        let s = g.slot(*id).unwrap();
+        let (px, py) = m.px(g.x[s], g.y[s]);
+        assert!((p.0 - px).abs() < 0.02 && (p.1 - py).abs() < 0.02);
+    }
+    // PNG: inside an arch grain, away from the chain, the arch's orange; inside the others their blue.
+    let png = Pixmap::decode_png(&std::fs::read(&png_path).unwrap()).unwrap();
+    let free_fill = parse_hex(&circles[n_fixed].attrs["fill"]);
+    assert_ne!(free_fill, arch_fill());
+    for slot in 0..g.n_free {
+        let (cx, cy) = m.px(g.x[slot], g.y[slot]);
+        let r = 0.45 * g.radius[slot] * m.s;
+        // Of eight points at 0.45 R around the centre, the one farthest from the chain.
+        let p = (0..8)
+            .map(|k| {
+                let a = k as f64 * std::f64::consts::FRAC_PI_4;
+                (cx + r * a.cos(), cy + r * a.sin())
+            })
+            .max_by(|&a, &b| {
+                let d = |p| {
+                    points
+                        .windows(2)
+                        .map(|w| to_segment(p, w[0], w[1]))
+                        .fold(f64::INFINITY, f64::min)
+                };
+                d(a).total_cmp(&d(b))
+            })
+            .unwrap();
+        let got = pixel(&png, p.0, p.1);
+        if in_arch(slot) {
+            assert_eq!(got, arch_fill(), "arch slot {slot}");
+        } else {
+            assert_eq!(got, free_fill, "slot {slot}");
+        }
+    }
+    // Coloured by contacts, an arch grain keeps its colour inside an orange ring.
+    let coloured = RenderOptions {
+        by: ColourBy::Contacts,
+        ..opts
+    };
+    render_views(&[view], &coloured, &svg_path).unwrap();
+    let svg = Svg::read(&svg_path);
+    let circles = svg.of("circle");
+    let counts = contact_counts(&g, &overlapping_pairs(&g));
+    let max = *counts[..g.n_free].iter().max().unwrap() as f64;
+    for slot in 0..g.n_free {
+        let c = &circles[n_fixed + slot];
+        assert_eq!(
+            c.attrs["fill"],
+            hex(colour_scale(counts[slot] as f64 / max))
+        );
+        assert_eq!(c.attrs["stroke"] == "#b84a00", in_arch(slot), "slot {slot}");
+    }
 }
 
 // Time-series plots (plot.rs) share this file: they are pictures too.

@@ -178,6 +178,36 @@ pub fn export(grains: &Grains, format: ExportFormat, path: &Path) -> Result<()> 
     atomic_write(path, text.as_bytes())
 }
 
+/// The XML `.vtu` text of `grains` (what [`export`] writes for a `.vtu` path), for the frames of a series.
+/// The state must have passed [`validate`].
+pub fn vtu_text(grains: &Grains) -> String {
+    vtu(grains, &contact_counts(grains, &overlapping_pairs(grains)))
+}
+
+/// Writes a ParaView collection (`.pvd`) of a time series atomically: one `DataSet` per `(time, file)`, the
+/// file named relative to the collection's folder. ParaView opens it as one source whose time steps are the
+/// frames (File > Open, then Play).
+pub fn write_pvd(path: &Path, frames: &[(f64, String)]) -> Result<()> {
+    let mut s = String::with_capacity(80 * frames.len() + 256);
+    s.push_str(
+        "<?xml version=\"1.0\"?>\n<VTKFile type=\"Collection\" version=\"0.1\" byte_order=\"LittleEndian\">\n\
+         <Collection>\n",
+    );
+    for (t, file) in frames {
+        let file = file
+            .replace('&', "&amp;")
+            .replace('"', "&quot;")
+            .replace('<', "&lt;");
+        let _ = writeln!(
+            s,
+            "<DataSet timestep=\"{}\" group=\"\" part=\"0\" file=\"{file}\"/>",
+            num(*t)
+        );
+    }
+    s.push_str("</Collection>\n</VTKFile>\n");
+    atomic_write(path, s.as_bytes())
+}
+
 /// Lower-case extension of `path`.
 pub(crate) fn extension(path: &Path) -> Option<String> {
     path.extension()

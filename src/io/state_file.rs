@@ -25,9 +25,17 @@ pub struct LoadedState {
     pub grains: Grains,
     /// Normal stiffness k_n of the laws that produced the state, when the file records them (checkpoints).
     pub k_n: Option<f64>,
+    /// Simulated time of the state.
+    pub time: f64,
+    /// A checkpoint's scenario (the deposition scenario of a pile), as stored; `Null` for a final state.
+    pub scenario: serde_json::Value,
+    /// A checkpoint's protocol progress (a deposition's progress and report, or `{"discharge": result}`),
+    /// as stored; `Null` for a final state.
+    pub protocol: serde_json::Value,
 }
 
-/// Reads a checkpoint or a `final_state.json` (module docs): the grains and, for a checkpoint, its k_n.
+/// Reads a checkpoint or a `final_state.json` (module docs): the grains, the time and, for a checkpoint, its
+/// k_n, scenario and protocol progress.
 pub fn load(path: &Path) -> Result<LoadedState> {
     let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
     let magic =
@@ -40,6 +48,9 @@ pub fn load(path: &Path) -> Result<LoadedState> {
         return Ok(LoadedState {
             grains: cp.grains,
             k_n: Some(cp.settings.laws.normal.k_n),
+            time: cp.time,
+            scenario: cp.scenario,
+            protocol: cp.protocol,
         });
     }
     let text = std::str::from_utf8(&bytes).map_err(|_| unrecognised(path, "it is binary"))?;
@@ -50,7 +61,13 @@ pub fn load(path: &Path) -> Result<LoadedState> {
         )
     })?;
     let grains = grains_from_final_state(&fin)?;
-    Ok(LoadedState { grains, k_n: None })
+    Ok(LoadedState {
+        grains,
+        k_n: None,
+        time: fin.time,
+        scenario: serde_json::Value::Null,
+        protocol: serde_json::Value::Null,
+    })
 }
 
 fn unrecognised(path: &Path, why: &str) -> Error {

@@ -412,6 +412,7 @@ impl Deposition {
             },
             cancel: opts.cancel.clone(),
             display: driver::spinner(opts.progress, "deposition"),
+            frames: opts.frames.clone(),
         };
         let rain = &mut self.rain;
         rain.checkpoint_path = opts.checkpoint.clone();

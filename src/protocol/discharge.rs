@@ -218,6 +218,7 @@ pub fn discharge(
         }),
         cancel: opts.cancel.clone(),
         display: driver::spinner(opts.progress, &format!("discharge w = {width}")),
+        frames: opts.frames.clone(),
         ..Driver::default()
     };
     let mut flow = Outflow {

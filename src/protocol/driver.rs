@@ -10,7 +10,7 @@
 //!    4. the progress display shows [`Protocol::status`];
 //!    5. [`Protocol::checkpoint`] writes a checkpoint if one is due;
 //! 3. **session limits**: a cancel request ([`Cancel`]) or the stop time or step ([`Until`]) pause the run;
-//! 4. **one engine step**;
+//! 4. **one engine step**, after the frame recorder ([`Driver::frames`]) has seen the state if a frame is due;
 //! 5. the **overlap guard** ([`Guard`], [`super::overlap`]): the deepest contacts of the step are recorded
 //!    ([`Protocol::max_overlap`]) and one beyond its limit stops the run with an error (MODEL §3.1, §5.1).
 //!
@@ -31,6 +31,7 @@ use super::equilibrium::{self, EquilibriumReport};
 pub use super::overlap::{Guard, MaxOverlap};
 use crate::engine::Engine;
 use crate::error::{Error, Result};
+use crate::io::frames::SharedFrames;
 use crate::state::GrainId;
 
 /// A cancel request, shared by clones: set it from anywhere (a SIGINT handler, another thread) and the run
@@ -176,6 +177,9 @@ pub struct Driver {
     pub cancel: Cancel,
     /// Progress display ([`spinner`], [`bar`], or hidden).
     pub display: Option<ProgressBar>,
+    /// A frame series (`--frames`): shown the grains before every step, it takes a frame every T of simulated
+    /// time ([`crate::io::frames`]).
+    pub frames: Option<SharedFrames>,
 }
 
 impl Driver {
@@ -236,7 +240,13 @@ impl Driver {
             if self.until.reached(engine) {
                 return Ok(Stop::Paused);
             }
-            // 4. One step.
+            // 4. One step (a frame first, when one is due).
+            if let Some(frames) = &self.frames {
+                frames
+                    .lock()
+                    .unwrap_or_else(|poisoned| poisoned.into_inner())
+                    .observe(engine.grains(), engine.time(), engine.dt())?;
+            }
             *particle_steps += engine.grains().len() as u64;
             engine.step();
             // 5. The overlap guard.

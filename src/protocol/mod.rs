@@ -54,6 +54,8 @@ pub struct ProtocolOptions {
     pub checkpoint: Option<PathBuf>,
     /// Stops the run before its next step once set (a deposition writes its checkpoint, resumable).
     pub cancel: Cancel,
+    /// A frame series to feed every step ([`driver::Driver::frames`]); the caller finishes it.
+    pub frames: Option<crate::io::frames::SharedFrames>,
 }
 
 /// A deposition scenario as written, `{"deposition": {...}, "laws": {...}, "engine": "native", "seed": 1}`.

@@ -8,7 +8,7 @@ use clap::Args;
 use granpile_hooks::rolling::{ContactLengthRule, RollingConfig};
 use granpile_hooks::LawConfig;
 
-use super::{check_out_file, check_picture, precision_name, say, say_json, whole};
+use super::{check_out_file, check_picture, frames, precision_name, say, say_json, whole};
 use crate::check;
 use crate::engine::EngineKind;
 use crate::error::{Error, Result};
@@ -51,6 +51,18 @@ pub struct DepositArgs {
     /// No progress display.
     #[arg(long)]
     pub quiet: bool,
+    /// Write a frame series of the deposition into DIR: PNG frames, an animated GIF and a VTK series
+    /// (frames.pvd + .vtu) that ParaView plays as a movie.
+    #[arg(long, value_name = "DIR")]
+    pub frames: Option<PathBuf>,
+    /// Simulated time between frames, with --frames (default 5; at most 400 frames, see the docs).
+    #[arg(
+        long,
+        value_name = "T",
+        requires = "frames",
+        allow_negative_numbers = true
+    )]
+    pub every: Option<f64>,
 }
 
 /// Runs `granpile deposit`.
@@ -59,15 +71,21 @@ pub fn execute(a: DepositArgs) -> Result<()> {
     if let Some(p) = &a.picture {
         check_picture("--picture", p)?;
     }
+    frames::check_every(a.every)?;
     let scenario = scenario(&a)?;
+    let recorder = frames::deposit(a.frames.as_deref(), a.every, &scenario)?;
     let outcome = protocol::deposit_scenario(
         &scenario,
         &protocol::ProtocolOptions {
             progress: !a.quiet,
             checkpoint: Some(a.out.clone()),
+            frames: recorder.clone(),
             ..Default::default()
         },
-    )?;
+    );
+    let series = frames::finish_deposit(recorder, outcome.as_ref().ok(), &scenario);
+    let outcome = outcome?;
+    let series = series?;
     let r = &outcome.report;
     if let Some(p) = &a.picture {
         let opts = RenderOptions {
@@ -92,12 +110,18 @@ pub fn execute(a: DepositArgs) -> Result<()> {
     }
     if a.json {
         say_json(r);
+        if let Some(f) = &series {
+            eprintln!("{f}");
+        }
     } else {
         let mut text = format!("{}wrote {}", Report(&scenario.laws, r), a.out.display());
         if let Some(p) = &a.picture {
             text += &format!(" and {}", p.display());
         }
         text.push('\n');
+        if let Some(f) = &series {
+            text += &format!("{f}\n");
+        }
         say(&text);
     }
     Ok(())

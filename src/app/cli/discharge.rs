@@ -6,10 +6,11 @@ use std::path::{Path, PathBuf};
 
 use clap::Args;
 
-use super::{check_out_dir, say, say_json};
+use super::{check_out_dir, frames, say, say_json};
 use crate::check;
 use crate::error::{Error, Result};
 use crate::io::checkpoint::Checkpoint;
+use crate::io::frames::check_dir as check_frames_dir;
 use crate::protocol::orifice::{orifice, widest_orifice};
 use crate::protocol::{self, DischargeConfig, DischargeEnd, DischargeResult};
 
@@ -37,6 +38,18 @@ pub struct DischargeArgs {
     /// Write each remaining pile as `DIR/w<W>.ckpt`.
     #[arg(long, value_name = "DIR")]
     pub keep: Option<PathBuf>,
+    /// Write a frame series of the discharge into DIR (`DIR/w<W>/` for each of several widths): PNG frames,
+    /// an animated GIF and a VTK series (frames.pvd + .vtu) that ParaView plays as a movie.
+    #[arg(long, value_name = "DIR")]
+    pub frames: Option<PathBuf>,
+    /// Simulated time between frames, with --frames (default 0.5; at most 400 frames, see the docs).
+    #[arg(
+        long,
+        value_name = "T",
+        requires = "frames",
+        allow_negative_numbers = true
+    )]
+    pub every: Option<f64>,
 }
 
 /// Runs `granpile discharge`.
@@ -66,23 +79,46 @@ pub fn execute(a: DischargeArgs) -> Result<()> {
             ));
         }
     }
+    frames::check_every(a.every)?;
+    let several = a.widths.len() > 1;
+    if let Some(dir) = &a.frames {
+        for &w in &a.widths {
+            check_frames_dir("--frames", &frames::discharge_dir(dir, w, several))?;
+        }
+    }
     let cfg = DischargeConfig::default();
     let mut results: Vec<DischargeResult> = Vec::with_capacity(a.widths.len());
+    let mut series = Vec::new();
     for &w in &a.widths {
+        let dir = a
+            .frames
+            .as_ref()
+            .map(|d| frames::discharge_dir(d, w, several));
+        let recorder = frames::discharge(dir.as_deref(), a.every, &source, w)?;
         let opts = protocol::ProtocolOptions {
             progress: !a.quiet,
             checkpoint: a.keep.as_ref().map(|d| d.join(kept_name(w))),
+            frames: recorder.clone(),
             ..Default::default()
         };
-        results.push(protocol::discharge(&source, w, &cfg, &opts)?.result);
+        let outcome = protocol::discharge(&source, w, &cfg, &opts);
+        let finished = frames::finish_discharge(recorder, outcome.as_ref().ok(), &source);
+        results.push(outcome?.result);
+        series.extend(finished?);
     }
     if a.json {
         say_json(&results);
+        for f in &series {
+            eprintln!("{f}");
+        }
         return Ok(());
     }
     let mut text = Table(&a.checkpoint, &results).to_string();
     if let Some(dir) = &a.keep {
         text += &format!("kept the remaining piles in {}\n", dir.display());
+    }
+    for f in &series {
+        text += &format!("{f}\n");
     }
     say(&text);
     Ok(())

@@ -14,6 +14,7 @@ pub mod bench;
 pub mod deposit;
 pub mod discharge;
 pub mod export;
+pub mod frames;
 pub mod render;
 pub mod run;
 pub mod sweep;

@@ -1,15 +1,33 @@
 //! `granpile render`: one or several piles drawn as PNG or SVG.
+//!
+//! Each pile's header says what the file records (the captions below), and the picture has a title (`--title`,
+//! or the files and what they hold). The arch of a clogged discharge ([`find_arch`]) is highlighted
+//! automatically; `--arch` looks for one in every pile.
+//!
+//! Captions, with lengths in d (h and h0 to one decimal):
+//! - a deposited pile: `L = 50 d · fixed · 325 grains · h0 = 12.2 d` (`· time_limit` when it did not reach
+//!   equilibrium; an unfinished deposition says its phase and rows);
+//! - a kept discharge: `w = 4 d · clogged, h = 6.7 d (h0 = 12.2 d) · 23 discharged · L = 50 d, fixed`;
+//! - a run's final state: `t = 2.00 · 3 free grains`;
+//! - the arch: `arch: 7 grains, span 5.2 d`.
 
 use std::path::{Path, PathBuf};
 
 use clap::builder::TypedValueParser;
 use clap::Args;
 
+use granpile_hooks::rolling::{ContactLengthRule, RollingConfig};
+use granpile_hooks::LawConfig;
+
 use super::{check_picture, say, whole};
 use crate::error::{Error, Result};
-use crate::io::render::{self, ColourBy, RenderOptions};
-use crate::io::state_file;
-use crate::state::Grains;
+use crate::io::render::{self, ArchMark, ColourBy, PileView, RenderOptions};
+use crate::io::state_file::{self, LoadedState};
+use crate::protocol::arch::{find_arch, Arch};
+use crate::protocol::deposit::DepositionProgress;
+use crate::protocol::{
+    DepositionEnd, DepositionReport, DepositionSpec, DischargeEnd, DischargeResult,
+};
 
 /// `granpile render`.
 #[derive(Debug, Args)]
@@ -29,6 +47,12 @@ pub struct RenderArgs {
     /// Draw each free grain's orientation as a tick from centre to rim.
     #[arg(long)]
     pub ticks: bool,
+    /// Highlight the arch over the orifice in every pile (a clogged discharge's is highlighted without it).
+    #[arg(long)]
+    pub arch: bool,
+    /// Leave out the axes and the scale bar.
+    #[arg(long = "no-axes")]
+    pub no_axes: bool,
     /// Picture width in pixels (PNG) or user units (SVG), 200 to 16384.
     #[arg(long, value_name = "PX", default_value_t = 1600, allow_negative_numbers = true,
           value_parser = whole(0, u32::MAX as u64).map(|n| n as u32))]
@@ -41,10 +65,11 @@ pub struct RenderArgs {
         allow_hyphen_values = true
     )]
     pub width: Option<String>,
-    /// Title above the picture.
+    /// Title above the picture (default: the files and what they hold).
     #[arg(long, value_name = "T")]
     pub title: Option<String>,
-    /// Label of each STATE, in order (default: the file stem, or the folder of a final_state.json).
+    /// Label of each STATE, in order (default: the file stem, or the folder of a final_state.json; a single
+    /// STATE has none).
     #[arg(long = "label", value_name = "L")]
     pub labels: Vec<String>,
 }
@@ -100,36 +125,191 @@ pub fn execute(a: RenderArgs) -> Result<()> {
             }
         }
     };
+    let described: Vec<Described> = states.iter().map(describe).collect();
+    let title = a.title.clone().unwrap_or_else(|| {
+        if states.len() == 1 {
+            format!("{}: {}", shown_name(&a.states[0]), described[0].what)
+        } else {
+            format!(
+                "{} piles at one scale: {}",
+                states.len(),
+                a.states
+                    .iter()
+                    .map(|p| shown_name(p))
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            )
+        }
+    });
     let opts = RenderOptions {
         by: a.by,
         k_n,
         ticks: a.ticks,
         width: a.px,
-        title: a.title.clone(),
+        title: Some(title),
+        axes: !a.no_axes,
+        view: None,
     };
-    let drawn = if states.len() == 1 && a.labels.is_empty() {
-        render::render(&states[0].grains, &opts, &a.out)
+    let labels: Vec<String> = if !a.labels.is_empty() {
+        a.labels.clone()
+    } else if states.len() == 1 {
+        vec![String::new()]
     } else {
-        let labels: Vec<String> = if a.labels.is_empty() {
-            a.states.iter().map(|p| default_label(p)).collect()
-        } else {
-            a.labels.clone()
-        };
-        let piles: Vec<(&str, &Grains)> = labels
-            .iter()
-            .zip(&states)
-            .map(|(l, s)| (l.as_str(), &s.grains))
-            .collect();
-        render::render_many(&piles, &opts, &a.out)
+        a.states.iter().map(|p| default_label(p)).collect()
     };
-    drawn.map_err(px_flag)?;
+    let views: Vec<PileView> = states
+        .iter()
+        .zip(&described)
+        .zip(labels)
+        .map(|((s, d), label)| PileView {
+            grains: &s.grains,
+            label,
+            caption: d.caption.clone(),
+            arch: (a.arch || d.clogged).then(|| arch_mark(find_arch(&s.grains).as_ref())),
+        })
+        .collect();
+    render::render_views(&views, &opts, &a.out).map_err(px_flag)?;
+    let arches: Vec<&str> = views
+        .iter()
+        .filter_map(|v| v.arch.as_ref().map(|m| m.caption.as_str()))
+        .collect();
     say(&format!(
-        "wrote {} ({} pile{})\n",
+        "wrote {} ({} pile{}{})\n",
         a.out.display(),
         states.len(),
-        if states.len() == 1 { "" } else { "s" }
+        if states.len() == 1 { "" } else { "s" },
+        if arches.is_empty() {
+            String::new()
+        } else {
+            format!("; {}", arches.join("; "))
+        }
     ));
     Ok(())
+}
+
+/// What a state file holds, in words.
+struct Described {
+    /// For the title: `pile after deposition, seed 1`, `pile after discharge through w = 4 d`, ….
+    what: String,
+    /// The pile's caption (module docs).
+    caption: String,
+    /// A discharge that ended clogged: its arch is highlighted.
+    clogged: bool,
+}
+
+fn describe(s: &LoadedState) -> Described {
+    let spec: Option<DepositionSpec> = serde_json::from_value(s.scenario.clone()).ok();
+    let model = spec.as_ref().map(|sp| model_name(&sp.laws));
+    if let Some(d) = s.protocol.get("discharge") {
+        if let Ok(r) = serde_json::from_value::<DischargeResult>(d.clone()) {
+            return Described {
+                what: format!("pile after discharge through w = {} d", r.width),
+                caption: discharge_caption(&r, model.as_deref()),
+                clogged: r.outcome == DischargeEnd::Clogged,
+            };
+        }
+    }
+    if let (Some(spec), Ok(p)) = (
+        &spec,
+        serde_json::from_value::<DepositionProgress>(s.protocol.clone()),
+    ) {
+        let caption = match &p.report {
+            Some(r) => deposition_caption(&spec.laws, r),
+            None => format!(
+                "L = {} d · {} · deposition in progress ({} phase, {} rows, t = {:.1})",
+                spec.deposition.length,
+                model_name(&spec.laws),
+                p.phase,
+                p.rows,
+                s.time
+            ),
+        };
+        return Described {
+            what: format!("pile after deposition, seed {}", spec.seed),
+            caption,
+            clogged: false,
+        };
+    }
+    if s.scenario.is_null() {
+        Described {
+            what: format!("final state of `granpile run`, t = {:.2}", s.time),
+            caption: format!("t = {:.2} · {} free grains", s.time, s.grains.n_free),
+            clogged: false,
+        }
+    } else {
+        Described {
+            what: format!("checkpoint at t = {:.2}", s.time),
+            caption: format!("t = {:.2} · {} free grains", s.time, s.grains.n_free),
+            clogged: false,
+        }
+    }
+}
+
+/// The rolling-resistance model of a law set: `none`, `fixed` (`fixed l_c = …` off the paper's 0.05),
+/// `contact-length` (`contact-length (overlap)` for the overlap reading).
+pub fn model_name(laws: &LawConfig) -> String {
+    match laws.rolling {
+        RollingConfig::None => "none".into(),
+        RollingConfig::Fixed { l_c: 0.05, .. } => "fixed".into(),
+        RollingConfig::Fixed { l_c, .. } => format!("fixed l_c = {l_c}"),
+        RollingConfig::ContactLength {
+            rule: ContactLengthRule::Chord,
+            ..
+        } => "contact-length".into(),
+        RollingConfig::ContactLength {
+            rule: ContactLengthRule::Overlap,
+            ..
+        } => "contact-length (overlap)".into(),
+    }
+}
+
+/// `L = 50 d · fixed · 325 grains · h0 = 12.2 d`, and `· time_limit` when the deposition did not reach
+/// equilibrium.
+pub fn deposition_caption(laws: &LawConfig, r: &DepositionReport) -> String {
+    let mut s = format!(
+        "L = {} d · {} · {} grains · h0 = {:.1} d",
+        r.length,
+        model_name(laws),
+        r.grains_in_pile,
+        r.h0
+    );
+    if r.outcome != DepositionEnd::Equilibrium {
+        s += &format!(" · {}", r.outcome);
+    }
+    s
+}
+
+/// `w = 4 d · clogged, h = 6.7 d (h0 = 12.2 d) · 23 discharged · L = 50 d, fixed` (the model when known).
+pub fn discharge_caption(r: &DischargeResult, model: Option<&str>) -> String {
+    format!(
+        "w = {} d · {}, h = {:.1} d (h0 = {:.1} d) · {} discharged · L = {} d{}",
+        r.width,
+        r.outcome,
+        r.h,
+        r.h0,
+        r.discharged,
+        r.length,
+        model.map_or(String::new(), |m| format!(", {m}"))
+    )
+}
+
+/// `arch: 7 grains, span 5.2 d`.
+pub fn arch_caption(a: &Arch) -> String {
+    format!("arch: {} grains, span {:.1} d", a.grains.len(), a.span)
+}
+
+/// The highlight of an arch, or a caption saying there is none.
+pub fn arch_mark(a: Option<&Arch>) -> ArchMark {
+    match a {
+        Some(a) => ArchMark {
+            grains: a.grains.clone(),
+            caption: arch_caption(a),
+        },
+        None => ArchMark {
+            grains: Vec::new(),
+            caption: "no arch spans the orifice".into(),
+        },
+    }
 }
 
 /// The renderer names the picture width `--width` in its refusals; on this command line it is `--px`.
@@ -141,6 +321,18 @@ fn px_flag(e: Error) -> Error {
             message: message.replace("--width", "--px"),
         },
         e => e,
+    }
+}
+
+/// A file's name as the title shows it: the file name, with its folder for a `final_state.json`.
+fn shown_name(path: &Path) -> String {
+    let name = path
+        .file_name()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    match path.parent().and_then(|p| p.file_name()) {
+        Some(dir) if name == "final_state.json" => format!("{}/{name}", dir.to_string_lossy()),
+        _ => name,
     }
 }
 
