@@ -6,8 +6,9 @@
 //! `remove_below` (checked every [`REMOVAL_CHECK_EVERY`] steps at most, counted from the last series row),
 //! stops on a contact beyond `overlap_guard`, then writes, each atomically through [`crate::io::fsio`]:
 //! - `series.csv`: `step,t,kinetic_energy,contacts,max_overlap`;
-//! - `summary.json`: [`Summary`];
-//! - `final_state.json`: [`FinalState`] (unless `outputs.final_state` is false).
+//! - `summary.json`: [`Summary`], with the grains removed and whether the scene came to rest ([`Rest`]);
+//! - `final_state.json`: [`FinalState`] (unless `outputs.final_state` is false);
+//! - `final_state.png`: a picture of the final state ([`crate::io::render`]), when grains are left.
 
 use std::fmt;
 use std::path::{Path, PathBuf};
@@ -20,9 +21,11 @@ use granpile_hooks::ModeBound;
 use crate::engine::{self, ContactRecord, Engine, EngineKind, Precision, StageTimes};
 use crate::error::Result;
 use crate::io::fsio;
+use crate::io::render::{self, PileView, RenderOptions};
 use crate::protocol::driver::{self, Cancel, Driver, Found, Guard, Protocol, Stop};
+use crate::protocol::EquilibriumConfig;
 use crate::scenario::Scenario;
-use crate::state::GrainId;
+use crate::state::{GrainId, Grains};
 
 /// File names inside the output folder.
 pub const SERIES_FILE: &str = "series.csv";
@@ -33,6 +36,9 @@ pub const FINAL_STATE_FILE: &str = "final_state.json";
 
 /// Plot of the kinetic energy against time, written beside the series.
 pub const ENERGY_PLOT_FILE: &str = "kinetic_energy.png";
+
+/// Picture of the final state, written beside the series.
+pub const FINAL_PICTURE_FILE: &str = "final_state.png";
 
 /// Steps between two checks for grains below `remove_below` (at most; series rows also end a chunk).
 pub const REMOVAL_CHECK_EVERY: u64 = 100;
@@ -143,6 +149,57 @@ pub struct Summary {
     /// Fingerprint of the final state ([`crate::state::Grains::state_hash_hex`]): runs that agree bit for
     /// bit have the same.
     pub state_hash: String,
+    /// Whether the scene came to rest.
+    pub rest: Rest,
+}
+
+/// Whether a scene came to rest: its kinetic energy per free grain against the threshold of the study's first
+/// equilibrium criterion (MODEL §5.3; [`EquilibriumConfig::kinetic_energy`], 1e-8 m_max g d). The other
+/// criteria (forces, sliding, the substrate's reaction) need a pile on a substrate; this one says whether
+/// anything still moves.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct Rest {
+    /// Kinetic energy per free grain at the end (m_max g d; 0 without free grains).
+    pub kinetic_energy_per_grain: f64,
+    /// The threshold.
+    pub threshold: f64,
+    /// Below it.
+    pub at_rest: bool,
+}
+
+impl Rest {
+    /// The rest of `grains` against the default threshold.
+    pub fn of(grains: &crate::state::Grains) -> Self {
+        let threshold = EquilibriumConfig::default().kinetic_energy;
+        let kinetic_energy_per_grain = if grains.n_free == 0 {
+            0.0
+        } else {
+            grains.kinetic_energy() / grains.n_free as f64
+        };
+        Self {
+            kinetic_energy_per_grain,
+            threshold,
+            at_rest: kinetic_energy_per_grain < threshold,
+        }
+    }
+}
+
+impl Summary {
+    /// `removed: 3 grains below remove_below; at rest: yes (kinetic energy per free grain 2.1e-12 < 1e-8
+    /// m_max g d)`, or `at rest: no (… ≥ …)`.
+    pub fn rest_line(&self) -> String {
+        let r = &self.rest;
+        format!(
+            "removed: {} grain{} below remove_below; at rest: {} (kinetic energy per free grain {:.2e} {} {:.0e} \
+             m_max g d)",
+            self.removed,
+            if self.removed == 1 { "" } else { "s" },
+            if r.at_rest { "yes" } else { "no" },
+            r.kinetic_energy_per_grain,
+            if r.at_rest { "<" } else { "≥" },
+            r.threshold
+        )
+    }
 }
 
 impl fmt::Display for Summary {
@@ -170,7 +227,8 @@ impl fmt::Display for Summary {
             f,
             "final: kinetic energy {:.4e}, {} contacts, max overlap {:.3e}, state {}",
             self.final_kinetic_energy, self.contacts, self.max_overlap, self.state_hash
-        )
+        )?;
+        writeln!(f, "{}", self.rest_line())
     }
 }
 
@@ -362,6 +420,7 @@ pub fn run(scenario: &Scenario, opts: &RunOptions) -> Result<RunReport> {
         laws,
         stability: prepared.bounds,
         state_hash: g.state_hash_hex(),
+        rest: Rest::of(g),
     };
     let report = RunReport {
         summary,
@@ -370,8 +429,43 @@ pub fn run(scenario: &Scenario, opts: &RunOptions) -> Result<RunReport> {
     };
     if let Some(dir) = &opts.out_dir {
         write_outputs(dir, scenario, &report)?;
+        if !g.is_empty() {
+            write_picture(&dir.join(FINAL_PICTURE_FILE), scenario, &report.summary, g)?;
+        }
     }
     Ok(report)
+}
+
+/// Draws the final state: the scenario and time in the title, the grains left, the removed ones and the rest
+/// in the caption.
+fn write_picture(path: &Path, scenario: &Scenario, s: &Summary, g: &Grains) -> Result<()> {
+    let caption = format!(
+        "t = {:.2} · {} free grains · {} removed · {}",
+        s.simulated_time,
+        s.free_grains,
+        s.removed,
+        if s.rest.at_rest {
+            "at rest".to_string()
+        } else {
+            format!(
+                "still moving (kinetic energy per grain {:.1e})",
+                s.rest.kinetic_energy_per_grain
+            )
+        }
+    );
+    let opts = RenderOptions {
+        k_n: scenario.laws.normal.k_n,
+        title: Some(format!("{}: final state", scenario.name)),
+        ..RenderOptions::default()
+    };
+    render::render_views(
+        &[PileView {
+            caption,
+            ..PileView::new(g)
+        }],
+        &opts,
+        path,
+    )
 }
 
 /// Writes series.csv, summary.json and (if asked for) final_state.json into `dir`.

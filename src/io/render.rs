@@ -712,6 +712,8 @@ const TITLE_SIZE: f64 = 18.0;
 const LABEL_SIZE: f64 = 15.0;
 const CAPTION_SIZE: f64 = 14.0;
 const HEADER_LINE: f64 = 21.0;
+/// Space between a header and the world box below it.
+const HEADER_BELOW: f64 = 6.0;
 /// Space between header pieces on one line.
 const HEADER_GAP: f64 = 18.0;
 const TICK_SIZE: f64 = 12.0;
@@ -783,7 +785,14 @@ impl Scene {
             .zip(&boxes)
             .map(|(p, b)| wrap_header(&font, &p.header(), axis_left + (b[1] - b[0]) * scale))
             .collect();
-        let header_h = |lines: usize| lines as f64 * HEADER_LINE;
+        // A header keeps clear of the y axis's top tick label.
+        let header_h = |lines: usize| {
+            if lines == 0 {
+                0.0
+            } else {
+                lines as f64 * HEADER_LINE + HEADER_BELOW
+            }
+        };
         let row_header = headers.iter().map(Vec::len).max().unwrap_or(0);
         let fixed_h = 2.0 * PAD
             + title_h
@@ -867,7 +876,7 @@ impl Scene {
             };
             let n_lines = f.header.len() as f64;
             for (line, pieces) in f.header.iter().enumerate() {
-                let y = origin[1] - (n_lines - line as f64) * HEADER_LINE + 15.0;
+                let y = origin[1] - HEADER_BELOW - (n_lines - line as f64) * HEADER_LINE + 15.0;
                 for (dx, text, colour, size) in pieces {
                     c.text(
                         origin[0] - axis_left + dx,

@@ -7,7 +7,8 @@ use clap::Args;
 
 use super::{check_out_dir, precision_name, say};
 use crate::app::run::{
-    self, RunOptions, Summary, ENERGY_PLOT_FILE, FINAL_STATE_FILE, SERIES_FILE, SUMMARY_FILE,
+    self, RunOptions, Summary, ENERGY_PLOT_FILE, FINAL_PICTURE_FILE, FINAL_STATE_FILE, SERIES_FILE,
+    SUMMARY_FILE,
 };
 use crate::engine::{EngineKind, Precision};
 use crate::error::Result;
@@ -67,9 +68,13 @@ pub fn execute(a: RunArgs) -> Result<()> {
     if scenario.outputs.final_state {
         files.push(FINAL_STATE_FILE);
     }
+    if out.join(FINAL_PICTURE_FILE).exists() {
+        files.push(FINAL_PICTURE_FILE);
+    }
     say(&format!(
-        "{}\nwrote {} in {}\n",
+        "{}\n{}\nwrote {} in {}\n",
         SummaryText(&report.summary),
+        report.summary.rest_line(),
         files.join(", "),
         out.display()
     ));
