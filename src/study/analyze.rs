@@ -17,6 +17,11 @@
 //! Lengths whose piles do not stand (median h0 below `min_h0`), or whose σ_h peaks at the first or last
 //! width measured (the grid does not bracket the transition, so the "peak" is only a bound), are reported
 //! but left out of the fits of w_t(L) ([`super::fit`]).
+//!
+//! The arches (MODEL §6.4): per model label, the clogged discharges whose record carries its arch, pooled
+//! over L, give per width the mean ± sample standard deviation of the arch's grains, span and height, and
+//! over all widths the distribution of the number of grains ([`ArchAnalysis`]). A clogged record without an
+//! arch (no chain found, or written before records carried arches) is counted as such.
 
 use std::collections::{BTreeMap, BTreeSet};
 
@@ -25,7 +30,7 @@ use rand_chacha::ChaCha8Rng;
 use serde::Serialize;
 
 use super::fit::{self, LinearFit, Point, PowerFit};
-use super::results::{Dataset, FileSummary, ModelLabel, Outcome, Record};
+use super::results::{ArchRecord, Dataset, FileSummary, ModelLabel, Outcome, Record};
 use super::stats::{self, Z95};
 
 /// Default lower bound of the median h0 of a length, in d.
@@ -236,6 +241,119 @@ pub struct Fits {
     pub notes: Vec<String>,
 }
 
+/// Mean and sample standard deviation of a sample.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct Moments {
+    /// The mean.
+    pub mean: f64,
+    /// The sample standard deviation (n − 1; `None` for one value).
+    pub sd: Option<f64>,
+}
+
+impl Moments {
+    /// The moments of `v`, `None` when it is empty.
+    pub fn of(v: &[f64]) -> Option<Self> {
+        Some(Self {
+            mean: stats::mean(v)?,
+            sd: stats::sample_sd(v),
+        })
+    }
+}
+
+/// The arches of one model label at one width (all L).
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct ArchWidthStats {
+    /// Orifice width w.
+    pub width: f64,
+    /// Clogged discharges at this width.
+    pub clogged: usize,
+    /// Of which carry their arch (the statistics below are over these).
+    pub with_arch: usize,
+    /// Grains in the arch.
+    pub grains: Option<Moments>,
+    /// Edge-to-edge span, d.
+    pub span: Option<Moments>,
+    /// Highest grain top, d.
+    pub height: Option<Moments>,
+}
+
+/// How many arches had a given number of grains.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+pub struct ArchCount {
+    /// Grains in the arch.
+    pub grains: usize,
+    /// Arches with that many.
+    pub count: usize,
+}
+
+/// The arches of one model label (module docs).
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct ArchAnalysis {
+    /// Clogged discharges (all L, all w).
+    pub clogged: usize,
+    /// Of which carry their arch.
+    pub with_arch: usize,
+    /// Grains per arch over all widths.
+    pub grains: Option<Moments>,
+    /// Per width with a clogged discharge, in increasing w.
+    pub per_width: Vec<ArchWidthStats>,
+    /// The distribution of grains per arch, every count from the fewest to the most (zeros included).
+    pub histogram: Vec<ArchCount>,
+}
+
+/// The arch statistics of a model label's records (module docs).
+pub fn arch_analysis(rs: &[&Record]) -> ArchAnalysis {
+    let clogged: Vec<&Record> = rs
+        .iter()
+        .copied()
+        .filter(|r| r.outcome == Outcome::Clogged)
+        .collect();
+    let arches =
+        |rs: &[&Record]| -> Vec<ArchRecord> { rs.iter().filter_map(|r| r.arch.clone()).collect() };
+    let column =
+        |a: &[ArchRecord], f: fn(&ArchRecord) -> f64| -> Vec<f64> { a.iter().map(f).collect() };
+    let mut widths: BTreeMap<u64, Vec<&Record>> = BTreeMap::new();
+    for r in &clogged {
+        // Widths are > 0, whose bit patterns order like their values.
+        widths.entry(r.width.to_bits()).or_default().push(r);
+    }
+    let per_width = widths
+        .into_iter()
+        .map(|(w, rs)| {
+            let a = arches(&rs);
+            ArchWidthStats {
+                width: f64::from_bits(w),
+                clogged: rs.len(),
+                with_arch: a.len(),
+                grains: Moments::of(&column(&a, |a| a.grains as f64)),
+                span: Moments::of(&column(&a, |a| a.span)),
+                height: Moments::of(&column(&a, |a| a.height)),
+            }
+        })
+        .collect();
+    let all = arches(&clogged);
+    let mut counts: BTreeMap<usize, usize> = BTreeMap::new();
+    for a in &all {
+        *counts.entry(a.grains).or_default() += 1;
+    }
+    let histogram = match (counts.keys().next(), counts.keys().next_back()) {
+        (Some(&lo), Some(&hi)) => (lo..=hi)
+            .map(|g| ArchCount {
+                grains: g,
+                count: counts.get(&g).copied().unwrap_or(0),
+            })
+            .collect(),
+        _ => Vec::new(),
+    };
+    ArchAnalysis {
+        clogged: clogged.len(),
+        with_arch: all.len(),
+        grains: Moments::of(&column(&all, |a| a.grains as f64)),
+        per_width,
+        histogram,
+    }
+}
+
 /// The analysis of one model label.
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct ModelAnalysis {
@@ -257,6 +375,8 @@ pub struct ModelAnalysis {
     pub fits: Fits,
     /// Per length, in increasing L.
     pub lengths: Vec<LengthAnalysis>,
+    /// The clogging arches, all lengths pooled.
+    pub arches: ArchAnalysis,
 }
 
 /// What was read.
@@ -299,11 +419,13 @@ pub fn analyze(data: &Dataset, opts: &Options) -> Analysis {
     let models = groups
         .into_iter()
         .map(|(label, lengths)| {
+            let all: Vec<&Record> = lengths.values().flatten().copied().collect();
+            let arches = arch_analysis(&all);
             let lengths: Vec<LengthAnalysis> = lengths
                 .values()
                 .map(|rs| length_analysis(&label, rs, opts, &mut warnings))
                 .collect();
-            model_analysis(&label, lengths)
+            model_analysis(&label, lengths, arches)
         })
         .collect();
     Analysis {
@@ -318,7 +440,11 @@ pub fn analyze(data: &Dataset, opts: &Options) -> Analysis {
     }
 }
 
-fn model_analysis(label: &ModelLabel, lengths: Vec<LengthAnalysis>) -> ModelAnalysis {
+fn model_analysis(
+    label: &ModelLabel,
+    lengths: Vec<LengthAnalysis>,
+    arches: ArchAnalysis,
+) -> ModelAnalysis {
     let w_t: Vec<WtEntry> = lengths
         .iter()
         .filter_map(|l| {
@@ -368,6 +494,7 @@ fn model_analysis(label: &ModelLabel, lengths: Vec<LengthAnalysis>) -> ModelAnal
             notes,
         },
         lengths,
+        arches,
     }
 }
 

@@ -1,6 +1,6 @@
 //! Figures of an analysis (MODEL §6), each written as PNG and SVG: per model label ⟨h⟩(w) with a ±σ_h band
 //! (one panel per L), P_clog(w) with Wilson intervals, the PDFs of h; and, over all models, w_t against 1/L
-//! with both fits.
+//! with both fits, and the histogram of the grains per clogging arch (one panel per model, MODEL §6.4).
 //!
 //! Text uses the DejaVu Sans font embedded from the `dejavu` crate, as in [`crate::io::plot`], so no system
 //! font is needed; each figure is drawn once per backend and written atomically.
@@ -512,13 +512,88 @@ impl Figure for WtFigure<'_> {
     }
 }
 
+/// Grains per arch, one panel per model label that has arches.
+struct ArchFigure<'a>(Vec<&'a ModelAnalysis>);
+
+impl Figure for ArchFigure<'_> {
+    fn size(&self) -> (u32, u32) {
+        panel_size(self.0.len())
+    }
+
+    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Draw {
+        root.fill(&WHITE).map_err(e)?;
+        let root = root
+            .titled(
+                "Grains per clogging arch (clogged discharges, all L and w)",
+                ("sans-serif", 24),
+            )
+            .map_err(e)?;
+        // One grain axis for every panel, so that the models compare at a glance.
+        let counts = self.0.iter().flat_map(|m| m.arches.histogram.iter());
+        let g0 = counts.clone().map(|c| c.grains).min().unwrap_or(1);
+        let g1 = counts.map(|c| c.grains).max().unwrap_or(1);
+        for (k, (area, m)) in panels(&root, self.0.len()).iter().zip(&self.0).enumerate() {
+            let a = &m.arches;
+            let top = a
+                .histogram
+                .iter()
+                .map(|c| c.count)
+                .max()
+                .unwrap_or(1)
+                .max(1);
+            let c = colour(k);
+            let mut chart = ChartBuilder::on(area)
+                .caption(
+                    format!(
+                        "{}: {} arches, {}",
+                        m.model,
+                        a.with_arch,
+                        a.grains.map_or("–".into(), |g| match g.sd {
+                            Some(sd) => format!("{:.2} ± {:.2} grains", g.mean, sd),
+                            None => format!("{:.2} grains", g.mean),
+                        })
+                    ),
+                    ("sans-serif", 18),
+                )
+                .margin(10)
+                .x_label_area_size(40)
+                .y_label_area_size(56)
+                .build_cartesian_2d(g0 as f64 - 0.6..g1 as f64 + 0.6, 0.0..1.08 * top as f64)
+                .map_err(e)?;
+            chart
+                .configure_mesh()
+                .x_desc("grains in the arch")
+                .y_desc("arches")
+                .disable_x_mesh()
+                .x_labels((g1 - g0 + 1).min(20))
+                .x_label_formatter(&|v| format!("{v:.0}"))
+                .y_label_formatter(&|v| format!("{v:.0}"))
+                .label_style(("sans-serif", 14))
+                .axis_desc_style(("sans-serif", 15))
+                .light_line_style(RGBColor(235, 235, 235))
+                .draw()
+                .map_err(e)?;
+            chart
+                .draw_series(a.histogram.iter().filter(|h| h.count > 0).map(|h| {
+                    let x = h.grains as f64;
+                    Rectangle::new([(x - 0.4, 0.0), (x + 0.4, h.count as f64)], c.filled())
+                }))
+                .map_err(e)?;
+        }
+        Ok(())
+    }
+}
+
 /// File stem of the w_t figure.
 pub const WT_STEM: &str = "w_t_vs_inv_L";
+/// File stem of the figure of grains per arch.
+pub const ARCH_STEM: &str = "arch_grains";
 
 /// Writes every figure of `analysis` into `dir` (PNG and SVG each); returns the files.
 ///
 /// Per model label `<slug>` ([`slug`]): `h_vs_w_<slug>`, `p_clog_<slug>`, `pdf_h_<slug>` (when it has PDFs);
-/// over all models: [`WT_STEM`] (when some length has a threshold).
+/// over all models: [`WT_STEM`] (when some length has a threshold) and [`ARCH_STEM`] (when some record
+/// carries an arch).
 pub fn write_all(analysis: &Analysis, dir: &Path) -> Result<Vec<PathBuf>> {
     let mut files = Vec::new();
     for m in &analysis.models {
@@ -531,6 +606,14 @@ pub fn write_all(analysis: &Analysis, dir: &Path) -> Result<Vec<PathBuf>> {
     }
     if analysis.models.iter().any(|m| !m.w_t.is_empty()) {
         files.extend(save(&WtFigure(&analysis.models), dir, WT_STEM)?);
+    }
+    let with_arches: Vec<&ModelAnalysis> = analysis
+        .models
+        .iter()
+        .filter(|m| m.arches.with_arch > 0)
+        .collect();
+    if !with_arches.is_empty() {
+        files.extend(save(&ArchFigure(with_arches), dir, ARCH_STEM)?);
     }
     Ok(files)
 }

@@ -2,7 +2,7 @@
 
 use std::fmt;
 
-use super::analyze::{Analysis, LengthAnalysis, ModelAnalysis, PeakMethod};
+use super::analyze::{Analysis, ArchAnalysis, LengthAnalysis, ModelAnalysis, Moments, PeakMethod};
 
 /// A markdown table with columns padded to a common width: numbers right-aligned, text (the first column
 /// and those whose header is in `TEXT_COLUMNS`) left-aligned.
@@ -56,6 +56,15 @@ fn num(v: Option<f64>, digits: usize) -> String {
 
 fn pm(v: f64, e: f64) -> String {
     format!("{v:.3} ± {e:.3}")
+}
+
+/// `mean ± sd` to two decimals, `mean` alone for one value, `–` for none.
+fn moments(m: Option<Moments>) -> String {
+    match m {
+        Some(Moments { mean, sd: Some(sd) }) => format!("{mean:.2} ± {sd:.2}"),
+        Some(Moments { mean, sd: None }) => format!("{mean:.2}"),
+        None => "–".into(),
+    }
 }
 
 impl fmt::Display for Analysis {
@@ -193,7 +202,73 @@ impl fmt::Display for ModelAnalysis {
         for l in &self.lengths {
             write!(f, "{l}")?;
         }
+        if self.arches.clogged > 0 {
+            write!(f, "{}", self.arches)?;
+        }
         Ok(())
+    }
+}
+
+impl fmt::Display for ArchAnalysis {
+    /// The arches of the clogged discharges (all L): per width, then the distribution of their grains.
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        writeln!(
+            f,
+            "### Arches (clogged discharges, all L; MODEL §6.4)\n\n{} clogged discharge(s), {} with their arch; \
+             grains per arch {}.\n",
+            self.clogged,
+            self.with_arch,
+            moments(self.grains)
+        )?;
+        if self.with_arch == 0 {
+            return writeln!(
+                f,
+                "No record carries its arch (results written before sweeps recorded arches, or no chain found).\n"
+            );
+        }
+        let rows: Vec<Vec<String>> = self
+            .per_width
+            .iter()
+            .map(|w| {
+                vec![
+                    format!("{}", w.width),
+                    w.clogged.to_string(),
+                    w.with_arch.to_string(),
+                    moments(w.grains),
+                    moments(w.span),
+                    moments(w.height),
+                ]
+            })
+            .collect();
+        f.write_str(&table(
+            &[
+                "w",
+                "clogged",
+                "with arch",
+                "grains",
+                "span (d)",
+                "height (d)",
+            ],
+            &rows,
+        ))?;
+        let peak = self
+            .histogram
+            .iter()
+            .map(|c| c.count)
+            .max()
+            .unwrap_or(0)
+            .max(1);
+        writeln!(f, "\nGrains per arch (all widths):\n```")?;
+        for c in &self.histogram {
+            writeln!(
+                f,
+                "{:>4} grains {:>6} {}",
+                c.grains,
+                c.count,
+                "#".repeat((40 * c.count).div_ceil(peak))
+            )?;
+        }
+        writeln!(f, "```\n")
     }
 }
 

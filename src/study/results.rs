@@ -10,7 +10,9 @@
 //! - Required: `model`, `rule` (may be `null`), `length`, `seed`, `width`, `gap` (may be `null`), `h0`, `h`,
 //!   `outcome`, `grains_before`, `discharged`, `engine`, `version`, `scenario_hash`. A nullable field must
 //!   still be present, so that a writer that forgot it is caught rather than read as "no value".
-//! - Optional: `variant` (default `""`), `deposition_wall_s`, `discharge_wall_s`.
+//! - Optional: `variant` (default `""`), `deposition_wall_s`, `discharge_wall_s`, `arch` (the clogging arch
+//!   of a clogged discharge, `{"grains": 7, "span": 5.2, "height": 3.1}` as the sweep writes it, MODEL §6.4;
+//!   `null` or absent when none was found or recorded).
 //! - Unknown fields are ignored (forward compatibility: a later sweep tool may add fields).
 //! - `model` is `none`, `fixed` or `contact_length` (`contact-length`, the spelling of `granpile deposit
 //!   --model`, is accepted too); `rule` is `chord` or `overlap` for `contact_length` and `null` otherwise.
@@ -88,6 +90,17 @@ pub enum Outcome {
     TimeLimit,
 }
 
+/// The clogging arch of a discharge (MODEL §6.4; [`crate::protocol::arch`]), as a sweep record carries it.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ArchRecord {
+    /// Grains in the arch, foot to foot.
+    pub grains: usize,
+    /// Edge-to-edge span, in d.
+    pub span: f64,
+    /// Highest grain top of the arch, in d above the substrate's centre line.
+    pub height: f64,
+}
+
 /// One discharge: one line of a results file (module docs).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Record {
@@ -130,6 +143,9 @@ pub struct Record {
     /// Wall time of the discharge, s.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub discharge_wall_s: Option<f64>,
+    /// The clogging arch, for a clogged discharge whose sweep found one.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub arch: Option<ArchRecord>,
 }
 
 impl Record {
@@ -165,6 +181,7 @@ impl Record {
         check(self.version == other.version, "version");
         check(self.scenario_hash == other.scenario_hash, "scenario_hash");
         check(self.variant == other.variant, "variant");
+        check(self.arch == other.arch, "arch");
         d
     }
 
@@ -199,6 +216,16 @@ impl Record {
         }
         if let Some(t) = self.discharge_wall_s {
             non_negative("discharge_wall_s", t, "s")?;
+        }
+        if let Some(a) = &self.arch {
+            if a.grains == 0 {
+                return Err((
+                    "arch.grains",
+                    "an arch has at least one grain, got 0".into(),
+                ));
+            }
+            non_negative("arch.span", a.span, "in d")?;
+            non_negative("arch.height", a.height, "in d")?;
         }
         if self.discharged > self.grains_before {
             return Err((
@@ -317,16 +344,20 @@ pub fn parse_line(line: &str) -> std::result::Result<Record, (String, String)> {
         };
         // serde reports a missing field at the enclosing object: take the name from the message.
         // A syntax error leaves the path unknown ("?"): no field to name, the column says where.
+        let missing = message
+            .split_once("missing field `")
+            .and_then(|(_, rest)| rest.split_once('`'))
+            .map(|(name, _)| name.to_string());
         let field = if path.contains('?') {
             String::new()
         } else if path == "." || path.is_empty() {
-            message
-                .split_once("missing field `")
-                .and_then(|(_, rest)| rest.split_once('`'))
-                .map(|(name, _)| name.to_string())
-                .unwrap_or_default()
+            missing.unwrap_or_default()
         } else {
-            path
+            match missing {
+                // A field missing in a nested object (`arch`): name it by its full path.
+                Some(name) => format!("{path}.{name}"),
+                None => path,
+            }
         };
         (field, message)
     })?;
