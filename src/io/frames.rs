@@ -252,7 +252,7 @@ impl FrameRecorder {
             return Ok(());
         }
         let caption = self.settings.caption.clone();
-        self.write(self.times.len(), grains, t, &caption, None)?;
+        self.write(self.times.len(), grains, t, &caption, None, false)?;
         self.times.push(t);
         let every = self.settings.every;
         self.next = ((t + 0.5 * dt) / every).floor() * every + every;
@@ -288,7 +288,8 @@ impl FrameRecorder {
         Ok(())
     }
 
-    /// Draws and writes frame number `k` at time `t` (since the first frame).
+    /// Draws and writes frame number `k` at time `t` (since the first frame); the `last` frame's title gives
+    /// the time to one more digit and says it is the end.
     fn write(
         &mut self,
         k: usize,
@@ -296,6 +297,7 @@ impl FrameRecorder {
         t: f64,
         caption: &str,
         arch: Option<ArchMark>,
+        last: bool,
     ) -> Result<()> {
         validate(grains)?;
         let view = *self
@@ -304,8 +306,14 @@ impl FrameRecorder {
             .view
             .get_or_insert_with(|| first_view(grains));
         let digits = time_digits(self.requested);
+        let title = if last {
+            let digits = digits + 1;
+            format!("{} · t = {t:.digits$} (end)", self.settings.title)
+        } else {
+            format!("{} · t = {t:.digits$}", self.settings.title)
+        };
         let opts = RenderOptions {
-            title: Some(format!("{} · t = {t:.digits$}", self.settings.title)),
+            title: Some(title),
             view: Some(view),
             ..self.settings.render.clone()
         };
@@ -338,7 +346,7 @@ impl FrameRecorder {
                 Some(&prev) if (t - prev).abs() < 1e-9 => self.times.len() - 1,
                 _ => self.times.len(),
             };
-            self.write(k, f.grains, t, &f.caption, f.arch)?;
+            self.write(k, f.grains, t, &f.caption, f.arch, true)?;
             self.times.truncate(k);
             self.times.push(t);
         }
