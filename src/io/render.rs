@@ -1283,9 +1283,15 @@ mod tests {
             ("arch".to_string(), ARCH_EDGE, CAPTION_SIZE),
         ];
         assert_eq!(wrap_header(&font, &pieces, 2000.0).len(), 1);
-        let narrow = wrap_header(&font, &pieces, 200.0);
+        let w = |k: usize| text_width(&font, pieces[k].2, &pieces[k].0);
+        // Room for the caption and the arch on one line, not for the label and the caption.
+        let width = w(1) + HEADER_GAP + w(2) + 1.0;
+        assert!(w(0) + HEADER_GAP + w(1) > width);
+        let narrow = wrap_header(&font, &pieces, width);
         assert_eq!(narrow.len(), 2, "{narrow:?}");
         assert_eq!(narrow[1][0].1, "a long caption of the pile");
+        assert_eq!(narrow[1][1].1, "arch");
+        assert_eq!(narrow[1][1].0, w(1) + HEADER_GAP);
         assert!(wrap_header(&font, &[], 100.0).is_empty());
     }
 
