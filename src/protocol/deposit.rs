@@ -423,6 +423,7 @@ impl Deposition {
             },
             cancel: opts.cancel.clone(),
             display: driver::rows(opts.progress, "deposition", expected_rows(cfg)),
+            frames: opts.frames.clone(),
         };
         let rain = &mut self.rain;
         rain.checkpoint_path = opts.checkpoint.clone();

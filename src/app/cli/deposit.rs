@@ -15,7 +15,7 @@ use granpile_hooks::rolling::{ContactLengthRule, RollingConfig};
 use granpile_hooks::LawConfig;
 
 use super::{
-    cancel_on_signals, check_output, check_picture, precision_name, say, say_json, whole,
+    cancel_on_signals, check_output, check_picture, frames, precision_name, say, say_json, whole,
     ProgressArgs, CHECKPOINT,
 };
 use crate::check;
@@ -66,6 +66,18 @@ pub struct DepositArgs {
     /// Progress display.
     #[command(flatten)]
     pub progress: ProgressArgs,
+    /// Write a frame series of the deposition into DIR: PNG frames, an animated GIF and a VTK series
+    /// (frames.pvd + .vtu) that ParaView plays as a movie.
+    #[arg(long, value_name = "DIR")]
+    pub frames: Option<PathBuf>,
+    /// Simulated time between frames, with --frames (default 5; at most 400 frames, see the docs).
+    #[arg(
+        long,
+        value_name = "T",
+        requires = "frames",
+        allow_negative_numbers = true
+    )]
+    pub every: Option<f64>,
 }
 
 /// Runs `granpile deposit`.
@@ -96,6 +108,7 @@ pub fn execute(a: DepositArgs) -> Result<()> {
     if let Some(p) = &a.picture {
         check_picture("--picture", p)?;
     }
+    frames::check_every(a.every)?;
     let (deposition, scenario) = match &a.resume {
         Some(path) => resumable(path)?,
         None => {
@@ -103,25 +116,28 @@ pub fn execute(a: DepositArgs) -> Result<()> {
             (Deposition::new(&scenario)?, scenario)
         }
     };
-    let outcome = deposition
-        .run(&ProtocolOptions {
-            progress: a.progress.mode(),
-            checkpoint: Some(out.clone()),
-            cancel: cancel_on_signals()?,
-        })
-        .map_err(|e| match e {
-            Error::Interrupted {
-                message,
-                checkpoint: Some(cp),
-            } => Error::Interrupted {
-                message: format!(
-                    "{message}; continue with `granpile deposit --resume {}`",
-                    cp.display()
-                ),
-                checkpoint: Some(cp),
-            },
-            e => e,
-        })?;
+    let recorder = frames::deposit(a.frames.as_deref(), a.every, &scenario)?;
+    let outcome = deposition.run(&ProtocolOptions {
+        progress: a.progress.mode(),
+        checkpoint: Some(out.clone()),
+        cancel: cancel_on_signals()?,
+        frames: recorder.clone(),
+    });
+    let series = frames::finish_deposit(recorder, outcome.as_ref().ok(), &scenario);
+    let outcome = outcome.map_err(|e| match e {
+        Error::Interrupted {
+            message,
+            checkpoint: Some(cp),
+        } => Error::Interrupted {
+            message: format!(
+                "{message}; continue with `granpile deposit --resume {}`",
+                cp.display()
+            ),
+            checkpoint: Some(cp),
+        },
+        e => e,
+    })?;
+    let series = series?;
     let r = &outcome.report;
     if let Some(p) = &a.picture {
         let opts = RenderOptions {
@@ -146,12 +162,18 @@ pub fn execute(a: DepositArgs) -> Result<()> {
     }
     if a.json {
         say_json(r);
+        if let Some(f) = &series {
+            eprintln!("{f}");
+        }
     } else {
         let mut text = format!("{}wrote {}", Report(&scenario.laws, r), out.display());
         if let Some(p) = &a.picture {
             text += &format!(" and {}", p.display());
         }
         text.push('\n');
+        if let Some(f) = &series {
+            text += &format!("{f}\n");
+        }
         say(&text);
     }
     Ok(())

@@ -7,7 +7,8 @@ use clap::Args;
 
 use super::{cancel_on_signals, check_output, precision_name, say, OutputKind, ProgressArgs};
 use crate::app::run::{
-    self, RunOptions, Summary, ENERGY_PLOT_FILE, FINAL_STATE_FILE, SERIES_FILE, SUMMARY_FILE,
+    self, RunOptions, Summary, ENERGY_PLOT_FILE, FINAL_PICTURE_FILE, FINAL_STATE_FILE, SERIES_FILE,
+    SUMMARY_FILE,
 };
 use crate::engine::{EngineKind, Precision};
 use crate::error::{Error, Result};
@@ -85,9 +86,13 @@ pub fn execute(a: RunArgs) -> Result<()> {
     if scenario.outputs.final_state {
         files.push(FINAL_STATE_FILE);
     }
+    if out.join(FINAL_PICTURE_FILE).exists() {
+        files.push(FINAL_PICTURE_FILE);
+    }
     say(&format!(
-        "{}\nwrote {} in {}\n",
+        "{}\n{}\nwrote {} in {}\n",
         SummaryText(&report.summary),
+        report.summary.rest_line(),
         files.join(", "),
         out.display()
     ));
