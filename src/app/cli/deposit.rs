@@ -23,8 +23,7 @@ use crate::engine::EngineKind;
 use crate::error::{Error, Result};
 use crate::io::checkpoint::Checkpoint;
 use crate::io::render::{self, RenderOptions};
-use crate::protocol::deposit::{Deposition, Phase};
-use crate::protocol::equilibrium::Criterion;
+use crate::protocol::deposit::Deposition;
 use crate::protocol::{
     DepositionEnd, DepositionReport, DepositionScenario, DepositionSpec, Model, ProtocolOptions,
 };
@@ -289,9 +288,8 @@ impl fmt::Display for Rolling<'_> {
     }
 }
 
-/// The human summary of a deposition, one line per aspect.
-// Belongs as `impl Display for DepositionReport` in src/protocol/deposit.rs (not this engineer's file); the
-// report would then need the laws' rolling model, which it does not record today.
+/// The human summary of a deposition: a header with the laws' rolling model (which the report does not
+/// record), then the report's own `Display`.
 struct Report<'a>(&'a LawConfig, &'a DepositionReport);
 
 impl fmt::Display for Report<'_> {
@@ -307,65 +305,7 @@ impl fmt::Display for Report<'_> {
             precision_name(r.precision),
             r.dt
         )?;
-        match r.outcome {
-            DepositionEnd::Equilibrium => writeln!(f, "outcome: equilibrium")?,
-            DepositionEnd::TimeLimit => writeln!(
-                f,
-                "outcome: time_limit in the {} phase (NOT at equilibrium; `discharge` refuses this pile)",
-                match r.time_limit_phase {
-                    Some(Phase::Rain) => "rain",
-                    Some(Phase::Relax) => "relaxation",
-                    _ => "last",
-                }
-            )?,
-        }
-        write!(
-            f,
-            "pile: {} grains in the pile ({} free), h0 = {:.4}, ",
-            r.grains_in_pile, r.free_grains, r.h0
-        )?;
-        match &r.surface {
-            Some(a) => writeln!(
-                f,
-                "free-surface angle {:.2}° (left {}, right {}; {} columns, rms {:.3})",
-                a.angle_deg,
-                a.left_deg.map_or("-".into(), |v| format!("{v:.2}°")),
-                a.right_deg.map_or("-".into(), |v| format!("{v:.2}°")),
-                a.columns,
-                a.rms
-            )?,
-            None => writeln!(f, "free-surface angle: not measurable (too few columns)")?,
-        }
-        writeln!(
-            f,
-            "rain: {} rows, {} grains released, {} removed below the substrate",
-            r.rows, r.released, r.removed
-        )?;
-        writeln!(
-            f,
-            "time: {:.2} simulated (rain {:.2}, relaxation {:.2}), {} steps, {:.2} s wall",
-            r.simulated_time, r.rain_time, r.relax_time, r.steps, r.wall_time_s
-        )?;
-        let e = &r.equilibrium;
-        let c = |k: &Criterion| {
-            format!(
-                "{:.2e} {} {:.0e}",
-                k.value,
-                if k.holds { "<" } else { "≥" },
-                k.threshold
-            )
-        };
-        writeln!(
-            f,
-            "equilibrium criteria: KE/grain {}, force {}, torque {}, sliding {}, at rolling cap {}, \
-             substrate vertical {}, horizontal {}",
-            c(&e.kinetic_energy),
-            c(&e.force),
-            c(&e.torque),
-            e.sliding,
-            e.rolling_at_cap,
-            c(&e.substrate_vertical),
-            c(&e.substrate_horizontal)
-        )
+        // The rest is the report's own summary (src/protocol/deposit.rs).
+        write!(f, "{r}")
     }
 }
