@@ -22,7 +22,9 @@
 //!
 //! ## Refinement
 //! With `refine`, once every seed of a (model, variant, L) has its coarse widths, the widths within
-//! `refine.span` of the coarse σ_h peak are added at `refine.step` (MODEL §6: w_t is the σ_h peak). The added
+//! `refine.span` of the coarse σ_h peak are added at `refine.step` (MODEL §6: w_t is the σ_h peak). When no
+//! coarse width mixes clogged and emptied piles (σ_{h/h0} < 0.1 everywhere, common with few piles), the
+//! centre is where ⟨h/h0⟩ crosses 1/2 between two coarse widths instead. The added
 //! widths depend only on coarse results, which are deterministic, so a refined sweep is deterministic too.
 //! On a cluster, the shards of one pass cannot see each other's peaks until they are all done: the Slurm
 //! script runs the array twice (the second pass, after the first, does only the refinement), then merges.
@@ -1162,7 +1164,10 @@ fn refinement(
         if v.get("outcome").and_then(|o| o.as_str()) == Some("time_limit") {
             continue;
         }
+        // h/h0: piles of one group differ in size, and the transition is where ⟨h/h0⟩ falls.
         let hv = v.get("h").and_then(|x| x.as_f64()).unwrap_or(0.0);
+        let h0 = v.get("h0").and_then(|x| x.as_f64()).unwrap_or(0.0);
+        let hv = if h0 > 0.0 { hv / h0 } else { 0.0 };
         h.entry(pile.group())
             .or_default()
             .entry(*wbits)
@@ -1185,22 +1190,32 @@ fn refinement(
             continue;
         }
         let by_w = h.get(&g).cloned().unwrap_or_default();
-        let peak = coarse
-            .iter()
-            .map(|w| {
-                (
-                    *w,
-                    std_dev(by_w.get(&w.to_bits()).map(Vec::as_slice).unwrap_or(&[])),
-                )
+        let at = |w: &f64| by_w.get(&w.to_bits()).map(Vec::as_slice).unwrap_or(&[]);
+        let (sd_peak, sd_max) = coarse.iter().map(|w| (*w, std_dev(at(w)))).fold(
+            (coarse[0], f64::NEG_INFINITY),
+            |a, b| if b.1 > a.1 { b } else { a },
+        );
+        // With few piles every coarse width may be all-clogged or all-emptied: σ_h is then ~0 everywhere and
+        // its argmax is noise. Refine around where ⟨h/h0⟩ crosses 1/2 instead (on the refinement grid).
+        let mean = |w: &f64| {
+            let v = at(w);
+            if v.is_empty() {
+                f64::NAN
+            } else {
+                v.iter().sum::<f64>() / v.len() as f64
+            }
+        };
+        let crossing = coarse.windows(2).find_map(|p| {
+            let (m0, m1) = (mean(&p[0]), mean(&p[1]));
+            (m0 >= 0.5 && m1 < 0.5).then(|| {
+                let w = p[0] + (p[1] - p[0]) * (m0 - 0.5) / (m0 - m1);
+                (w / refine.step).round() * refine.step
             })
-            .fold((coarse[0], f64::NEG_INFINITY), |a, b| {
-                if b.1 > a.1 {
-                    b
-                } else {
-                    a
-                }
-            })
-            .0;
+        });
+        let peak = match crossing {
+            Some(w) if sd_max < MIXED_SD => w,
+            _ => sd_peak,
+        };
         peaks.insert(g, peak);
     }
     let n = (refine.span / refine.step + 1e-9).floor() as i64;
@@ -1216,6 +1231,10 @@ fn refinement(
     }
     Ok((extra, deferred.len()))
 }
+
+/// Below this σ_{h/h0} no coarse width mixes clogged and emptied piles: the refinement centres on the
+/// ⟨h/h0⟩ = 1/2 crossing instead of the σ_h argmax.
+const MIXED_SD: f64 = 0.1;
 
 /// Sample standard deviation (n − 1); 0 for fewer than two values.
 fn std_dev(v: &[f64]) -> f64 {
