@@ -22,9 +22,9 @@
 //!
 //! ## Refinement
 //! With `refine`, once every seed of a (model, variant, L) has its coarse widths, the widths within
-//! `refine.span` of the coarse σ_h peak are added at `refine.step` (MODEL §6: w_t is the σ_h peak). When no
-//! coarse width mixes clogged and emptied piles (σ_{h/h0} < 0.1 everywhere, common with few piles), the
-//! centre is where ⟨h/h0⟩ crosses 1/2 between two coarse widths instead. The added
+//! `refine.span` of the coarse transition are added at `refine.step`: the centre is where ⟨h/h0⟩ crosses 1/2
+//! between two coarse widths (there P_clog ≈ 1/2 and σ_h peaks, MODEL §6; with few piles the σ_h argmax
+//! itself is noise), or the σ_h argmax when ⟨h/h0⟩ never crosses 1/2. The added
 //! widths depend only on coarse results, which are deterministic, so a refined sweep is deterministic too.
 //! On a cluster, the shards of one pass cannot see each other's peaks until they are all done: the Slurm
 //! script runs the array twice (the second pass, after the first, does only the refinement), then merges.
@@ -1191,12 +1191,13 @@ fn refinement(
         }
         let by_w = h.get(&g).cloned().unwrap_or_default();
         let at = |w: &f64| by_w.get(&w.to_bits()).map(Vec::as_slice).unwrap_or(&[]);
-        let (sd_peak, sd_max) = coarse.iter().map(|w| (*w, std_dev(at(w)))).fold(
+        let (sd_peak, _) = coarse.iter().map(|w| (*w, std_dev(at(w)))).fold(
             (coarse[0], f64::NEG_INFINITY),
             |a, b| if b.1 > a.1 { b } else { a },
         );
-        // With few piles every coarse width may be all-clogged or all-emptied: σ_h is then ~0 everywhere and
-        // its argmax is noise. Refine around where ⟨h/h0⟩ crosses 1/2 instead (on the refinement grid).
+        // Centre on where ⟨h/h0⟩ crosses 1/2 (on the refinement grid): with many piles that is the σ_h peak
+        // (P_clog = 1/2), with few it is robust where the σ_h argmax is noise (every coarse width all-clogged
+        // or all-emptied, or two widths of nearly equal σ_h). Without a crossing, the σ_h argmax.
         let mean = |w: &f64| {
             let v = at(w);
             if v.is_empty() {
@@ -1212,10 +1213,7 @@ fn refinement(
                 (w / refine.step).round() * refine.step
             })
         });
-        let peak = match crossing {
-            Some(w) if sd_max < MIXED_SD => w,
-            _ => sd_peak,
-        };
+        let peak = crossing.unwrap_or(sd_peak);
         peaks.insert(g, peak);
     }
     let n = (refine.span / refine.step + 1e-9).floor() as i64;
@@ -1231,10 +1229,6 @@ fn refinement(
     }
     Ok((extra, deferred.len()))
 }
-
-/// Below this σ_{h/h0} no coarse width mixes clogged and emptied piles: the refinement centres on the
-/// ⟨h/h0⟩ = 1/2 crossing instead of the σ_h argmax.
-const MIXED_SD: f64 = 0.1;
 
 /// Sample standard deviation (n − 1); 0 for fewer than two values.
 fn std_dev(v: &[f64]) -> f64 {
