@@ -18,17 +18,21 @@ use crate::io::fsio::atomic_write;
 /// Picture size in pixels.
 const SIZE: (u32, u32) = (1000, 600);
 
-/// Line colours, one per series in turn (Tableau 10).
-const COLOURS: [RGBColor; 6] = [
+/// Line colours, one per series in turn (Tableau 10); every plot of granpile uses them.
+pub const COLOURS: [RGBColor; 8] = [
     RGBColor(31, 119, 180),
     RGBColor(214, 39, 40),
     RGBColor(44, 160, 44),
     RGBColor(255, 127, 14),
     RGBColor(148, 103, 189),
     RGBColor(140, 86, 75),
+    RGBColor(227, 119, 194),
+    RGBColor(23, 190, 207),
 ];
 
-fn register_font() {
+/// Registers the embedded DejaVu Sans as plotters' "sans-serif" (once per process): pure-Rust text, no
+/// system fonts.
+pub fn register_font() {
     static ONCE: Once = Once::new();
     ONCE.call_once(|| {
         // The embedded font is a valid TTF; a failure would leave text out, which the plot then reports.

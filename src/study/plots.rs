@@ -6,7 +6,6 @@
 //! font is needed; each figure is drawn once per backend and written atomically.
 
 use std::path::{Path, PathBuf};
-use std::sync::Once;
 
 use plotters::coord::Shift;
 use plotters::prelude::*;
@@ -14,33 +13,10 @@ use plotters::prelude::*;
 use super::analyze::{Analysis, LengthAnalysis, ModelAnalysis};
 use crate::error::{Error, Result};
 use crate::io::fsio::atomic_write;
-
-/// Line colours, one per series in turn (Tableau 10).
-const COLOURS: [RGBColor; 8] = [
-    RGBColor(31, 119, 180),
-    RGBColor(214, 39, 40),
-    RGBColor(44, 160, 44),
-    RGBColor(255, 127, 14),
-    RGBColor(148, 103, 189),
-    RGBColor(140, 86, 75),
-    RGBColor(227, 119, 194),
-    RGBColor(23, 190, 207),
-];
+use crate::io::plot::{register_font, COLOURS};
 
 fn colour(k: usize) -> RGBColor {
     COLOURS[k % COLOURS.len()]
-}
-
-fn register_font() {
-    static ONCE: Once = Once::new();
-    ONCE.call_once(|| {
-        // A failure would leave text out; the drawing itself then reports it.
-        let _ = plotters::style::register_font(
-            "sans-serif",
-            FontStyle::Normal,
-            dejavu::sans::regular(),
-        );
-    });
 }
 
 type Draw = std::result::Result<(), String>;
