@@ -216,8 +216,8 @@ fn tick_label(v: f64) -> String {
     }
 }
 
-/// Encodes an RGB buffer as PNG (through tiny-skia, which the pile pictures already use).
-fn encode_png(rgb: &[u8], (w, h): (u32, u32)) -> std::result::Result<Vec<u8>, String> {
+/// Encodes an RGB buffer as PNG (through tiny-skia, which the pile pictures already use); every plot uses it.
+pub fn encode_png(rgb: &[u8], (w, h): (u32, u32)) -> std::result::Result<Vec<u8>, String> {
     let rgba: Vec<u8> = rgb
         .chunks_exact(3)
         .flat_map(|p| [p[0], p[1], p[2], 255])

@@ -13,7 +13,7 @@ use plotters::prelude::*;
 use super::analyze::{Analysis, LengthAnalysis, ModelAnalysis};
 use crate::error::{Error, Result};
 use crate::io::fsio::atomic_write;
-use crate::io::plot::{register_font, COLOURS};
+use crate::io::plot::{encode_png, register_font, COLOURS};
 
 fn colour(k: usize) -> RGBColor {
     COLOURS[k % COLOURS.len()]
@@ -63,17 +63,6 @@ fn save(fig: &impl Figure, dir: &Path, stem: &str) -> Result<Vec<PathBuf>> {
     }
     atomic_write(&svg_path, svg.as_bytes())?;
     Ok(vec![png_path, svg_path])
-}
-
-/// Encodes an RGB buffer as PNG through tiny-skia.
-fn encode_png(rgb: &[u8], (w, h): (u32, u32)) -> std::result::Result<Vec<u8>, String> {
-    let rgba: Vec<u8> = rgb
-        .chunks_exact(3)
-        .flat_map(|p| [p[0], p[1], p[2], 255])
-        .collect();
-    let size = tiny_skia::IntSize::from_wh(w, h).ok_or("empty picture")?;
-    let pixmap = tiny_skia::Pixmap::from_vec(rgba, size).ok_or("buffer size mismatch")?;
-    pixmap.encode_png().map_err(|e| e.to_string())
 }
 
 /// A file-name-safe form of a model label: `contact_length/chord` → `contact_length_chord`.
