@@ -143,7 +143,7 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(
-            e.starts_with("deposition.dt: 1 exceeds the normal stability bound"),
+            e.starts_with("deposition.dt: 1 exceeds the tangential stability bound"),
             "{e}"
         );
         assert!(e.contains("use deposition.dt <"), "{e}");

@@ -1,5 +1,5 @@
 //! The error type of granpile. Bad input (scenario, command line, checkpoint) exits with code 2 and names the
-//! field at fault and the fix; I/O failures exit with code 1; a run stopped on request (SIGINT, SIGTERM, a
+//! field at fault and the fix, and so does a run whose state became NaN or infinite; I/O failures exit with code 1; a run stopped on request (SIGINT, SIGTERM, a
 //! [`crate::protocol::Cancel`]) exits with code 130 and says what it kept and how to continue.
 
 use std::path::PathBuf;
@@ -30,6 +30,17 @@ pub enum Error {
         path: PathBuf,
         /// The cause.
         source: std::io::Error,
+    },
+    /// The state of a run became NaN or infinite (MODEL §4.6): the run stopped at once; exit code 2, as for
+    /// bad input, since the cause is one (a value or a stiffness too large for f64, a dt or scene beyond what
+    /// the laws can step).
+    #[error("{message}")]
+    NonFinite {
+        /// The step, the time, the grain (id and slot), the quantities, where the last good state went, the
+        /// likely causes.
+        message: String,
+        /// The last good state, written as a checkpoint, if the run had somewhere to write it.
+        checkpoint: Option<PathBuf>,
     },
     /// A run stopped on request before its end: not a failure; exit code [`INTERRUPTED_EXIT`].
     #[error("interrupted: {message}")]
@@ -76,11 +87,11 @@ impl Error {
         matches!(self, Error::Interrupted { .. })
     }
 
-    /// Process exit code: 2 for bad input (including unreadable checkpoints), 1 for I/O failures, 130 for an
+    /// Process exit code: 2 for bad input (including unreadable checkpoints) and a non-finite state, 1 for I/O failures, 130 for an
     /// interruption.
     pub fn exit_code(&self) -> i32 {
         match self {
-            Error::Input { .. } | Error::Checkpoint { .. } => 2,
+            Error::Input { .. } | Error::Checkpoint { .. } | Error::NonFinite { .. } => 2,
             Error::Io { .. } => 1,
             Error::Interrupted { .. } => INTERRUPTED_EXIT,
         }

@@ -102,6 +102,42 @@ pub struct Grains {
     slot_of: Vec<u32>,
 }
 
+/// A grain with a NaN or an infinity in its state ([`Grains::nonfinite`]).
+#[derive(Clone, Debug, PartialEq)]
+pub struct NonFinite {
+    /// Its slot.
+    pub slot: usize,
+    /// Its id.
+    pub id: GrainId,
+    /// Each non-finite quantity with its value, e.g. `velocity (NaN, 0.5)` (values as `{:?}` prints them:
+    /// `1e308`, not 309 digits).
+    pub quantities: Vec<String>,
+    /// Grains with a non-finite value, this one included.
+    pub grains: usize,
+    /// The grain's external load (f_x, f_y, torque), if it carries one: the usual suspect.
+    pub load: Option<[f64; 3]>,
+}
+
+impl std::fmt::Display for NonFinite {
+    /// `grain 7 (slot 3): velocity (NaN, NaN), angular velocity NaN (1 grain affected)`, and `; it carries a
+    /// load (1e308, 0.0), torque 0.0` when it does.
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "grain {} (slot {}): {} ({} grain{} affected)",
+            self.id,
+            self.slot,
+            self.quantities.join(", "),
+            self.grains,
+            if self.grains == 1 { "" } else { "s" }
+        )?;
+        if let Some([fx, fy, t]) = self.load {
+            write!(f, "; it carries a load ({fx:?}, {fy:?}), torque {t:?}")?;
+        }
+        Ok(())
+    }
+}
+
 /// Constant external force and torque on each slot, added to the contact forces by the integrator.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct Loads {
@@ -389,6 +425,48 @@ impl Grains {
             free_pairs: self.n_free >= 2,
             overlap_for_bound,
         }
+    }
+
+    /// The first slot holding a NaN or an infinity, with every non-finite quantity of that grain and the
+    /// number of grains affected; `None` if the whole state is finite. The diagnosis of a run the step's
+    /// check stopped ([`crate::engine::step::Clock::nonfinite`]): a scan, run only then.
+    pub fn nonfinite(&self) -> Option<NonFinite> {
+        let quantities = |s: usize| -> Vec<String> {
+            let pair = |name: &str, a: f64, b: f64| {
+                (!(a.is_finite() && b.is_finite())).then(|| format!("{name} ({a:?}, {b:?})"))
+            };
+            let one = |name: &str, a: f64| (!a.is_finite()).then(|| format!("{name} {a:?}"));
+            let load = self.loads.as_ref();
+            [
+                pair("position", self.x[s], self.y[s]),
+                pair("velocity", self.vx[s], self.vy[s]),
+                one("angular velocity", self.omega[s]),
+                pair("contact force", self.fx[s], self.fy[s]),
+                one("contact torque", self.torque[s]),
+                one("orientation", self.angle[s]),
+                load.and_then(|l| pair("load", l.fx[s], l.fy[s])),
+                load.and_then(|l| one("load torque", l.torque[s])),
+            ]
+            .into_iter()
+            .flatten()
+            .collect()
+        };
+        let mut bad = (0..self.len())
+            .map(|s| (s, quantities(s)))
+            .filter(|(_, q)| !q.is_empty());
+        let (slot, first) = bad.next()?;
+        let load = self
+            .loads
+            .as_ref()
+            .map(|l| [l.fx[slot], l.fy[slot], l.torque[slot]])
+            .filter(|l| l.iter().any(|&v| v != 0.0));
+        Some(NonFinite {
+            slot,
+            id: self.id[slot],
+            quantities: first,
+            grains: 1 + bad.count(),
+            load,
+        })
     }
 
     /// Ids of the free grains whose centre is below `y`.

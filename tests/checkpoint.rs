@@ -276,10 +276,20 @@ fn an_unstable_dt_is_refused_naming_the_field_and_the_bound() {
     let p = Path::new("edited.ckpt");
     // Re-encoding alone changes nothing: the edit is the only fault.
     assert_eq!(Checkpoint::from_bytes(&edited(&cp, |_| {}), p).unwrap(), cp);
-    // The paper's l_c = 0.05 leaves the normal mode the fastest; l_c = 1 makes it the rolling mode.
-    for (l_c, mode, omega) in [(0.05, "normal", "ω_0"), (1.0, "rolling", "ω_r")] {
+    // The paper's l_c = 0.05 leaves the damped tangential mode the tightest (MODEL §4.6); l_c = 1 with an
+    // undamped tangential spring makes it the rolling mode.
+    for (l_c, gamma_t_ratio, mode, omega) in [
+        (0.05, 1.0, "tangential", "ω_t"),
+        (1.0, 0.0, "rolling", "ω_r"),
+    ] {
         let mut cp = cp.clone();
         cp.settings.laws.rolling = RollingConfig::Fixed { l_c, gamma_r: 0.0 };
+        cp.settings.laws.tangential =
+            granpile::hooks::tangential::TangentialConfig::CundallStrack {
+                mu: 0.5,
+                k_t: None,
+                gamma_t_ratio,
+            };
         let laws = ContactLaws::compile(&cp.settings.laws).unwrap();
         let ext = cp.grains.stability_extremes(0.05);
         let tightest = laws

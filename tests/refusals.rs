@@ -250,9 +250,13 @@ fn dt_beyond_the_stability_bound() {
 #[test]
 fn dt_beyond_the_rolling_bound_names_rolling() {
     // A stiff fixed rolling spring on light grains: the rolling mode is the binding one.
-    // l_c = 1 gives k_r = k_n, ω_r² = k_n (1/I_i + 1/I_j) = 16 k_n for d = 1, m = 1 — four times ω0².
+    // l_c = 1 gives k_r = k_n, ω_r² = k_n (1/I_i + 1/I_j) = 16 k_n for d = 1, m = 1 — four times ω0². (With the
+    // default tangential damping the tangential bound, 0.0128, would be tighter still: undamped here, 0.0365.)
     refuse(
-        &with(r#""dt": 0.02, "laws": {"rolling": {"model": "fixed", "l_c": 1.0}}"#),
+        &with(
+            r#""dt": 0.02, "laws": {"tangential": {"model": "cundall_strack", "gamma_t_ratio": 0},
+            "rolling": {"model": "fixed", "l_c": 1.0}}"#,
+        ),
         &[],
         "dt",
         &["rolling stability bound", "ω_r", "use dt <"],
@@ -579,7 +583,7 @@ fn deposition_dt_beyond_the_stability_bound_is_refused_at_parse_time() {
         &DEPOSITION.replace(r#""length": 12"#, r#""length": 12, "dt": 0.5"#),
         "deposition.dt",
         &[
-            "0.5 exceeds the normal stability bound",
+            "0.5 exceeds the tangential stability bound",
             "use deposition.dt <",
             "omit deposition.dt for the default",
         ],
@@ -750,5 +754,55 @@ fn a_negative_length_on_the_command_line_names_the_flag() {
             ckpt.to_str().unwrap(),
         ],
         &["error: --length: must be a finite number > 0, got -12"],
+    );
+}
+
+#[test]
+fn dt_beyond_the_damped_tangential_bound_names_tangential() {
+    // MODEL §4.6: with the default damping the tangential mode (ζ_t = 0.625) binds at 0.7016/ω_t = 0.0128 for
+    // two unit grains, well below the undamped 2/ω_t = 0.0365 the check used to accept.
+    refuse(
+        &with(r#""dt": 0.02"#),
+        &[],
+        "dt",
+        &[
+            "0.02 exceeds the tangential stability bound 0.0128",
+            "ω_t",
+            "use dt < 0.012",
+        ],
+    );
+}
+
+#[test]
+fn dt_beyond_a_stiff_tangential_spring_names_tangential() {
+    // k_t = 5 k_n: ω_t² = 3 k_t (1/m_i + 1/m_j) = 30 000, ζ_t = ζ sqrt(3 k_n/k_t) = 0.198.
+    refuse(
+        &with(r#""dt": 0.01, "laws": {"tangential": {"model": "cundall_strack", "k_t": 5000}}"#),
+        &[],
+        "dt",
+        &["tangential stability bound 0.00", "use dt < 0.00"],
+    );
+}
+
+#[test]
+fn dt_beyond_the_coupled_rolling_mode_of_a_single_grain_names_rolling() {
+    // One free grain on a fixed one, l_c = 0.5 d, undamped tangential spring: the tangential and rolling springs
+    // turn one rotation, and their coupled mode (ω = 56.4) is faster than either alone (38.7 and 44.7) and
+    // than the normal mode's bound 0.0387: dt = 0.037 is unstable (tests/extremes.rs) and refused.
+    let text = r#"{
+      "name": "coupled", "engine": "native", "duration": 0.5, "dt": 0.037,
+      "laws": {"tangential": {"model": "cundall_strack", "gamma_t_ratio": 0},
+               "rolling": {"model": "fixed", "l_c": 0.5}},
+      "grains": { "list": [ { "x": 0, "y": 0.999, "d": 1 }, { "x": 0, "y": 0, "d": 1, "fixed": true } ] }
+    }"#;
+    refuse(
+        text,
+        &[],
+        "dt",
+        &[
+            "0.037 exceeds the rolling stability bound 0.0354",
+            "ω_r = 56.4",
+            "use dt < 0.035",
+        ],
     );
 }

@@ -1,10 +1,20 @@
-//! Stability bounds of the explicit integrator for every active mode (MODEL §4), and the default time step.
+//! Stability bounds of the explicit integrator for every active mode (MODEL §4.6), and the default time step.
 //!
-//! Velocity Verlet is stable for an oscillator of angular frequency ω while ω dt < 2. The modes:
-//! - normal: ω0² = k_n / m_eff; with damping ratio ζ the bound tightens to ω0 dt < 2 (sqrt(1 + ζ²) − ζ)
-//!   (central difference with a dashpot);
-//! - tangential: ω_t² = 3 k_t (1/m_i + 1/m_j) (the factor 3 = 1 + m a²/I for a disk);
-//! - rolling: ω_r² = k_r (1/I_i + 1/I_j).
+//! Each mode is a linear oscillator of angular frequency ω and damping ratio ζ. Velocity Verlet with the
+//! dashpot driven by the *predicted* velocity v* = v(t − dt/2) + (dt/2) a(t − dt) (MODEL §4.2) steps it
+//! stably while ω dt < g(ζ), [`damped_limit`]: g(0) = 2 (leapfrog), g(0.2553) = 1.2245 (the default e_n = 0.5),
+//! g(0.625) = 0.702 (the default tangential damping). g comes from the scheme's own amplification matrix (Jury
+//! test), not from the central-difference formula 2 (sqrt(1 + ζ²) − ζ), which is 27% too optimistic at
+//! ζ = 0.2553 and 58% at ζ = 0.625 for this scheme (both measured on a grain resting on a flat, `tests/extremes.rs`).
+//! The modes:
+//! - normal: ω0² = k_n (1/m_i + 1/m_j), ζ as set by e_n (or `zeta`);
+//! - tangential: ω_t² = 3 k_t (1/m_i + 1/m_j) (the factor 3 = 1 + m a²/I for a disk), ζ_t = γ_t/(2 sqrt(k_t
+//!   m_t)) with m_t = m_eff/3, which is (γ_t/γ_n) ζ sqrt(3 k_n/k_t) (0.625 with the defaults);
+//! - rolling: ω_r² = k_r (1/I_i + 1/I_j), ζ_r = γ_r ω_r/(2 k_r). A single free grain on a fixed one has its
+//!   tangential and rolling springs on one rotation: their coupled mode, the larger eigenvalue of
+//!   [[k_t/m, −k_t a/m], [−k_t a/I, (k_t a² + k_r)/I]], is faster than either (by 26% at l_c = 0.5 d), and the
+//!   rolling bound is that mode's, with the larger of ζ_t and ζ_r. Between two equal free grains the two springs
+//!   act on independent combinations (u with θ_i + θ_j, and θ_i − θ_j) and do not couple.
 //!
 //! Each is evaluated at its worst pair: the two lightest grains (or the lightest against a fixed grain if
 //! there is only one free grain). The default dt resolves the half period π/ω of the fastest mode with
@@ -58,14 +68,16 @@ impl<F: Real> ContactLaws<F> {
         out.push(ModeBound {
             mode: "normal",
             omega: omega0,
-            dt_max: 2.0 * ((1.0 + z * z).sqrt() - z) / omega0,
+            dt_max: damped_limit(z) / omega0,
         });
+        let mut zeta_t = 0.0;
         if let Some(k_t) = s.k_t {
             let w = (3.0 * k_t * inv_m).sqrt();
+            zeta_t = s.gamma_t_ratio.unwrap_or(1.0) * z * (3.0 * s.k_n / k_t).sqrt();
             out.push(ModeBound {
                 mode: "tangential",
                 omega: w,
-                dt_max: 2.0 / w,
+                dt_max: damped_limit(zeta_t) / w,
             });
         }
         if let Some(length) = self.rolling_length() {
@@ -76,11 +88,28 @@ impl<F: Real> ContactLaws<F> {
                     s.k_n * l * l
                 }
             };
-            let w = (k_r * inv_i).sqrt();
+            let w_r = (k_r * inv_i).sqrt();
+            let zeta_r = if k_r > 0.0 {
+                s.gamma_r * w_r / (2.0 * k_r)
+            } else {
+                0.0
+            };
+            let (w, zeta) = match (g.free_pairs, s.k_t) {
+                // One free grain on a fixed one: the rolling and tangential springs turn one rotation.
+                (false, Some(k_t)) => {
+                    let (m, i) = (g.m_min, g.i_min);
+                    let a2 = 2.0 * i / m; // a = R for a disk, I = m R²/2
+                    let (p, q) = (k_t / m, (k_t * a2 + k_r) / i);
+                    let off = k_t * k_t * a2 / (m * i);
+                    let lambda = 0.5 * (p + q + ((p - q) * (p - q) + 4.0 * off).sqrt());
+                    (lambda.sqrt(), zeta_r.max(zeta_t))
+                }
+                _ => (w_r, zeta_r),
+            };
             out.push(ModeBound {
                 mode: "rolling",
                 omega: w,
-                dt_max: 2.0 / w,
+                dt_max: damped_limit(zeta) / w,
             });
         }
         out
@@ -94,15 +123,95 @@ impl<F: Real> ContactLaws<F> {
             .fold(f64::INFINITY, f64::min)
     }
 
-    /// The first bound `dt` violates, if any.
+    /// The tightest bound `dt` violates, if any (so that a dt below it passes every mode).
     pub fn check_dt(&self, dt: f64, g: &GrainExtremes) -> Result<(), ModeBound> {
         match self
             .stability_bounds(g)
             .into_iter()
-            .find(|b| dt >= b.dt_max)
+            .filter(|b| dt >= b.dt_max)
+            .min_by(|a, b| a.dt_max.total_cmp(&b.dt_max))
         {
             Some(b) => Err(b),
             None => Ok(()),
+        }
+    }
+}
+
+/// The largest ω dt at which velocity Verlet with a predicted-velocity dashpot (MODEL §4.2) steps an
+/// oscillator of damping ratio `zeta` stably: 2 at ζ = 0, falling with ζ (module docs). The scheme's state
+/// (x_n, v_{n−1/2}, a_{n−1}) advances by a 3×3 matrix; its spectral radius stays below 1 while ω dt is below
+/// this limit (Jury's test on the characteristic polynomial, then bisection to 1e-12).
+pub fn damped_limit(zeta: f64) -> f64 {
+    // Undamped (or a NaN ζ, which no compiled law has): the leapfrog's 2.
+    if zeta.is_nan() || zeta <= 0.0 {
+        return 2.0;
+    }
+    let stable = |h: f64| {
+        let c = 2.0 * zeta;
+        // Rows x_{n+1}, v_{n+1/2}, a_n of the step, with ω = 1 and h = ω dt.
+        let a = [
+            [1.0 - h * h, h * (1.0 - c * h), -0.5 * c * h * h * h],
+            [-h, 1.0 - c * h, -0.5 * c * h * h],
+            [-1.0, -c, -0.5 * c * h],
+        ];
+        let tr = a[0][0] + a[1][1] + a[2][2];
+        let minors = a[0][0] * a[1][1] - a[0][1] * a[1][0] + a[0][0] * a[2][2] - a[0][2] * a[2][0]
+            + a[1][1] * a[2][2]
+            - a[1][2] * a[2][1];
+        let det = a[0][0] * (a[1][1] * a[2][2] - a[1][2] * a[2][1])
+            - a[0][1] * (a[1][0] * a[2][2] - a[1][2] * a[2][0])
+            + a[0][2] * (a[1][0] * a[2][1] - a[1][1] * a[2][0]);
+        // λ³ + a2 λ² + a1 λ + a0: every root inside the unit circle (Jury, n = 3).
+        let (a2, a1, a0) = (-tr, minors, -det);
+        let p = |l: f64| ((l + a2) * l + a1) * l + a0;
+        p(1.0) > 0.0
+            && -p(-1.0) > 0.0
+            && a0.abs() < 1.0
+            && (a0 * a0 - 1.0).abs() > (a0 * a2 - a1).abs()
+    };
+    // The stable range starts at h → 0 (damped roots inside the circle); scan for its end, then bisect.
+    let step = 1e-3;
+    let mut lo = step;
+    while lo < 2.0 && stable(lo + step) {
+        lo += step;
+    }
+    let mut hi = lo + step;
+    for _ in 0..60 {
+        let mid = 0.5 * (lo + hi);
+        if stable(mid) {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    lo
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_damped_limit_is_the_leapfrog_one_undamped_and_falls_with_damping() {
+        assert_eq!(damped_limit(0.0), 2.0);
+        // The values of the amplification matrix's spectral radius, found independently by a dense scan.
+        for (zeta, g) in [
+            (0.1, 1.6397),
+            (0.2553, 1.2245),
+            (0.625, 0.7016),
+            (1.0, 0.4722),
+        ] {
+            assert!(
+                (damped_limit(zeta) - g).abs() < 2e-4,
+                "{zeta}: {}",
+                damped_limit(zeta)
+            );
+        }
+        let mut last = 2.0;
+        for k in 1..40 {
+            let g = damped_limit(k as f64 * 0.05);
+            assert!(g < last, "{k}");
+            last = g;
         }
     }
 }

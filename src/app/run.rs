@@ -4,7 +4,8 @@
 //! ([`crate::protocol::driver`]) for the scenario's duration, records a time series every
 //! `outputs.series_every` steps (and at the first and the last step), removes the free grains that fell below
 //! `remove_below` (checked every [`REMOVAL_CHECK_EVERY`] steps at most, counted from the last series row),
-//! stops on a contact beyond `overlap_guard`, then writes, each atomically through [`crate::io::fsio`]:
+//! stops on a contact beyond `overlap_guard` and on a NaN or an infinity (writing the last good state to
+//! `last_good.ckpt`, [`LAST_GOOD_FILE`]), then writes, each atomically through [`crate::io::fsio`]:
 //! - `series.csv`: `step,t,kinetic_energy,contacts,max_overlap`;
 //! - `summary.json`: [`Summary`], with the grains removed and whether the scene came to rest ([`Rest`]);
 //! - `final_state.json`: [`FinalState`] (unless `outputs.final_state` is false);
@@ -18,8 +19,11 @@ use serde::{Deserialize, Serialize};
 use granpile_hooks::law::LawSummary;
 use granpile_hooks::ModeBound;
 
-use crate::engine::{self, ContactRecord, Engine, EngineKind, Precision, StageTimes};
+use crate::engine::{
+    self, ContactRecord, Engine, EngineKind, EngineSettings, Precision, StageTimes,
+};
 use crate::error::Result;
+use crate::io::checkpoint::Checkpoint;
 use crate::io::fsio;
 use crate::io::render::{self, PileView, RenderOptions};
 use crate::protocol::driver::{self, Cancel, Driver, Found, Guard, Protocol, Stop};
@@ -36,6 +40,10 @@ pub const FINAL_STATE_FILE: &str = "final_state.json";
 
 /// Plot of the kinetic energy against time, written beside the series.
 pub const ENERGY_PLOT_FILE: &str = "kinetic_energy.png";
+
+/// The last good state of a run stopped by a NaN or an infinity, a checkpoint ([`crate::protocol::driver`]):
+/// `granpile render` draws it, `granpile export` converts it.
+pub const LAST_GOOD_FILE: &str = "last_good.ckpt";
 
 /// Picture of the final state, written beside the series.
 pub const FINAL_PICTURE_FILE: &str = "final_state.png";
@@ -340,6 +348,9 @@ struct Recorder {
     removal: bool,
     series: Vec<SeriesRow>,
     removed: usize,
+    /// The engine's settings and the scenario, for the last good state.
+    settings: EngineSettings,
+    scenario: serde_json::Value,
 }
 
 impl Protocol for Recorder {
@@ -360,6 +371,18 @@ impl Protocol for Recorder {
         }
         Ok((s == self.total).then_some(()))
     }
+
+    fn capture(&self, engine: &dyn Engine) -> Option<Checkpoint> {
+        let progress =
+            serde_json::json!({ "run": { "steps": self.total, "removed": self.removed } });
+        Some(Checkpoint::capture(
+            &self.settings,
+            engine,
+            None,
+            self.scenario.clone(),
+            progress,
+        ))
+    }
 }
 
 /// Runs `scenario` for its duration with its engine and precision, recording the series and, with an
@@ -367,6 +390,15 @@ impl Protocol for Recorder {
 pub fn run(scenario: &Scenario, opts: &RunOptions) -> Result<RunReport> {
     let prepared = scenario.prepare()?;
     let laws = prepared.setup.laws.summary().clone();
+    let settings = EngineSettings {
+        engine: scenario.engine,
+        precision: scenario.precision,
+        dt: prepared.setup.dt,
+        gravity: prepared.setup.gravity,
+        skin: prepared.setup.skin,
+        laws: scenario.laws.clone(),
+        detection: Default::default(),
+    };
     let mut engine = engine::build(scenario.engine, scenario.precision, prepared.setup);
     let mut recorder = Recorder {
         total: prepared.steps,
@@ -374,6 +406,8 @@ pub fn run(scenario: &Scenario, opts: &RunOptions) -> Result<RunReport> {
         removal: scenario.remove_below.is_some(),
         series: vec![SeriesRow::of(engine.as_ref())],
         removed: 0,
+        settings,
+        scenario: serde_json::to_value(&**scenario).expect("a scenario serialises"),
     };
     let session = Driver {
         removal: scenario.remove_below,
@@ -384,6 +418,7 @@ pub fn run(scenario: &Scenario, opts: &RunOptions) -> Result<RunReport> {
         }),
         cancel: opts.cancel.clone(),
         display: driver::bar(opts.progress, prepared.steps),
+        last_good: opts.out_dir.as_ref().map(|d| d.join(LAST_GOOD_FILE)),
         ..Driver::default()
     }
     .run(engine.as_mut(), &mut recorder)?;

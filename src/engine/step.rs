@@ -30,6 +30,10 @@ pub struct Clock {
     pub steps: u64,
     /// Wall time per stage.
     pub times: StageTimes,
+    /// Set by the step whose end state holds a NaN or an infinity: a position (checked in [`drift`]; that
+    /// step then skips detection and forces), or a velocity or angular velocity (checked in the last
+    /// [`half_kick`], which also catches a non-finite force or torque). The driver stops the run on it.
+    pub nonfinite: bool,
 }
 
 impl Clock {
@@ -60,15 +64,21 @@ pub fn velocity_verlet<S: Stages>(engine: &mut S) {
     let (g, pred, clock) = engine.parts();
     let (dt, gravity) = (clock.dt, clock.gravity);
     half_kick(g, dt, gravity);
-    let max_drift2 = drift(g, dt);
+    let (max_drift2, placed) = drift(g, dt);
     predict(g, dt, gravity, pred);
     let t1 = Instant::now();
-    engine.detect_stage(max_drift2);
+    // Non-finite positions would reach the pair search (cell indices); the run stops on the flag anyway.
+    if placed {
+        engine.detect_stage(max_drift2);
+    }
     let t2 = Instant::now();
-    engine.force_stage(dt);
+    if placed {
+        engine.force_stage(dt);
+    }
     let t3 = Instant::now();
     let (g, _, clock) = engine.parts();
-    half_kick(g, dt, gravity);
+    let moved = half_kick(g, dt, gravity);
+    clock.nonfinite |= !(placed && moved);
     clock.time += dt;
     clock.steps += 1;
     let t4 = Instant::now();
@@ -89,15 +99,19 @@ pub struct Predicted {
 }
 
 /// v += (dt/2) (F/m + g), ω += (dt/2) τ/I for the free grains (F, τ: contact sums plus external loads).
-pub fn half_kick(g: &mut Grains, dt: f64, gravity: [f64; 2]) {
+/// Returns whether every new v and ω is finite (a non-finite force or torque makes them so).
+pub fn half_kick(g: &mut Grains, dt: f64, gravity: [f64; 2]) -> bool {
     let h = 0.5 * dt;
     let n = g.n_free;
+    // v_x + v_y + ω is finite iff all three are (short of an overflow near 1e308); reading only.
+    let mut moved = true;
     match &g.loads {
         None => {
             for i in 0..n {
                 g.vx[i] += h * (g.fx[i] * g.inv_mass[i] + gravity[0]);
                 g.vy[i] += h * (g.fy[i] * g.inv_mass[i] + gravity[1]);
                 g.omega[i] += h * g.torque[i] * g.inv_inertia[i];
+                moved &= (g.vx[i] + g.vy[i] + g.omega[i]).is_finite();
             }
         }
         Some(l) => {
@@ -105,15 +119,19 @@ pub fn half_kick(g: &mut Grains, dt: f64, gravity: [f64; 2]) {
                 g.vx[i] += h * ((g.fx[i] + l.fx[i]) * g.inv_mass[i] + gravity[0]);
                 g.vy[i] += h * ((g.fy[i] + l.fy[i]) * g.inv_mass[i] + gravity[1]);
                 g.omega[i] += h * (g.torque[i] + l.torque[i]) * g.inv_inertia[i];
+                moved &= (g.vx[i] + g.vy[i] + g.omega[i]).is_finite();
             }
         }
     }
+    moved
 }
 
-/// x += dt v, θ += dt ω for the free grains. Returns the largest squared displacement (for skin checks).
-pub fn drift(g: &mut Grains, dt: f64) -> f64 {
+/// x += dt v, θ += dt ω for the free grains. Returns the largest squared displacement (for skin checks) and
+/// whether every new x, y is finite.
+pub fn drift(g: &mut Grains, dt: f64) -> (f64, bool) {
     let n = g.n_free;
     let mut max2: f64 = 0.0;
+    let mut placed = true;
     for i in 0..n {
         let dx = dt * g.vx[i];
         let dy = dt * g.vy[i];
@@ -121,8 +139,9 @@ pub fn drift(g: &mut Grains, dt: f64) -> f64 {
         g.y[i] += dy;
         g.angle[i] += dt * g.omega[i];
         max2 = max2.max(dx * dx + dy * dy);
+        placed &= (g.x[i] + g.y[i]).is_finite();
     }
-    max2
+    (max2, placed)
 }
 
 /// v* = v + (dt/2)(F/m + g) with the forces of the previous step, for every slot (zero for fixed grains).

@@ -520,7 +520,7 @@ mod tests {
         c.dt = Some(1.0);
         let e = c.time_step(&laws).unwrap_err().to_string();
         assert!(
-            e.starts_with("deposition.dt: 1 exceeds the normal stability bound"),
+            e.starts_with("deposition.dt: 1 exceeds the tangential stability bound"),
             "{e}"
         );
     }

@@ -424,6 +424,8 @@ impl Deposition {
             cancel: opts.cancel.clone(),
             display: driver::rows(opts.progress, "deposition", expected_rows(cfg)),
             frames: opts.frames.clone(),
+            // A non-finite state writes the last good one where an interruption writes its state.
+            last_good: opts.checkpoint.clone(),
         };
         let rain = &mut self.rain;
         rain.checkpoint_path = opts.checkpoint.clone();
@@ -684,6 +686,10 @@ impl Protocol for Rain {
 
     fn max_overlap(&mut self) -> Option<&mut MaxOverlap> {
         Some(&mut self.progress.max_overlap)
+    }
+
+    fn capture(&self, engine: &dyn Engine) -> Option<Checkpoint> {
+        Some(Rain::capture(self, engine))
     }
 }
 

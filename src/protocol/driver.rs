@@ -11,14 +11,23 @@
 //!    5. [`Protocol::checkpoint`] writes a checkpoint if one is due;
 //! 3. **session limits**: a cancel request ([`Cancel`]) or the stop time or step ([`Until`]) pause the run;
 //! 4. **one engine step**, after the frame recorder ([`Driver::frames`]) has seen the state if a frame is due;
-//! 5. the **overlap guard** ([`Guard`], [`super::overlap`]): the deepest contacts of the step are recorded
+//! 5. the **finiteness check**: a step whose state holds a NaN or an infinity (the engine's step flags it,
+//!    [`crate::engine::step::Clock::nonfinite`]) stops the run with [`Error::NonFinite`], naming the step, the
+//!    time, the grain and the quantities, after writing the last good state to [`Driver::last_good`];
+//! 6. the **overlap guard** ([`Guard`], [`super::overlap`]): the deepest contacts of the step are recorded
 //!    ([`Protocol::max_overlap`]) and one beyond its limit stops the run with an error (MODEL §3.1, §5.1).
+//!
+//! The last good state: with [`Driver::last_good`] set, the driver keeps [`Protocol::capture`] of the state
+//! before the session's first step and again every [`LAST_GOOD_EVERY`] steps (at stage 4, where a cancel
+//! would write its checkpoint), so the one written is at most that many steps before the fault. A copy
+//! every step would cost more than the check itself.
 //!
 //! A stage's order is part of the results: a run paused at stage 3 and resumed from its checkpoint repeats
 //! nothing (the protocol's `due` skips a periodic stage already done) and continues bit for bit.
 //!
 //! A new tool (a sweep, a trade-off study) is one more [`Protocol`]; `app::bench` shows the smallest.
 
+use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
@@ -28,6 +37,7 @@ use super::equilibrium::{self, EquilibriumReport};
 pub use super::overlap::{Guard, MaxOverlap};
 use crate::engine::Engine;
 use crate::error::{Error, Result};
+use crate::io::checkpoint::Checkpoint;
 use crate::io::frames::SharedFrames;
 use crate::progress::{Progress, ProgressMode, Total};
 use crate::state::GrainId;
@@ -121,7 +131,12 @@ pub trait Protocol {
     fn checkpoint(&mut self, _engine: &dyn Engine) -> Result<()> {
         Ok(())
     }
-    /// Stage 5: where the run's deepest contacts are recorded, if the protocol reports them.
+    /// The run's state as a checkpoint, for the driver to keep as the last good state (module docs); `None`
+    /// (the default) keeps none.
+    fn capture(&self, _engine: &dyn Engine) -> Option<Checkpoint> {
+        None
+    }
+    /// Stage 6: where the run's deepest contacts are recorded, if the protocol reports them.
     fn max_overlap(&mut self) -> Option<&mut MaxOverlap> {
         None
     }
@@ -182,6 +197,9 @@ pub struct Driver {
     pub removal: Option<f64>,
     /// The overlap guard.
     pub guard: Option<Guard>,
+    /// Where a run stopped by a non-finite state writes its last good state (module docs); `None`: nowhere,
+    /// and no copy of the state is kept.
+    pub last_good: Option<PathBuf>,
     /// When to pause.
     pub until: Until,
     /// Stops the run before its next step once set.
@@ -230,6 +248,7 @@ impl Driver {
         particle_steps: &mut u64,
     ) -> Result<Stop<P::End>> {
         let first = engine.steps();
+        let (mut good, mut next_good) = (None, first);
         loop {
             // 1. Events at this time.
             protocol.events(engine);
@@ -275,15 +294,66 @@ impl Driver {
                     .unwrap_or_else(|poisoned| poisoned.into_inner())
                     .observe(engine.grains(), engine.time(), engine.dt())?;
             }
+            if self.last_good.is_some() && engine.steps() >= next_good {
+                good = protocol.capture(engine).or(good);
+                next_good = engine.steps() + LAST_GOOD_EVERY;
+            }
             *particle_steps += engine.grains().len() as u64;
             engine.step();
-            // 5. The overlap guard.
+            // 5. The finiteness check.
+            if engine.clock().nonfinite {
+                return Err(self.nonfinite(engine, good.as_ref()));
+            }
+            // 6. The overlap guard.
             if let Some(record) = protocol.max_overlap() {
                 record.update(engine);
             }
             if let Some(guard) = &self.guard {
                 guard.check(engine)?;
             }
+        }
+    }
+}
+
+/// Steps between two copies of the last good state (module docs).
+pub const LAST_GOOD_EVERY: u64 = 1000;
+
+impl Driver {
+    /// The error of a step that left a NaN or an infinity: where, which grain and quantity, and the last good
+    /// state, written to [`Driver::last_good`] if there is one.
+    fn nonfinite(&self, engine: &dyn Engine, good: Option<&Checkpoint>) -> Error {
+        let what = engine
+            .grains()
+            .nonfinite()
+            .map_or_else(|| "a value".to_string(), |n| n.to_string());
+        let (kept, checkpoint) = match (&self.last_good, good) {
+            (Some(path), Some(cp)) => match cp.save(path) {
+                Ok(()) => (
+                    format!(
+                        "the last good state (step {}, t = {:.4}) was written to {}",
+                        cp.steps,
+                        cp.time,
+                        path.display()
+                    ),
+                    Some(path.clone()),
+                ),
+                Err(e) => (
+                    format!("the last good state could not be written ({e})"),
+                    None,
+                ),
+            },
+            _ => ("no state was written".to_string(), None),
+        };
+        Error::NonFinite {
+            message: format!(
+                "non-finite state after step {} (t = {:.4}): {what}. The run stopped at once; {kept}. Causes: \
+                 a value or a stiffness so large that f64 overflows (a load, a velocity, laws.normal.k_n), or a \
+                 scene beyond what the laws can step (a dt near a stability bound in a dense packing, overlaps \
+                 far beyond the grains' sizes); the quantities above say where to look",
+                engine.steps(),
+                engine.time(),
+            ),
+            checkpoint,
         }
     }
 }
