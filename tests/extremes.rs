@@ -353,7 +353,7 @@ fn coordinates_up_to_1e4_d() {
         }
     }
     // The f32 kernel (native engine) takes separations formed in f64, so its error does not grow with the
-    // coordinates: the same restitution error at 1e4 d as at the origin (measured: 2e-6).
+    // coordinates: the same restitution error at 1e4 d as at the origin (measured: 3.7e-8 at both).
     let (e64, _) = head_on(EngineKind::Native, Precision::F64, &laws, 1.0, [0.0, 0.0]);
     let (e32, _) = head_on(EngineKind::Native, Precision::F32, &laws, 1.0, [0.0, 0.0]);
     let (e32far, _) = head_on(EngineKind::Native, Precision::F32, &laws, 1.0, [1e4, 1e4]);
@@ -362,8 +362,8 @@ fn coordinates_up_to_1e4_d() {
         (e32 - e64).abs(),
         (e32far - e64).abs()
     );
-    assert!((e32 - e64).abs() < 1e-5, "{e32} {e64}");
-    assert!((e32far - e64).abs() < 1e-5, "{e32far} {e64}");
+    assert!((e32 - e64).abs() < 1e-6, "{e32} {e64}");
+    assert!((e32far - e32).abs() < 1e-9, "{e32far} {e32}");
 }
 
 #[test]
@@ -371,13 +371,17 @@ fn a_grain_resting_a_million_steps_on_the_substrate_never_sinks() {
     // A grain (d = 1) between two substrate disks (d_s = 0.1, centres ±0.05): each contact is at α from the
     // vertical, sin α = 0.05/0.55, and carries f_n = m g/(2 cos α) without friction; with friction the tangential
     // force |f_t| ≤ μ f_n shifts f_n within m g / (2 (cos α ± μ sin α)). Dropped from 1e-3 d above first touch,
-    // its height after settling stays within that band, and never goes below the lowest, at every step.
+    // its height after settling stays within that band, and at no step goes below it by more than the landing's
+    // overshoot (measured: 4.5e-4 d below, the bound 1.0e-3; at rest 2.6e-5 d above the band's floor).
     let k_n = 1000.0;
     let sin_a: f64 = 0.05 / 0.55;
     let cos_a = (1.0 - sin_a * sin_a).sqrt();
     let height = |f_n: f64| ((0.55 - f_n / k_n).powi(2) - 0.05f64.powi(2)).sqrt();
     let lowest = height(1.0 / (2.0 * (cos_a - 0.5 * sin_a)));
     let highest = height(1.0 / (2.0 * (cos_a + 0.5 * sin_a)));
+    // The drop's dynamic overshoot below the band: the landing speed √(2 g 1e-3) against the vertical
+    // stiffness 2 k_n cos² α of the two contacts.
+    let overshoot = (2.0 * 1e-3_f64).sqrt() / (2.0 * k_n * cos_a * cos_a).sqrt();
     for kind in ENGINES {
         let mut grains = vec![free(0.0, height(0.0) + 1e-3, 1.0)];
         grains.extend((0..20).map(|k| fixed(-0.95 + 0.1 * k as f64, 0.0, 0.1)));
@@ -394,7 +398,7 @@ fn a_grain_resting_a_million_steps_on_the_substrate_never_sinks() {
             y >= lowest && y <= highest,
             "{kind}: {y} not in [{lowest}, {highest}]"
         );
-        assert!(min_y >= lowest - 1e-3, "{kind}: sank to {min_y}");
+        assert!(min_y >= lowest - overshoot, "{kind}: sank to {min_y}");
         assert!(e.grains().kinetic_energy() < 1e-20, "{kind}");
         assert!(pos(e.as_ref(), 0)[0].abs() < 1e-9, "{kind}: rolled off");
         println!("{kind}: rests at {y} (band [{lowest}, {highest}]), lowest {min_y}");
