@@ -88,9 +88,15 @@ impl<F: Real> ContactLaws<F> {
 
     /// The default time step: π/ω of the fastest mode over 50 (MODEL §4: t_c(min)/50 or smaller).
     pub fn default_dt(&self, g: &GrainExtremes) -> f64 {
+        self.dt_for_resolution(g, DEFAULT_STEPS_PER_HALF_PERIOD)
+    }
+
+    /// The time step that resolves the half period π/ω of the fastest mode by `steps` steps (MODEL §4.6;
+    /// `deposition.dt_resolution`, the fidelity presets). `steps` = 50 is [`Self::default_dt`].
+    pub fn dt_for_resolution(&self, g: &GrainExtremes, steps: f64) -> f64 {
         self.stability_bounds(g)
             .iter()
-            .map(|b| std::f64::consts::PI / b.omega / DEFAULT_STEPS_PER_HALF_PERIOD)
+            .map(|b| std::f64::consts::PI / b.omega / steps)
             .fold(f64::INFINITY, f64::min)
     }
 

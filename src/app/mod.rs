@@ -3,4 +3,5 @@
 pub mod bench;
 pub mod cli;
 pub mod run;
+pub mod tradeoff;
 pub mod vs_lammps;

@@ -16,6 +16,10 @@ use crate::state::mass_for_diameter;
 /// Gravity in the protocol's units (MODEL §1: g = 1 along −y).
 pub const GRAVITY: [f64; 2] = [0.0, -1.0];
 
+/// Smallest `deposition.dt_resolution`: below 4 steps per half period the damped normal mode nears its
+/// stability bound (ω dt < 1.55 at the default ζ, MODEL §4.6), and the results are no longer worth having.
+pub const MIN_DT_RESOLUTION: f64 = 4.0;
+
 /// Scenario section `deposition` (MODEL §5.1): the rain of rows onto the substrate, then the relaxation to
 /// mechanical equilibrium (§5.3). Lengths in d, times in sqrt(d/g).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
@@ -77,6 +81,11 @@ pub struct DepositionConfig {
     /// (MODEL §4: t_c(min)/50 or smaller).
     #[serde(default)]
     pub dt: Option<f64>,
+    /// Steps per half period π/ω of the fastest contact mode, which sets the default time step (MODEL §4.6); a
+    /// finite number ≥ 4, and not together with `dt`. Default 50 (the fidelity presets, MODEL §4.8: `fast` 25,
+    /// `accurate` 100).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub dt_resolution: Option<f64>,
     /// Verlet skin passed to the engine, in d; ≥ 0. Default 0.2.
     #[serde(default = "default_skin")]
     pub skin: f64,
@@ -279,6 +288,7 @@ impl DepositionConfig {
             equilibrium: EquilibriumConfig::default(),
             surface: SurfaceConfig::default(),
             dt: None,
+            dt_resolution: None,
             skin: default_skin(),
             precision: Precision::default(),
             stability_overlap: default_stability_overlap(),
@@ -318,7 +328,34 @@ impl DepositionConfig {
     /// The time step: the configured one if it passes every stability bound ([`check::time_step`]), else the
     /// laws' default.
     pub fn time_step(&self, laws: &ContactLaws<f64>) -> Result<f64> {
-        check::time_step("deposition.dt", self.dt, laws, &self.extremes())
+        let Some(steps) = self.dt_resolution else {
+            return check::time_step("deposition.dt", self.dt, laws, &self.extremes());
+        };
+        if self.dt.is_some() {
+            return Err(Error::input(
+                "deposition.dt_resolution",
+                "give either deposition.dt or deposition.dt_resolution, not both (a fidelity preset sets \
+                 dt_resolution: drop dt to use it)",
+            ));
+        }
+        if !(steps.is_finite() && steps >= MIN_DT_RESOLUTION) {
+            return Err(Error::input(
+                "deposition.dt_resolution",
+                format!(
+                    "must be a finite number ≥ {MIN_DT_RESOLUTION} (steps per half period of the fastest \
+                     contact mode; default 50), got {steps}"
+                ),
+            ));
+        }
+        let dt = laws.dt_for_resolution(&self.extremes(), steps);
+        check::stable_dt(
+            "deposition.dt_resolution",
+            dt,
+            laws,
+            &self.extremes(),
+            "or omit deposition.dt_resolution for the default",
+        )?;
+        Ok(dt)
     }
 
     /// Checks every field and names the one at fault.

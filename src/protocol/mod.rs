@@ -21,6 +21,7 @@ pub mod deposit;
 pub mod discharge;
 pub mod driver;
 pub mod equilibrium;
+pub mod fidelity;
 pub mod measure;
 pub mod orifice;
 pub mod overlap;
@@ -45,6 +46,7 @@ pub use deposit::{Deposition, DepositionEnd, DepositionOutcome, DepositionReport
 pub use discharge::{discharge, discharge_file, DischargeEnd, DischargeOutcome, DischargeResult};
 pub use driver::Cancel;
 pub use equilibrium::EquilibriumReport;
+pub use fidelity::Fidelity;
 
 /// How a protocol run (deposition, discharge) shows progress, records itself and is stopped.
 #[derive(Clone, Debug, Default)]
@@ -80,6 +82,10 @@ pub struct DepositionSpec {
     /// Seed of the rain's random generator (ChaCha8), a whole number ≥ 0. Default 0.
     #[serde(default)]
     pub seed: u64,
+    /// Fidelity preset (MODEL §4.8): `fast`, `balanced` or `accurate`, laid under the fields given here (a
+    /// field given explicitly wins). Default: none, which is `balanced`, the MODEL's defaults.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub fidelity: Option<Fidelity>,
 }
 
 fn default_engine() -> EngineKind {
@@ -95,7 +101,27 @@ impl DepositionSpec {
             laws: model.laws(),
             engine,
             seed,
+            fidelity: None,
         }
+    }
+
+    /// This spec under a fidelity preset: the preset's values replace the fields it sets (used by the
+    /// command line's `--fidelity` and by sweeps; a scenario file's own fields win over its `fidelity`
+    /// instead, see [`DepositionScenario::from_json`]).
+    pub fn with_fidelity(mut self, fidelity: Fidelity) -> Self {
+        let d = &mut self.deposition;
+        if fidelity == Fidelity::Balanced {
+            d.dt_resolution = None;
+        } else {
+            d.dt = None;
+            d.dt_resolution = Some(fidelity.dt_resolution());
+        }
+        d.equilibrium = EquilibriumConfig {
+            check_every: d.equilibrium.check_every,
+            ..fidelity.equilibrium()
+        };
+        self.fidelity = Some(fidelity);
+        self
     }
 
     /// Checks every field, the time step against the laws' stability bounds included; the error names the
@@ -154,7 +180,27 @@ impl DepositionScenario {
     /// Parses and checks a scenario; the error names the field path, and the line and column of a JSON
     /// error ([`parse`]).
     pub fn from_json(text: &str) -> Result<Self> {
-        Self::new(parse::from_json(text)?)
+        let spec: DepositionSpec = parse::from_json(text)?;
+        let Some(fidelity) = spec.fidelity else {
+            return Self::new(spec);
+        };
+        // The preset lies under the file's own fields (MODEL §4.8).
+        let user: serde_json::Value = parse::from_json(text)?;
+        let mut merged = fidelity::under(fidelity.deposition_patch(), &user);
+        // A dt given in the file replaces the preset's resolution, as any field given does.
+        let given = |k: &str| user.get("deposition").and_then(|d| d.get(k)).is_some();
+        if given("dt") && !given("dt_resolution") {
+            if let Some(d) = merged.get_mut("deposition").and_then(|d| d.as_object_mut()) {
+                d.remove("dt_resolution");
+            }
+        }
+        let spec: DepositionSpec = serde_path_to_error::deserialize(merged).map_err(|e| {
+            Error::input(
+                e.path().to_string(),
+                format!("{} (with the fidelity preset)", e.into_inner()),
+            )
+        })?;
+        Self::new(spec)
     }
 
     /// [`DepositionSpec::preset`], checked.
@@ -270,6 +316,7 @@ pub fn deposit(
             laws: laws.clone(),
             engine,
             seed,
+            fidelity: None,
         })?,
         opts,
     )

@@ -19,14 +19,15 @@ fn colour(k: usize) -> RGBColor {
     COLOURS[k % COLOURS.len()]
 }
 
-type Draw = std::result::Result<(), String>;
+/// What drawing a figure returns: plotters' errors as text.
+pub(crate) type Draw = std::result::Result<(), String>;
 
 fn e<T: std::fmt::Display>(err: T) -> String {
     err.to_string()
 }
 
 /// A figure that draws itself on any plotters backend.
-trait Figure {
+pub(crate) trait Figure {
     /// Size in pixels (PNG) and user units (SVG).
     fn size(&self) -> (u32, u32);
     /// Draws on `root`.
@@ -34,7 +35,7 @@ trait Figure {
 }
 
 /// Writes `stem.png` and `stem.svg` in `dir`.
-fn save(fig: &impl Figure, dir: &Path, stem: &str) -> Result<Vec<PathBuf>> {
+pub(crate) fn save(fig: &impl Figure, dir: &Path, stem: &str) -> Result<Vec<PathBuf>> {
     register_font();
     let (w, h) = fig.size();
     let png_path = dir.join(format!("{stem}.png"));

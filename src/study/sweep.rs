@@ -52,7 +52,7 @@ use crate::protocol::arch::find_arch;
 use crate::protocol::deposit::Deposition;
 use crate::protocol::{
     self, Cancel, DepositionEnd, DepositionOutcome, DepositionScenario, DepositionSpec,
-    DischargeConfig, DischargeEnd, Model, ProtocolOptions,
+    DischargeConfig, DischargeEnd, Fidelity, Model, ProtocolOptions,
 };
 
 /// The version written into every record.
@@ -109,6 +109,11 @@ pub struct SweepConfig {
     /// Parameter variations, each run through the whole sweep beside the baseline. Default: none.
     #[serde(default)]
     pub variants: Vec<Variant>,
+    /// Fidelity preset of every pile and discharge (MODEL §4.8): `fast`, `balanced` or `accurate`, applied
+    /// before the `scenario` and `discharge` patches (which win); `--fidelity` overrides it. Default: none
+    /// (the MODEL's defaults, which `balanced` equals).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub fidelity: Option<Fidelity>,
 }
 
 fn default_rules() -> Vec<ContactLengthRule> {
@@ -192,7 +197,8 @@ impl SeedSpec {
         self.seeds().first().copied().unwrap_or(0)
     }
 
-    fn seeds(&self) -> Vec<u64> {
+    /// Every seed, in order.
+    pub fn seeds(&self) -> Vec<u64> {
         match self {
             SeedSpec::List(v) => v.clone(),
             SeedSpec::Range { first, count } => (*first..first + count).collect(),
@@ -201,7 +207,8 @@ impl SeedSpec {
 }
 
 impl WidthSpec {
-    fn widths(&self) -> Vec<f64> {
+    /// Every width, snapped to the 1e-9 grid.
+    pub fn widths(&self) -> Vec<f64> {
         match self {
             WidthSpec::List(v) => v.iter().map(|&w| snap(w)).collect(),
             WidthSpec::Range { from, to, step } => {
@@ -676,8 +683,12 @@ impl SweepConfig {
         }
         let mut plans = Vec::new();
         for (vname, vscen, vdis, vfield) in &variants {
+            let mut base_discharge = DischargeConfig::default();
+            if let Some(f) = self.fidelity {
+                base_discharge.equilibrium = f.equilibrium();
+            }
             let discharge = patched(
-                &DischargeConfig::default(),
+                &base_discharge,
                 [self.discharge.as_ref(), *vdis],
                 &format!("{vfield}.discharge"),
             )?;
@@ -692,6 +703,9 @@ impl SweepConfig {
                         for seed in self.seeds.seeds() {
                             let mut preset =
                                 DepositionSpec::preset(model, length, self.engine, seed);
+                            if let Some(f) = self.fidelity {
+                                preset = preset.with_fidelity(f);
+                            }
                             if let Some(r) = rule {
                                 preset.laws.rolling = RollingConfig::ContactLength {
                                     rule: r,

@@ -25,7 +25,8 @@ use crate::io::checkpoint::Checkpoint;
 use crate::io::render::{self, RenderOptions};
 use crate::protocol::deposit::Deposition;
 use crate::protocol::{
-    DepositionEnd, DepositionReport, DepositionScenario, DepositionSpec, Model, ProtocolOptions,
+    DepositionEnd, DepositionReport, DepositionScenario, DepositionSpec, Fidelity, Model,
+    ProtocolOptions,
 };
 use crate::scenario::{Kind, DEFAULT_ENGINE};
 
@@ -59,6 +60,10 @@ pub struct DepositArgs {
     /// Also draw the final pile (.png or .svg).
     #[arg(long, value_name = "FILE")]
     pub picture: Option<PathBuf>,
+    /// Fidelity preset (MODEL §4.8): time-step resolution and equilibrium thresholds; replaces the
+    /// scenario's `fidelity`, dt and thresholds (docs/TRADEOFF.md has each preset's measured error).
+    #[arg(long, value_enum, conflicts_with = "resume")]
+    pub fidelity: Option<Fidelity>,
     /// Print exactly one JSON object (the deposition report) on stdout instead of a summary.
     #[arg(long)]
     pub json: bool,
@@ -254,6 +259,9 @@ fn scenario(a: &DepositArgs) -> Result<DepositionScenario> {
     }
     if let Some(e) = a.engine {
         spec.engine = e;
+    }
+    if let Some(f) = a.fidelity {
+        spec = spec.with_fidelity(f);
     }
     // Name the flag where the value at fault came from one.
     DepositionScenario::new(spec).map_err(|e| match e {

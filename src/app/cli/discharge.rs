@@ -13,7 +13,7 @@ use crate::io::checkpoint::Checkpoint;
 use crate::io::frames::check_dir as check_frames_dir;
 use crate::protocol::discharge::pile_at_equilibrium;
 use crate::protocol::orifice::{orifice, widest_orifice};
-use crate::protocol::{self, DischargeConfig, DischargeEnd, DischargeResult};
+use crate::protocol::{self, DischargeConfig, DischargeEnd, DischargeResult, Fidelity};
 
 /// `granpile discharge`.
 #[derive(Debug, Args)]
@@ -30,6 +30,10 @@ pub struct DischargeArgs {
         value_delimiter = ','
     )]
     pub widths: Vec<f64>,
+    /// Fidelity preset of the equilibrium thresholds (MODEL §4.8); default: the pile's own (its scenario's
+    /// `fidelity`), else `balanced`. The time step is always the pile's.
+    #[arg(long, value_enum)]
+    pub fidelity: Option<Fidelity>,
     /// Print exactly one JSON array, one object per width in the order given, instead of a table.
     #[arg(long)]
     pub json: bool,
@@ -98,7 +102,14 @@ pub fn execute(a: DischargeArgs) -> Result<()> {
             check_frames_dir("--frames", &frames::discharge_dir(dir, w, several))?;
         }
     }
-    let cfg = DischargeConfig::default();
+    let fidelity = match a.fidelity {
+        Some(f) => f,
+        None => pile_fidelity(&source),
+    };
+    let cfg = DischargeConfig {
+        equilibrium: fidelity.equilibrium(),
+        ..DischargeConfig::default()
+    };
     let cancel = cancel_on_signals()?;
     let mut results: Vec<DischargeResult> = Vec::with_capacity(a.widths.len());
     let mut series = Vec::new();
@@ -214,4 +225,13 @@ impl fmt::Display for Table<'_> {
         }
         Ok(())
     }
+}
+
+/// The fidelity preset a pile was deposited with (its scenario's `fidelity`), `balanced` without one.
+fn pile_fidelity(source: &Checkpoint) -> Fidelity {
+    source
+        .scenario
+        .get("fidelity")
+        .and_then(|v| serde_json::from_value(v.clone()).ok())
+        .unwrap_or_default()
 }

@@ -25,6 +25,7 @@ pub mod run;
 pub mod schema;
 pub mod study;
 pub mod sweep;
+pub mod tradeoff;
 
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -76,6 +77,9 @@ pub enum Command {
     /// The embedded quick study: a few piles of each model, discharged over a range of widths, analysed and
     /// drawn (a few minutes on 2 cores).
     Study(study::StudyArgs),
+    /// Measure what each speed knob (dt, precision, engine, skin, thresholds, k_n, the fidelity presets)
+    /// costs in accuracy, from two grains to w_t; write TRADEOFF.md and a plot.
+    Tradeoff(tradeoff::TradeoffArgs),
 }
 
 /// Runs a parsed command line.
@@ -91,6 +95,7 @@ pub fn execute(cli: Cli) -> Result<()> {
         Command::Analyze(a) => analyze::execute(a),
         Command::Study(a) => study::execute(a),
         Command::Schema(a) => schema::execute(a),
+        Command::Tradeoff(a) => tradeoff::execute(a),
     }
 }
 

@@ -13,7 +13,7 @@ use crate::error::{Error, Result};
 use crate::io::checkpoint::Checkpoint;
 use crate::io::render::{self, ColourBy, RenderOptions};
 use crate::progress::ProgressMode;
-use crate::protocol::{self, ProtocolOptions};
+use crate::protocol::{self, Fidelity, ProtocolOptions};
 use crate::study::results::Outcome;
 use crate::study::sweep::{self, pile_checkpoint, Shard, SweepConfig, SweepOptions};
 use crate::study::{self, Record};
@@ -32,6 +32,9 @@ pub struct StudyArgs {
     /// Worker threads (default: all cores). Results do not depend on it.
     #[arg(long, value_name = "N")]
     pub jobs: Option<usize>,
+    /// Fidelity preset of every pile and discharge (MODEL §4.8); replaces the sweep file's `fidelity`.
+    #[arg(long, value_enum)]
+    pub fidelity: Option<Fidelity>,
     /// Progress display: a bar on a terminal, log lines elsewhere, or none.
     #[arg(long, value_enum, default_value_t = ProgressMode::Auto)]
     pub progress: ProgressMode,
@@ -39,10 +42,13 @@ pub struct StudyArgs {
 
 /// Runs `granpile study`.
 pub fn execute(a: StudyArgs) -> Result<()> {
-    let cfg = match &a.sweep {
+    let mut cfg = match &a.sweep {
         Some(p) => SweepConfig::load(p)?,
         None => SweepConfig::from_json(QUICK_STUDY)?,
     };
+    if a.fidelity.is_some() {
+        cfg.fidelity = a.fidelity;
+    }
     check_output(
         "--out",
         &a.out,
