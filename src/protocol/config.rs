@@ -16,8 +16,9 @@ use crate::state::mass_for_diameter;
 /// Gravity in the protocol's units (MODEL §1: g = 1 along −y).
 pub const GRAVITY: [f64; 2] = [0.0, -1.0];
 
-/// Smallest `deposition.dt_resolution`: below 4 steps per half period the damped normal mode nears its
-/// stability bound (ω dt < 1.55 at the default ζ, MODEL §4.6), and the results are no longer worth having.
+/// Smallest `deposition.dt_resolution`: 4 steps per half period is ω dt = π/4, near every damped bound of
+/// MODEL §4.6 (the default laws' tangential bound is ω dt < 0.70, so they need ≥ 4.5, which the stability
+/// check enforces); below it no law set gives results worth having.
 pub const MIN_DT_RESOLUTION: f64 = 4.0;
 
 /// Scenario section `deposition` (MODEL §5.1): the rain of rows onto the substrate, then the relaxation to
