@@ -131,6 +131,7 @@ mod tests {
             i_min: 0.125,
             r_max: 0.5,
             free_pairs: true,
+            r_fixed_max: 0.05,
             overlap_for_bound: 0.05,
         };
         let default = time_step("dt", None, &laws, &ext).unwrap();

@@ -371,7 +371,8 @@ impl Grains {
     }
 
     /// What the stability bounds (MODEL §4) need to know about these grains: the lightest free mass and
-    /// inertia, the largest free radius, whether two free grains can touch; `overlap_for_bound` is the overlap
+    /// inertia, the largest free radius, whether two free grains can touch, the largest fixed radius;
+    /// `overlap_for_bound` is the overlap
     /// (in d) at which a contact-length rolling stiffness is evaluated. Scenarios and checkpoints check dt
     /// with it.
     pub fn stability_extremes(&self, overlap_for_bound: f64) -> GrainExtremes {
@@ -387,6 +388,10 @@ impl Grains {
                 .fold(f64::INFINITY, f64::min),
             r_max: free.map(|i| self.radius[i]).fold(0.0, f64::max),
             free_pairs: self.n_free >= 2,
+            r_fixed_max: self.radius[self.n_free..]
+                .iter()
+                .copied()
+                .fold(0.0, f64::max),
             overlap_for_bound,
         }
     }

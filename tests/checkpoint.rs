@@ -279,7 +279,7 @@ fn an_unstable_dt_is_refused_naming_the_field_and_the_bound() {
     // The paper's l_c = 0.05 leaves the normal mode the fastest; l_c = 1 makes it the rolling mode.
     for (l_c, mode, omega) in [(0.05, "normal", "ω_0"), (1.0, "rolling", "ω_r")] {
         let mut cp = cp.clone();
-        cp.settings.laws.rolling = RollingConfig::Fixed { l_c, gamma_r: 0.0 };
+        cp.settings.laws.rolling = RollingConfig::fixed(l_c, 0.0);
         let laws = ContactLaws::compile(&cp.settings.laws).unwrap();
         let ext = cp.grains.stability_extremes(0.05);
         let tightest = laws

@@ -11,10 +11,7 @@ use granpile::hooks::LawConfig;
 
 fn two_grains() -> Scene {
     let laws = LawConfig {
-        rolling: RollingConfig::Fixed {
-            l_c: 0.05,
-            gamma_r: 0.0,
-        },
+        rolling: RollingConfig::fixed(0.05, 0.0),
         ..Default::default()
     };
     let mut s = Scene::new(vec![free(-0.6, 0.0, 1.0), free(0.6, 0.3, 0.96)], laws);
@@ -27,10 +24,7 @@ fn two_grains() -> Scene {
 /// Twenty grains stacked on a short row of fixed grains, pushing apart and settling.
 fn twenty_grains() -> Scene {
     let laws = LawConfig {
-        rolling: RollingConfig::ContactLength {
-            rule: Default::default(),
-            gamma_r: 0.0,
-        },
+        rolling: RollingConfig::contact_length(Default::default(), 0.0),
         ..Default::default()
     };
     let mut grains = Vec::new();

@@ -357,6 +357,62 @@ fn unknown_rolling_model() {
 }
 
 #[test]
+fn unknown_rolling_displacement() {
+    refuse(
+        &with(r#""laws": {"rolling": {"model": "fixed", "displacement": "sds"}}"#),
+        &[],
+        "laws.rolling.displacement",
+        &["unknown variant `sds`", "spin", "rolling_velocity"],
+    );
+}
+
+#[test]
+fn rolling_substrate_not_a_boolean() {
+    refuse(
+        &with(r#""laws": {"rolling": {"model": "contact_length", "substrate": "no"}}"#),
+        &[],
+        "laws.rolling.substrate",
+        &["expected a boolean"],
+    );
+}
+
+#[test]
+fn rolling_options_on_the_none_model() {
+    refuse(
+        &with(r#""laws": {"rolling": {"model": "none", "substrate": false}}"#),
+        &[],
+        "laws.rolling.substrate",
+        &["unknown field `substrate`", "`none` has no fields"],
+    );
+    refuse(
+        &with(r#""laws": {"rolling": {"model": "none", "displacement": "rolling_velocity"}}"#),
+        &[],
+        "laws.rolling.displacement",
+        &["`none` has no fields"],
+    );
+}
+
+#[test]
+fn a_field_of_another_rolling_model() {
+    refuse(
+        &with(r#""laws": {"rolling": {"model": "fixed", "rule": "chord"}}"#),
+        &[],
+        "laws.rolling.rule",
+        &["`fixed` has only", "l_c"],
+    );
+}
+
+#[test]
+fn rolling_field_type_errors_name_the_field() {
+    refuse(
+        &with(r#""laws": {"rolling": {"model": "fixed", "l_c": "a"}}"#),
+        &[],
+        "laws.rolling.l_c",
+        &["invalid type"],
+    );
+}
+
+#[test]
 fn zero_series_interval() {
     refuse(
         &with(r#""outputs": {"series_every": 0}"#),
@@ -542,6 +598,18 @@ fn deposition_unknown_rolling_model() {
         ),
         "laws.rolling.model",
         &["unknown variant `jiang`", "contact_length", "line 6"],
+    );
+}
+
+#[test]
+fn deposition_unknown_rolling_displacement() {
+    refuse_deposition(
+        &DEPOSITION.replace(
+            r#""seed": 1"#,
+            r#""seed": 1, "laws": {"rolling": {"model": "fixed", "displacement": "length"}}"#,
+        ),
+        "laws.rolling.displacement",
+        &["unknown variant `length`", "rolling_velocity", "line 6"],
     );
 }
 

@@ -20,15 +20,9 @@ const INERTIA: f64 = 1.0 / 8.0;
 
 fn models(gamma_r: f64) -> Vec<RollingConfig> {
     vec![
-        RollingConfig::Fixed { l_c: 0.05, gamma_r },
-        RollingConfig::ContactLength {
-            rule: ContactLengthRule::Chord,
-            gamma_r,
-        },
-        RollingConfig::ContactLength {
-            rule: ContactLengthRule::Overlap,
-            gamma_r,
-        },
+        RollingConfig::fixed(0.05, gamma_r),
+        RollingConfig::contact_length(ContactLengthRule::Chord, gamma_r),
+        RollingConfig::contact_length(ContactLengthRule::Overlap, gamma_r),
     ]
 }
 
@@ -81,9 +75,9 @@ fn below_the_cap_the_rotation_settles_at_tau_over_2kr() {
             let omega_r = (2.0 * k_r / INERTIA).sqrt();
             let gamma_r = (2.0 * k_r * INERTIA).sqrt();
             let damped = match model {
-                RollingConfig::Fixed { l_c, .. } => RollingConfig::Fixed { l_c, gamma_r },
+                RollingConfig::Fixed { l_c, .. } => RollingConfig::fixed(l_c, gamma_r),
                 RollingConfig::ContactLength { rule, .. } => {
-                    RollingConfig::ContactLength { rule, gamma_r }
+                    RollingConfig::contact_length(rule, gamma_r)
                 }
                 RollingConfig::None => unreachable!(),
             };

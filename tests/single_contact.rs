@@ -140,14 +140,8 @@ fn toppling_stiffness(theta: f64) -> f64 {
 #[test]
 fn with_rolling_resistance_the_grain_stands_below_the_critical_tilt_and_falls_above() {
     let stiff = [
-        RollingConfig::Fixed {
-            l_c: 0.05,
-            gamma_r: 0.0,
-        },
-        RollingConfig::ContactLength {
-            rule: ContactLengthRule::Chord,
-            gamma_r: 0.0,
-        },
+        RollingConfig::fixed(0.05, 0.0),
+        RollingConfig::contact_length(ContactLengthRule::Chord, 0.0),
     ];
     for kind in ENGINES {
         for model in &stiff {
@@ -164,10 +158,7 @@ fn with_rolling_resistance_the_grain_stands_below_the_critical_tilt_and_falls_ab
 
 #[test]
 fn a_rolling_spring_softer_than_the_toppling_stiffness_holds_no_single_contact() {
-    let soft = RollingConfig::ContactLength {
-        rule: ContactLengthRule::Overlap,
-        gamma_r: 0.0,
-    };
+    let soft = RollingConfig::contact_length(ContactLengthRule::Overlap, 0.0);
     for kind in ENGINES {
         let theta_c = critical_tilt(&soft);
         assert!(rolling_stiffness(&soft, theta_c) < toppling_stiffness(0.0));

@@ -155,11 +155,7 @@ mod tests {
 
     #[test]
     fn factors_follow_the_layout() {
-        let laws = ContactLaws::compile(&rolling(RollingConfig::Fixed {
-            l_c: 0.05,
-            gamma_r: 0.0,
-        }))
-        .unwrap();
+        let laws = ContactLaws::compile(&rolling(RollingConfig::fixed(0.05, 0.0))).unwrap();
         let l = laws.layout();
         assert_eq!(l.transfer_factor(l.tangential.unwrap()), 1.0);
         assert_eq!(l.transfer_factor(l.rolling.unwrap()), -1.0);
@@ -172,23 +168,17 @@ mod tests {
     fn swapping_i_and_j_with_the_factors_gives_the_same_contact() {
         for cfg in [
             LawConfig::default(),
-            rolling(RollingConfig::Fixed {
-                l_c: 0.05,
-                gamma_r: 0.3,
-            }),
-            rolling(RollingConfig::ContactLength {
-                rule: ContactLengthRule::Overlap,
-                gamma_r: 0.0,
-            }),
+            rolling(RollingConfig::fixed(0.05, 0.3)),
+            rolling(RollingConfig::contact_length(
+                ContactLengthRule::Overlap,
+                0.0,
+            )),
         ] {
             mirrored(&cfg, 0.0);
         }
         // The chord x = (D² + R_i² − R_j²)/(2D), l = 2 sqrt(R_i² − x²) rounds differently with R_i and R_j
         // exchanged: equal to round-off only (engines evaluate every pair in one fixed order).
-        let chord = rolling(RollingConfig::ContactLength {
-            rule: ContactLengthRule::Chord,
-            gamma_r: 0.0,
-        });
+        let chord = rolling(RollingConfig::contact_length(ContactLengthRule::Chord, 0.0));
         mirrored(&chord, 1e-12);
     }
 }

@@ -43,7 +43,7 @@ use crate::error::LawError;
 use crate::geometry::ContactGeometry;
 use crate::normal::{spring_dashpot, NormalConfig};
 use crate::real::Real;
-use crate::rolling::{self, ContactLength, RollingConfig};
+use crate::rolling::{self, ContactLength, RollingConfig, RollingDisplacement, REFERENCE_RADIUS};
 use crate::slider::{capped_spring, OnsetWeight};
 use crate::tangential::{self, TangentialConfig};
 
@@ -164,6 +164,10 @@ struct Rolling<F> {
     k_n: F,
     mu: F,
     gamma_r: F,
+    /// `Spin`, or `RollingVelocity` with its per-contact factor s = R_eff/R_ref (MODEL §3.3).
+    displacement: RollingDisplacement,
+    /// 1/R_ref, for s.
+    inv_r_ref: F,
     slot: usize,
 }
 
@@ -177,6 +181,10 @@ pub struct ContactLaws<F> {
     rolling: Option<Rolling<F>>,
     onset_correction: bool,
     layout: HistoryLayout,
+    /// The law set of contacts with a fixed grain, when it differs from this one (`laws.rolling.substrate` =
+    /// false: the same laws without the rolling moment, the same history layout). `None` by default, so a
+    /// scene that keeps rolling resistance on the substrate pays one test of this option per contact.
+    fixed_pairs: Option<Box<ContactLaws<F>>>,
     /// The configuration it was built from, with ζ resolved.
     summary: LawSummary,
 }
@@ -200,6 +208,11 @@ pub struct LawSummary {
     pub l_c: Option<f64>,
     /// γ_r.
     pub gamma_r: f64,
+    /// `laws.rolling.displacement` (`spin` or `rolling_velocity`), if the law set has rolling resistance.
+    pub rolling_displacement: Option<RollingDisplacement>,
+    /// `laws.rolling.substrate`: whether contacts with a fixed grain carry rolling resistance, if the law set
+    /// has rolling resistance.
+    pub rolling_substrate: Option<bool>,
 }
 
 impl ContactLaws<f64> {
@@ -220,14 +233,16 @@ impl ContactLaws<f64> {
                 slot: layout.tangential.unwrap(),
             }
         });
-        let rolling = roll.map(|(length, gamma_r)| {
+        let rolling = roll.map(|r| {
             layout.rolling = Some(layout.len);
             layout.len += 1;
             Rolling {
-                length,
+                length: r.length,
                 k_n,
                 mu: tan.map(|t| t.0).unwrap_or(0.0),
-                gamma_r,
+                gamma_r: r.gamma_r,
+                displacement: r.displacement,
+                inv_r_ref: 1.0 / REFERENCE_RADIUS,
                 slot: layout.rolling.unwrap(),
             }
         });
@@ -253,16 +268,29 @@ impl ContactLaws<f64> {
                 _ => None,
             },
             gamma_r: rolling.map(|r| r.gamma_r).unwrap_or(0.0),
+            rolling_displacement: roll.map(|r| r.displacement),
+            rolling_substrate: roll.map(|r| r.substrate),
         };
-        Ok(Self {
+        let mut laws = Self {
             k_n,
             damping_coefficient: 2.0 * zeta * k_n.sqrt(),
             tangential,
             rolling,
             onset_correction: cfg.onset_correction,
             layout,
+            fixed_pairs: None,
             summary,
-        })
+        };
+        // `substrate: false`: contacts with a fixed grain get the same laws without the rolling moment, as
+        // LAMMPS gives a type pair its own pair_coeff. The layout stays, so the rolling slot is there for
+        // every pair (one history stride, one orientation rule) and stays 0 where nothing advances it.
+        if roll.is_some_and(|r| !r.substrate) {
+            laws.fixed_pairs = Some(Box::new(Self {
+                rolling: None,
+                ..laws.clone()
+            }));
+        }
+        Ok(laws)
     }
 }
 
@@ -289,10 +317,16 @@ impl ContactLaws<f64> {
                 k_n: F::of(r.k_n),
                 mu: F::of(r.mu),
                 gamma_r: F::of(r.gamma_r),
+                displacement: r.displacement,
+                inv_r_ref: F::of(r.inv_r_ref),
                 slot: r.slot,
             }),
             onset_correction: self.onset_correction,
             layout: self.layout,
+            fixed_pairs: self
+                .fixed_pairs
+                .as_ref()
+                .map(|l| Box::new(l.to_precision())),
             summary: self.summary.clone(),
         }
     }
@@ -322,6 +356,14 @@ impl<F: Real> ContactLaws<F> {
     /// Whether the law set has rolling resistance.
     pub fn has_rolling(&self) -> bool {
         self.rolling.is_some()
+    }
+
+    /// The law set for contacts between a free and a fixed grain, when it differs from this one
+    /// (`laws.rolling.substrate` = false: no rolling moment, same history layout); `None` when every contact
+    /// takes this law set. Engines pick it per pair: `laws.fixed_pairs().filter(|_| touches_fixed)`.
+    #[inline(always)]
+    pub fn fixed_pairs(&self) -> Option<&ContactLaws<F>> {
+        self.fixed_pairs.as_deref()
     }
 
     /// Normal damping coefficient γ_n = 2 ζ sqrt(m_eff k_n) of a pair.
@@ -418,13 +460,24 @@ impl<F: Real> ContactLaws<F> {
                     (roll.k_n * l_c * l_c, roll.mu * l_c)
                 }
             };
+            // `rolling_velocity`: the spring is the length R_eff δ_r with k_roll = k_r/R_ref², its cap
+            // μ_roll f_el = (μ_r/R_ref) f_el, and the moment is R_eff times its force: k_r, γ_r × s², cap × s,
+            // s = R_eff/R_ref. δ_r itself stays an angle, so the history is the same for both readings.
+            let (k_r, mu_r, gamma_r) = match roll.displacement {
+                RollingDisplacement::Spin => (k_r, mu_r, roll.gamma_r),
+                RollingDisplacement::RollingVelocity => {
+                    let s = g.r_i * g.r_j / (g.r_i + g.r_j) * roll.inv_r_ref;
+                    let s2 = s * s;
+                    (k_r * s2, mu_r * s, roll.gamma_r * s2)
+                }
+            };
             let dr = &mut history[roll.slot];
             *dr = *dr + (kin.half.w_i - kin.half.w_j) * span;
             // The rolling cap μ_r f_el has no dashpot: the weighted law shares it.
             let cap = mu_r * f_el;
             let s = capped_spring(
                 k_r,
-                roll.gamma_r,
+                gamma_r,
                 cap,
                 dr,
                 kin.now.w_i - kin.now.w_j,
@@ -472,10 +525,7 @@ mod tests {
             }
         );
         let rolling = LawConfig {
-            rolling: RollingConfig::Fixed {
-                l_c: 0.05,
-                gamma_r: 0.0,
-            },
+            rolling: RollingConfig::fixed(0.05, 0.0),
             ..Default::default()
         };
         let l = ContactLaws::compile(&rolling).unwrap().layout();
@@ -561,7 +611,7 @@ mod tests {
     fn rolling_at_the_cap_from_the_first_step_stores_the_plain_laws_displacement() {
         let (l_c, gamma_r) = (0.05, 0.1);
         let cfg = LawConfig {
-            rolling: RollingConfig::Fixed { l_c, gamma_r },
+            rolling: RollingConfig::fixed(l_c, gamma_r),
             ..Default::default()
         };
         let laws = ContactLaws::compile(&cfg).unwrap();
@@ -604,14 +654,169 @@ mod tests {
         }
     }
 
+    fn rolling_laws(rolling: RollingConfig) -> ContactLaws<f64> {
+        ContactLaws::compile(&LawConfig {
+            rolling,
+            ..Default::default()
+        })
+        .unwrap()
+    }
+
+    /// Pure relative rotation ω_i − ω_j = `rate` (counter-rotation scaled so that v_t = 0 for these radii)
+    /// at rest along n, over `steps` steps of `dt` from a fresh contact of `g`; returns the last response and
+    /// the history.
+    fn roll(
+        laws: &ContactLaws<f64>,
+        g: &ContactGeometry<f64>,
+        rate: f64,
+        steps: usize,
+    ) -> (ContactResponse<f64>, Vec<f64>) {
+        let (a_i, a_j) = g.lever_arms();
+        // ω_i a_i + ω_j a_j = 0 and ω_i − ω_j = rate.
+        let w_i = rate * a_j / (a_i + a_j);
+        let motion = RelativeMotion {
+            dv: [0.0, 0.0],
+            w_i,
+            w_j: w_i - rate,
+        };
+        let kin = Kinematics {
+            half: motion,
+            now: motion,
+        };
+        let mut history = vec![0.0; laws.history_len()];
+        let mut out = ContactResponse::default();
+        for k in 0..steps {
+            out = laws.evaluate(
+                g,
+                0.5,
+                &kin,
+                &mut history,
+                Advance {
+                    dt: 1e-3,
+                    fresh: k == 0,
+                },
+            );
+        }
+        (out, history)
+    }
+
+    /// `displacement = rolling_velocity` (MODEL §3.3): for two grains of the reference diameter d the kernel
+    /// returns exactly what `spin` returns; for other radii k_r and γ_r scale by s² and the cap by s,
+    /// s = R_eff/R_ref, while δ_r stays the accumulated relative rotation.
+    #[test]
+    fn rolling_velocity_scales_the_rolling_law_by_the_effective_radius() {
+        for base in [
+            RollingConfig::fixed(0.05, 0.0),
+            RollingConfig::fixed(0.05, 0.2),
+            RollingConfig::contact_length(rolling::ContactLengthRule::Chord, 0.0),
+        ] {
+            let spin = rolling_laws(base.clone());
+            let velocity = rolling_laws(
+                base.clone()
+                    .with_displacement(RollingDisplacement::RollingVelocity),
+            );
+            assert_eq!(spin.layout(), velocity.layout());
+            let slot = spin.layout().rolling.unwrap();
+            let sum = spin.summary().clone();
+            // Two d grains: bit for bit the same, below and at the cap.
+            for rate in [0.01, 50.0] {
+                let g = touching(1e-3);
+                assert_eq!(roll(&spin, &g, rate, 20), roll(&velocity, &g, rate, 20));
+            }
+            // A d grain on a 0.1 d substrate disk, and an unequal free pair.
+            for (r_i, r_j) in [(0.5, 0.05), (0.5, 0.3)] {
+                let delta = 1e-3;
+                let g =
+                    ContactGeometry::from_separation([r_i + r_j - delta, 0.0], r_i, r_j).unwrap();
+                let s = r_i * r_j / (r_i + r_j) / REFERENCE_RADIUS;
+                let l_c = match base {
+                    RollingConfig::Fixed { l_c, .. } => l_c,
+                    _ => g.chord(),
+                };
+                let (k_r, cap) = (sum.k_n * l_c * l_c, sum.mu.unwrap() * l_c * sum.k_n * delta);
+                let gamma_r = sum.gamma_r;
+                // Below the cap: the spring holds rate · 20 dt (the onset advance is dt: v_n = 0).
+                let (r, h) = roll(&velocity, &g, 0.01, 20);
+                let dr = 0.01 * 20.0 * 1e-3;
+                assert!(
+                    close(h[slot], dr),
+                    "{base:?} {r_i}/{r_j}: δ_r = {}",
+                    h[slot]
+                );
+                assert!(!r.rolling_at_cap);
+                assert!(
+                    close(r.rolling_moment, -k_r * s * s * dr - gamma_r * s * s * 0.01),
+                    "{base:?} {r_i}/{r_j}: M_r = {:e}",
+                    r.rolling_moment
+                );
+                // At the cap: s μ_r f_el.
+                let (r, _) = roll(&velocity, &g, 50.0, 20);
+                assert!(r.rolling_at_cap);
+                assert!(close(r.rolling_cap, s * cap), "{base:?} {r_i}/{r_j}");
+                assert!(close(r.rolling_moment, -s * cap), "{base:?} {r_i}/{r_j}");
+                // ... whereas spin keeps the reference values.
+                let (r, _) = roll(&spin, &g, 50.0, 20);
+                assert!(close(r.rolling_moment, -cap), "{base:?} {r_i}/{r_j}");
+            }
+        }
+    }
+
+    /// `substrate = false` (MODEL §3.3): contacts with a fixed grain get a law set without the rolling moment
+    /// but with the same history layout, whose δ_r stays 0; free–free contacts keep the full law. By default
+    /// there is no second law set.
+    #[test]
+    fn without_substrate_rolling_fixed_pairs_have_no_rolling_moment() {
+        assert!(ContactLaws::compile(&LawConfig::default())
+            .unwrap()
+            .fixed_pairs()
+            .is_none());
+        assert!(rolling_laws(RollingConfig::fixed(0.05, 0.0))
+            .fixed_pairs()
+            .is_none());
+        for displacement in [
+            RollingDisplacement::Spin,
+            RollingDisplacement::RollingVelocity,
+        ] {
+            let laws = rolling_laws(
+                RollingConfig::fixed(0.05, 0.1)
+                    .with_displacement(displacement)
+                    .with_substrate(false),
+            );
+            let with_substrate =
+                rolling_laws(RollingConfig::fixed(0.05, 0.1).with_displacement(displacement));
+            let fixed = laws
+                .fixed_pairs()
+                .expect("a law set for fixed pairs")
+                .to_precision::<f64>();
+            assert_eq!(fixed.layout(), laws.layout());
+            let slot = laws.layout().rolling.unwrap();
+            let g = ContactGeometry::from_separation([0.549, 0.0], 0.5, 0.05).unwrap();
+            for rate in [0.01, 50.0] {
+                let (free, _) = roll(&laws, &g, rate, 20);
+                assert_eq!((free, rate), (roll(&with_substrate, &g, rate, 20).0, rate));
+                assert!(free.rolling_moment != 0.0);
+                let (r, h) = roll(&fixed, &g, rate, 20);
+                assert_eq!(h[slot], 0.0);
+                assert_eq!(r.rolling_moment, 0.0);
+                assert_eq!(r.rolling_cap, 0.0);
+                assert!(!r.rolling_at_cap);
+                // The tangential and normal laws are untouched.
+                assert_eq!((r.f_n, r.f_t), (free.f_n, free.f_t));
+                let (a_i, a_j) = g.lever_arms();
+                assert_eq!((r.torque_i, r.torque_j), (-a_i * r.f_t, -a_j * r.f_t));
+            }
+            let f32_laws = laws.to_precision::<f32>();
+            assert!(f32_laws.fixed_pairs().is_some_and(|l| !l.has_rolling()));
+            assert_eq!(laws.summary().rolling_substrate, Some(false));
+            assert_eq!(laws.summary().rolling_displacement, Some(displacement));
+        }
+    }
+
     #[test]
     fn rolling_without_friction_is_refused() {
         let cfg = LawConfig {
             tangential: TangentialConfig::None,
-            rolling: RollingConfig::Fixed {
-                l_c: 0.05,
-                gamma_r: 0.0,
-            },
+            rolling: RollingConfig::fixed(0.05, 0.0),
             ..Default::default()
         };
         assert_eq!(

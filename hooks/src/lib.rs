@@ -6,7 +6,8 @@
 //! - [`normal`]: linear spring-dashpot f_n = max(0, k_n δ − γ_n v_n), Schwager–Pöschel restitution and
 //!   contact duration, ζ from e_n (§3.1);
 //! - [`tangential`]: Cundall–Strack spring with Coulomb cap (§3.2), configuration;
-//! - [`rolling`]: Jiang rolling resistance, fixed or contact-length dependent l_c (§3.3), configuration;
+//! - [`rolling`]: Jiang rolling resistance, fixed or contact-length dependent l_c (§3.3), configuration, and
+//!   the two options `displacement` (spin or rolling velocity) and `substrate`;
 //! - [`slider`]: the capped spring-dashpot kernel shared by the tangential and rolling laws;
 //! - [`law`]: composition, per-contact history layout, and [`law::ContactLaws::evaluate`], the one kernel
 //!   both engines call;

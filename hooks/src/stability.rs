@@ -9,12 +9,18 @@
 //! Each is evaluated at its worst pair: the two lightest grains (or the lightest against a fixed grain if
 //! there is only one free grain). The default dt resolves the half period π/ω of the fastest mode with
 //! 50 steps, which for the normal mode is MODEL §4.6's t_c(min)/50.
+//!
+//! With `laws.rolling.displacement = rolling_velocity` a pair's k_r is scaled by s² = (R_eff/R_ref)², which
+//! grows with both radii: the bound takes R_eff = r_max/2 for two free grains (with 2/I_min) and, if contacts
+//! with fixed grains carry rolling resistance, R_eff = r_max R_f/(r_max + R_f) with the largest fixed radius R_f
+//! (with 1/I_min), and keeps the larger. With `laws.rolling.substrate = false` a single free grain has no
+//! rolling mode.
 
 use serde::Serialize;
 
 use crate::law::ContactLaws;
 use crate::real::Real;
-use crate::rolling::ContactLength;
+use crate::rolling::{ContactLength, RollingDisplacement};
 
 /// The extremes of the grain population the bounds need.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -27,6 +33,9 @@ pub struct GrainExtremes {
     pub r_max: f64,
     /// Whether two free grains can touch (false for a single free grain).
     pub free_pairs: bool,
+    /// Largest fixed radius (0 without fixed grains), for the rolling stiffness of `rolling_velocity`
+    /// against a fixed grain.
+    pub r_fixed_max: f64,
     /// Overlap (in d) at which a contact-length rolling stiffness is evaluated for its bound.
     pub overlap_for_bound: f64,
 }
@@ -76,12 +85,33 @@ impl<F: Real> ContactLaws<F> {
                     s.k_n * l * l
                 }
             };
-            let w = (k_r * inv_i).sqrt();
-            out.push(ModeBound {
-                mode: "rolling",
-                omega: w,
-                dt_max: 2.0 / w,
-            });
+            let displacement = s.rolling_displacement.unwrap_or_default();
+            let substrate = s.rolling_substrate.unwrap_or(true);
+            // s² (1/I_i + 1/I_j) of the worst pair with rolling resistance, or None if no pair has any.
+            let factor = match displacement {
+                // s = 1: the worst pair is the lightest one, free–free or (a single free grain) free–fixed.
+                RollingDisplacement::Spin => (substrate || g.free_pairs).then_some(inv_i),
+                RollingDisplacement::RollingVelocity => {
+                    // With two free grains inv_i = 2/I_min; s = 1 for two d grains keeps the spin bound.
+                    let free_free = g.free_pairs.then(|| {
+                        let s = displacement.scale(g.r_max, g.r_max);
+                        s * s * inv_i
+                    });
+                    let free_fixed = (substrate && g.r_fixed_max > 0.0).then(|| {
+                        let s = displacement.scale(g.r_max, g.r_fixed_max);
+                        s * s * (1.0 / g.i_min)
+                    });
+                    free_free.into_iter().chain(free_fixed).reduce(f64::max)
+                }
+            };
+            if let Some(factor) = factor {
+                let w = (k_r * factor).sqrt();
+                out.push(ModeBound {
+                    mode: "rolling",
+                    omega: w,
+                    dt_max: 2.0 / w,
+                });
+            }
         }
         out
     }
@@ -104,5 +134,106 @@ impl<F: Real> ContactLaws<F> {
             Some(b) => Err(b),
             None => Ok(()),
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::law::LawConfig;
+    use crate::rolling::{RollingConfig, REFERENCE_RADIUS};
+
+    fn rolling_bound(rolling: RollingConfig, g: &GrainExtremes) -> Option<f64> {
+        let laws = ContactLaws::compile(&LawConfig {
+            rolling,
+            ..Default::default()
+        })
+        .unwrap();
+        laws.stability_bounds(g)
+            .into_iter()
+            .find(|b| b.mode == "rolling")
+            .map(|b| b.omega)
+    }
+
+    /// ω_r² = k_r s² (1/I_i + 1/I_j) of one pair of radii `r_i`, `r_j` (inertia m R²/2, m = (2R)²), j fixed
+    /// if `fixed`.
+    fn pair_omega(k_r: f64, s: f64, r_i: f64, r_j: f64, fixed: bool) -> f64 {
+        let inertia = |r: f64| 4.0 * r * r * r * r / 2.0;
+        let inv_j = if fixed { 0.0 } else { 1.0 / inertia(r_j) };
+        (k_r * s * s * (1.0 / inertia(r_i) + inv_j)).sqrt()
+    }
+
+    /// The rolling-velocity bound covers every pair of the population (free–free and against any fixed
+    /// grain), `substrate = false` drops the fixed pairs, and the default (spin, substrate) is unchanged.
+    #[test]
+    fn rolling_bounds_cover_every_pair_of_each_option() {
+        let (r_min, r_max): (f64, f64) = (0.475, 0.525);
+        let i_min = 4.0 * r_min.powi(4) / 2.0;
+        let g = GrainExtremes {
+            m_min: 4.0 * r_min * r_min,
+            i_min,
+            r_max,
+            free_pairs: true,
+            r_fixed_max: 1e9,
+            overlap_for_bound: 0.05,
+        };
+        let single = GrainExtremes {
+            free_pairs: false,
+            ..g
+        };
+        let k_r = 2.5;
+        let fixed = RollingConfig::fixed(0.05, 0.0);
+        let velocity = fixed
+            .clone()
+            .with_displacement(crate::rolling::RollingDisplacement::RollingVelocity);
+        assert_eq!(
+            rolling_bound(fixed.clone(), &g),
+            Some((k_r * 2.0 / i_min).sqrt())
+        );
+        assert_eq!(
+            rolling_bound(fixed.clone(), &single),
+            Some((k_r / i_min).sqrt())
+        );
+        assert_eq!(
+            rolling_bound(fixed.clone().with_substrate(false), &single),
+            None
+        );
+        assert_eq!(
+            rolling_bound(fixed.clone().with_substrate(false), &g),
+            rolling_bound(fixed, &g)
+        );
+        let scale = |a: f64, b: f64| a * b / (a + b) / REFERENCE_RADIUS;
+        let w = rolling_bound(velocity.clone(), &g).unwrap();
+        let w_free = rolling_bound(velocity.clone().with_substrate(false), &g).unwrap();
+        assert!(rolling_bound(velocity.clone().with_substrate(false), &single).is_none());
+        for r_i in [r_min, 0.5, r_max] {
+            for r_j in [r_min, 0.5, r_max] {
+                let pair = pair_omega(k_r, scale(r_i, r_j), r_i, r_j, false);
+                assert!(
+                    pair <= w_free && pair <= w,
+                    "{r_i}/{r_j}: {pair} > {w_free}"
+                );
+            }
+            for r_f in [0.05, 0.5, 1e5] {
+                let pair = pair_omega(k_r, scale(r_i, r_f), r_i, r_f, true);
+                assert!(pair <= w, "{r_i} on {r_f}: {pair} > {w}");
+            }
+        }
+        // The bound is tight for a free grain against a flat fixed grain.
+        let flat = pair_omega(k_r, scale(r_min, 1e9), r_min, 1e9, true);
+        assert!(flat / w > 0.85, "{flat} vs {w}");
+        // Against 0.1 d substrate disks only, the free pairs bind; a pair of d grains has the spin bound.
+        let substrate = GrainExtremes {
+            r_fixed_max: 0.05,
+            ..g
+        };
+        assert_eq!(rolling_bound(velocity.clone(), &substrate), Some(w_free));
+        let unit = GrainExtremes {
+            i_min: 0.125,
+            r_max: 0.5,
+            ..substrate
+        };
+        let fixed = RollingConfig::fixed(0.05, 0.0);
+        assert_eq!(rolling_bound(velocity, &unit), rolling_bound(fixed, &unit));
     }
 }

@@ -287,3 +287,62 @@ impl fmt::Display for VsLammpsReport {
         Ok(())
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use granpile_hooks::rolling::{RollingConfig, REFERENCE_RADIUS};
+
+    /// `rolling sds k_roll gamma_roll mu_roll` of the `pair_coeff` line for `types` in in.bench.
+    fn sds(types: &str) -> [f64; 3] {
+        let mut lines = IN_BENCH.lines();
+        while let Some(line) = lines.next() {
+            if !line.starts_with(&format!("pair_coeff      {types} ")) {
+                continue;
+            }
+            // The line continues (`&`) until the rolling model.
+            let mut text = line.to_string();
+            while !text.contains("rolling sds") {
+                text.push_str(lines.next().expect("the pair_coeff continues"));
+            }
+            let rest = text.split("rolling sds").nth(1).unwrap();
+            let v: Vec<f64> = rest
+                .split_whitespace()
+                .take(3)
+                .map(|x| x.parse().unwrap())
+                .collect();
+            return [v[0], v[1], v[2]];
+        }
+        panic!("no pair_coeff {types} in in.bench");
+    }
+
+    /// MODEL §3.3: `displacement = rolling_velocity` is LAMMPS `rolling sds` with k_roll = k_r/R_ref² and
+    /// mu_roll = μ_r/R_ref, R_ref = d/4. For the bench heap's fixed law (k_r = 2.5, μ_r = 0.025) those are
+    /// in.bench's coefficients for every type pair (`* *`: k_roll = 40, mu_roll = 0.1, unit disks); its
+    /// free–substrate line (`1 2`, R_eff = 1/22) is the same `spin` law rescaled per pair, which is what
+    /// `rolling_velocity` does not do.
+    #[test]
+    fn in_bench_rolling_coefficients_are_the_rolling_velocity_mapping() {
+        let laws = bench_scenario(100).unwrap().laws.clone();
+        let RollingConfig::Fixed { l_c, gamma_r, .. } = laws.rolling else {
+            panic!("the bench heap has the fixed rolling law");
+        };
+        let compiled = granpile_hooks::ContactLaws::compile(&laws).unwrap();
+        let (k_n, mu) = (compiled.summary().k_n, compiled.summary().mu.unwrap());
+        let (k_r, mu_r) = (k_n * l_c * l_c, mu * l_c);
+        assert_eq!((k_r, mu_r), (2.5, 0.025));
+        let [k_roll, gamma_roll, mu_roll] = sds("* *");
+        assert_eq!(k_roll, k_r / (REFERENCE_RADIUS * REFERENCE_RADIUS));
+        assert_eq!(mu_roll, mu_r / REFERENCE_RADIUS);
+        assert_eq!(gamma_roll, gamma_r);
+        assert_eq!((k_roll, mu_roll), (40.0, 0.1));
+        // The free–substrate pair, d = 1 on d = 0.1: spin's k_r and μ_r over that pair's R_eff.
+        let r_eff: f64 = 0.5 * 0.05 / 0.55;
+        let [k_sub, _, mu_sub] = sds("1 2");
+        assert!(
+            (k_sub / (k_r / (r_eff * r_eff)) - 1.0).abs() < 1e-12,
+            "{k_sub}"
+        );
+        assert!((mu_sub / (mu_r / r_eff) - 1.0).abs() < 1e-12, "{mu_sub}");
+    }
+}

@@ -81,10 +81,7 @@ pub(super) const D_MAX: f64 = 1.05;
 pub(super) fn laws(rolling: bool) -> ContactLaws<f64> {
     let mut cfg = LawConfig::default();
     if rolling {
-        cfg.rolling = RollingConfig::Fixed {
-            l_c: 0.05,
-            gamma_r: 0.0,
-        };
+        cfg.rolling = RollingConfig::fixed(0.05, 0.0);
     }
     ContactLaws::compile(&cfg).unwrap()
 }

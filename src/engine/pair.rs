@@ -60,6 +60,12 @@ pub fn evaluate<F: Real>(
             w_j: F::of(pred.omega[j]),
         },
     };
+    // A law set of its own for contacts with a fixed grain (`laws.rolling.substrate` = false, MODEL §3.3),
+    // like a LAMMPS pair_coeff per type pair; `None` by default, then nothing else is looked at.
+    let laws = match laws.fixed_pairs() {
+        Some(fixed) if !(g.is_free(i) && g.is_free(j)) => fixed,
+        _ => laws,
+    };
     let r = laws.evaluate(&geom, m_eff, &kin, history, Advance { dt, fresh });
     let near = |value: F, cap: F| {
         cap > F::zero() && value.abs().to_f64() >= (1.0 - CAP_MARGIN) * cap.to_f64()

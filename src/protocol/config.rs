@@ -311,6 +311,8 @@ impl DepositionConfig {
             i_min: m_min * self.d_min * self.d_min / 8.0,
             r_max: 0.5 * self.d_max,
             free_pairs: true,
+            // The protocol's only fixed grains are the substrate disks.
+            r_fixed_max: 0.5 * self.substrate_diameter,
             overlap_for_bound: self.stability_overlap,
         }
     }

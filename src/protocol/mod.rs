@@ -220,14 +220,10 @@ impl Model {
         LawConfig {
             rolling: match self {
                 Model::None => RollingConfig::None,
-                Model::Fixed => RollingConfig::Fixed {
-                    l_c: 0.05,
-                    gamma_r: 0.0,
-                },
-                Model::ContactLength => RollingConfig::ContactLength {
-                    rule: ContactLengthRule::Chord,
-                    gamma_r: 0.0,
-                },
+                Model::Fixed => RollingConfig::fixed(0.05, 0.0),
+                Model::ContactLength => {
+                    RollingConfig::contact_length(ContactLengthRule::Chord, 0.0)
+                }
             },
             ..LawConfig::default()
         }

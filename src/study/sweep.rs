@@ -693,10 +693,7 @@ impl SweepConfig {
                             let mut preset =
                                 DepositionSpec::preset(model, length, self.engine, seed);
                             if let Some(r) = rule {
-                                preset.laws.rolling = RollingConfig::ContactLength {
-                                    rule: r,
-                                    gamma_r: 0.0,
-                                };
+                                preset.laws.rolling = RollingConfig::contact_length(r, 0.0);
                             }
                             let scenario: DepositionSpec =
                                 patched(&preset, [self.scenario.as_ref(), *vscen], vfield)?;
@@ -1417,5 +1414,49 @@ mod tests {
         .unwrap_err()
         .to_string();
         assert!(e.contains("variants[0]") && e.contains("k_n"), "{e}");
+    }
+
+    /// The rolling-law options of MODEL §3.3 are reachable by a variant's merge patch over the model presets,
+    /// and the baseline keeps the preset as it was (the options are not written out at their defaults, so its
+    /// `scenario_hash` is the one it had before they existed).
+    #[test]
+    fn rolling_options_are_reachable_by_a_variant_patch() {
+        let cfg = SweepConfig::from_json(
+            r#"{"models": ["fixed", "contact-length"], "lengths": [10], "seeds": [1], "widths": [2],
+                "variants": [
+                  {"name": "no-substrate", "scenario": {"laws": {"rolling": {"substrate": false}}}},
+                  {"name": "sds", "scenario": {"laws": {"rolling": {"displacement": "rolling_velocity"}}}}
+                ]}"#,
+        )
+        .unwrap();
+        let plans = cfg.plans().unwrap();
+        let rolling = |variant: &str, model: &str| {
+            plans
+                .iter()
+                .find(|p| p.key.variant == variant && p.key.model == model)
+                .map(|p| p.scenario.laws.rolling.clone())
+                .unwrap_or_else(|| panic!("{variant} {model}"))
+        };
+        assert_eq!(rolling("", "fixed"), RollingConfig::fixed(0.05, 0.0));
+        assert_eq!(
+            rolling("no-substrate", "fixed"),
+            RollingConfig::fixed(0.05, 0.0).with_substrate(false)
+        );
+        assert_eq!(
+            rolling("sds", "contact_length"),
+            RollingConfig::contact_length(ContactLengthRule::Chord, 0.0)
+                .with_displacement(granpile_hooks::rolling::RollingDisplacement::RollingVelocity)
+        );
+        let text = serde_json::to_string(&rolling("", "fixed")).unwrap();
+        assert_eq!(text, r#"{"model":"fixed","l_c":0.05,"gamma_r":0.0}"#);
+        // Over `none` the options are refused, naming the variant and the field.
+        let e = SweepConfig::from_json(
+            r#"{"models": ["none"], "lengths": [10], "seeds": [1], "widths": [2],
+                "variants": [{"name": "x", "scenario": {"laws": {"rolling": {"substrate": false}}}}]}"#,
+        )
+        .and_then(|c| c.plans())
+        .unwrap_err()
+        .to_string();
+        assert!(e.contains("variants[0]") && e.contains("substrate"), "{e}");
     }
 }

@@ -46,6 +46,12 @@ impl Scene {
                 .fold(f64::INFINITY, f64::min),
             r_max: free.iter().map(|g| g.radius).fold(0.0, f64::max),
             free_pairs: free.len() > 1,
+            r_fixed_max: self
+                .grains
+                .iter()
+                .filter(|g| g.fixed)
+                .map(|g| g.radius)
+                .fold(0.0, f64::max),
             overlap_for_bound: 0.05,
         }
     }

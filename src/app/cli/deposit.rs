@@ -284,7 +284,8 @@ impl fmt::Display for Rolling<'_> {
                     ContactLengthRule::Overlap => "overlap",
                 }
             ),
-        }
+        }?;
+        f.write_str(&self.0.rolling.options_note())
     }
 }
 

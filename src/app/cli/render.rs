@@ -246,9 +246,10 @@ fn describe(s: &LoadedState) -> Described {
 }
 
 /// The rolling-resistance model of a law set: `none`, `fixed` (`fixed l_c = …` off the paper's 0.05),
-/// `contact-length` (`contact-length (overlap)` for the overlap reading).
+/// `contact-length` (`contact-length (overlap)` for the overlap reading), followed by the rolling options that
+/// differ from their defaults (`, rolling_velocity displacement`, `, none on fixed grains`).
 pub fn model_name(laws: &LawConfig) -> String {
-    match laws.rolling {
+    let name: String = match laws.rolling {
         RollingConfig::None => "none".into(),
         RollingConfig::Fixed { l_c: 0.05, .. } => "fixed".into(),
         RollingConfig::Fixed { l_c, .. } => format!("fixed l_c = {l_c}"),
@@ -260,7 +261,8 @@ pub fn model_name(laws: &LawConfig) -> String {
             rule: ContactLengthRule::Overlap,
             ..
         } => "contact-length (overlap)".into(),
-    }
+    };
+    name + &laws.rolling.options_note()
 }
 
 /// `L = 50 d · fixed · 325 grains · h0 = 12.2 d`, and `· time_limit` when the deposition did not reach

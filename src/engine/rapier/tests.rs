@@ -149,6 +149,7 @@ fn detection_benchmark() {
         i_min: m_min * 0.95 * 0.95 / 8.0,
         r_max: 0.5 * D_MAX,
         free_pairs: true,
+        r_fixed_max: 0.05,
         overlap_for_bound: 0.01,
     });
     let mut g = Grains::new();
