@@ -283,7 +283,7 @@ fn an_unstable_dt_is_refused_naming_the_field_and_the_bound() {
         (1.0, 0.0, "rolling", "ω_r"),
     ] {
         let mut cp = cp.clone();
-        cp.settings.laws.rolling = RollingConfig::Fixed { l_c, gamma_r: 0.0 };
+        cp.settings.laws.rolling = RollingConfig::fixed(l_c, 0.0);
         cp.settings.laws.tangential =
             granpile::hooks::tangential::TangentialConfig::CundallStrack {
                 mu: 0.5,

@@ -188,7 +188,7 @@ fn rolling_contact_length_up_to_half_a_diameter() {
         for l_c in [0.05, 0.25, 0.5] {
             let laws = laws_with(|l| {
                 l.tangential = friction(0.5);
-                l.rolling = RollingConfig::Fixed { l_c, gamma_r: 0.0 };
+                l.rolling = RollingConfig::fixed(l_c, 0.0);
             });
             let (p, k_r) = (10.0, 1000.0 * l_c * l_c);
             let tau = 0.4 * 0.5 * l_c * p; // 40 % of the cap μ l_c f_el
@@ -538,10 +538,7 @@ fn the_stability_bounds_are_the_real_ones() {
             "rolling + tangential coupled, l_c = 0.5, undamped",
             laws_with(|l| {
                 l.tangential = sticking(0.0, None);
-                l.rolling = RollingConfig::Fixed {
-                    l_c: 0.5,
-                    gamma_r: 0.0,
-                }
+                l.rolling = RollingConfig::fixed(0.5, 0.0)
             }),
             true,
         ),
@@ -549,10 +546,7 @@ fn the_stability_bounds_are_the_real_ones() {
             "rolling + tangential coupled, l_c = 1, undamped",
             laws_with(|l| {
                 l.tangential = sticking(0.0, None);
-                l.rolling = RollingConfig::Fixed {
-                    l_c: 1.0,
-                    gamma_r: 0.0,
-                }
+                l.rolling = RollingConfig::fixed(1.0, 0.0)
             }),
             true,
         ),
@@ -560,10 +554,7 @@ fn the_stability_bounds_are_the_real_ones() {
             "rolling, l_c = 0.5, default damping",
             laws_with(|l| {
                 l.tangential = sticking(1.0, None);
-                l.rolling = RollingConfig::Fixed {
-                    l_c: 0.5,
-                    gamma_r: 0.0,
-                }
+                l.rolling = RollingConfig::fixed(0.5, 0.0)
             }),
             false,
         ),

@@ -704,10 +704,7 @@ fn two_grain_laws(k_n: f64) -> LawConfig {
             zeta: None,
         },
         tangential: TangentialConfig::default(),
-        rolling: RollingConfig::Fixed {
-            l_c: 0.05,
-            gamma_r: 0.0,
-        },
+        rolling: RollingConfig::fixed(0.05, 0.0),
         onset_correction: true,
     }
 }
@@ -758,6 +755,7 @@ fn impacts(i: Integration, phase: f64) -> Result<(f64, f64, f64)> {
         i_min: 1.0 / 8.0,
         r_max: 0.5,
         free_pairs: true,
+        r_fixed_max: 0.0,
         overlap_for_bound: 0.05,
     };
     let dt = laws.dt_for_resolution(&ext, i.resolution);
