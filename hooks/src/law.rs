@@ -344,6 +344,21 @@ impl<F: Real> ContactLaws<F> {
         history: &mut [F],
         advance: Advance<F>,
     ) -> ContactResponse<F> {
+        self.evaluate_with_damping(g, self.gamma_n(m_eff), kin, history, advance)
+    }
+
+    /// [`Self::evaluate`] with the pair's normal damping γ_n = [`Self::gamma_n`]`(m_eff)` given instead of
+    /// m_eff, for engines that compute it once per pair when the pair list is rebuilt (the same value, so the
+    /// same result bit for bit).
+    #[inline(always)]
+    pub fn evaluate_with_damping(
+        &self,
+        g: &ContactGeometry<F>,
+        gamma_n: F,
+        kin: &Kinematics<F>,
+        history: &mut [F],
+        advance: Advance<F>,
+    ) -> ContactResponse<F> {
         let half = F::of(0.5);
         let n = g.n;
         let t = g.t();
@@ -367,7 +382,6 @@ impl<F: Real> ContactLaws<F> {
 
         // Normal (MODEL §3.1). `f_n` is the force of this evaluation (weighted dashpot at onset); `f_n_plain`,
         // the plain law's, sets the cap against which the springs are stored (see `slider`).
-        let gamma_n = self.gamma_n(m_eff);
         let (f_el, f_n) = spring_dashpot(
             self.k_n,
             gamma_n,

@@ -7,7 +7,7 @@
 //!   its body/collider sets holding the grains; its solver never acts on them;
 //! - [`native::NativeEngine`]: a hand-rolled cell list over the same arrays.
 //!
-//! *forces* is [`pair::interact`] over the pairs in canonical order (ascending slot pairs), so that the two
+//! *forces* is [`pair::evaluate`] and [`pair::apply`] over the pairs in canonical order (ascending slot pairs), so that the two
 //! engines, and one engine before and after a checkpoint, add the same numbers in the same order.
 
 pub mod native;
@@ -127,6 +127,20 @@ impl DeepestContact {
                 i,
                 j,
             };
+        }
+    }
+
+    /// [`Self::record`] with the ids fetched only when the contact is kept.
+    #[inline(always)]
+    pub fn record_with(
+        &mut self,
+        overlap: f64,
+        r_min: f64,
+        ids: impl FnOnce() -> (GrainId, GrainId),
+    ) {
+        if overlap > self.fraction * r_min {
+            let (i, j) = ids();
+            self.record(overlap, r_min, i, j);
         }
     }
 }

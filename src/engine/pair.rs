@@ -1,11 +1,16 @@
 //! One pair, evaluated the same way in both engines: geometry at the current positions in f64, relative
 //! motion from the half-step and predicted velocities, the hooks kernel, force accumulation and statistics.
+//!
+//! The kernel reads the grains packed one cache line each ([`GrainHot`], refreshed before every force loop)
+//! and the pair's constants ([`PairConst`], computed when the pair list is rebuilt), and the results go
+//! through a [`ForceSink`]: the same arithmetic in the same order as reading the [`Grains`] columns directly,
+//! so the same bits.
 
 use granpile_hooks::{Advance, ContactGeometry, ContactLaws, Kinematics, Real, RelativeMotion};
 
 use super::{ContactStats, CAP_MARGIN};
 use crate::engine::step::Predicted;
-use crate::state::Grains;
+use crate::state::{GrainId, Grains};
 
 /// What one touching pair contributes: the force on `j` (minus that on `i`), both torques, and what the
 /// statistics need. Computed by [`evaluate`] from the grains alone, so that pairs can be evaluated in parallel
@@ -28,39 +33,106 @@ pub struct PairForce {
     pub rolling_at_cap: bool,
 }
 
-/// Evaluates the pair of slots `i < j`: `None` if it does not touch (then `history` is left alone, the
-/// caller drops it). `fresh` says the history was just created (zero).
+/// What the kernel reads of one grain, packed into one cache line (hot/cold split): position, half-step and
+/// predicted velocities. Filled from [`Grains`] and [`Predicted`] before each force loop ([`GrainHot::pack`]).
+#[derive(Clone, Copy, Debug, Default)]
+#[repr(C, align(64))]
+pub struct GrainHot {
+    /// x.
+    pub x: f64,
+    /// y.
+    pub y: f64,
+    /// v_x(t − dt/2).
+    pub vx: f64,
+    /// v_y(t − dt/2).
+    pub vy: f64,
+    /// ω(t − dt/2).
+    pub omega: f64,
+    /// Predicted v_x(t).
+    pub pvx: f64,
+    /// Predicted v_y(t).
+    pub pvy: f64,
+    /// Predicted ω(t).
+    pub pomega: f64,
+}
+
+impl GrainHot {
+    /// Packs every slot of `g` with its predicted velocities into `out` (resized to the slot count).
+    pub fn pack(g: &Grains, pred: &Predicted, out: &mut Vec<GrainHot>) {
+        let n = g.len();
+        out.clear();
+        let (x, y, vx, vy, w) = (&g.x[..n], &g.y[..n], &g.vx[..n], &g.vy[..n], &g.omega[..n]);
+        let (pvx, pvy, pw) = (&pred.vx[..n], &pred.vy[..n], &pred.omega[..n]);
+        out.extend((0..n).map(|s| GrainHot {
+            x: x[s],
+            y: y[s],
+            vx: vx[s],
+            vy: vy[s],
+            omega: w[s],
+            pvx: pvx[s],
+            pvy: pvy[s],
+            pomega: pw[s],
+        }));
+    }
+}
+
+/// The constants of a listed pair, computed once per rebuild of the pair list instead of at every step: both
+/// radii in the kernel's float type, the normal damping γ_n = [`ContactLaws::gamma_n`] of the pair's m_eff, and
+/// the smaller radius for the overlap guard's statistic. The kernel gets exactly the values it computed per
+/// step before, so the results are unchanged bit for bit.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct PairConst<F> {
+    /// R_i.
+    pub r_i: F,
+    /// R_j.
+    pub r_j: F,
+    /// γ_n of the pair.
+    pub gamma_n: F,
+    /// min(R_i, R_j) in f64.
+    pub r_min: f64,
+}
+
+impl<F: Real> PairConst<F> {
+    /// The constants of the pair of slots `i`, `j`.
+    #[inline]
+    pub fn new(g: &Grains, laws: &ContactLaws<F>, i: usize, j: usize) -> Self {
+        Self {
+            r_i: F::of(g.radius[i]),
+            r_j: F::of(g.radius[j]),
+            gamma_n: laws.gamma_n(F::of(g.effective_mass(i, j))),
+            r_min: g.radius[i].min(g.radius[j]),
+        }
+    }
+}
+
+/// Evaluates the pair `i < j` from its packed grains `a` (slot `i`) and `b` (slot `j`) and its constants:
+/// `None` if it does not touch (then `history` is left alone, the caller drops it). `fresh` says the history
+/// was just created (zero). Geometry is formed in f64, then rounded to `F`.
 #[inline(always)]
-#[allow(clippy::too_many_arguments)]
 pub fn evaluate<F: Real>(
-    g: &Grains,
-    pred: &Predicted,
+    a: &GrainHot,
+    b: &GrainHot,
+    c: &PairConst<F>,
     laws: &ContactLaws<F>,
-    i: usize,
-    j: usize,
     history: &mut [F],
     fresh: bool,
     dt: F,
 ) -> Option<PairForce> {
-    let dx = [F::of(g.x[j] - g.x[i]), F::of(g.y[j] - g.y[i])];
-    let geom = ContactGeometry::from_separation(dx, F::of(g.radius[i]), F::of(g.radius[j]))?;
-    let m_eff = F::of(g.effective_mass(i, j));
+    let dx = [F::of(b.x - a.x), F::of(b.y - a.y)];
+    let geom = ContactGeometry::from_separation(dx, c.r_i, c.r_j)?;
     let kin = Kinematics {
         half: RelativeMotion {
-            dv: [F::of(g.vx[j] - g.vx[i]), F::of(g.vy[j] - g.vy[i])],
-            w_i: F::of(g.omega[i]),
-            w_j: F::of(g.omega[j]),
+            dv: [F::of(b.vx - a.vx), F::of(b.vy - a.vy)],
+            w_i: F::of(a.omega),
+            w_j: F::of(b.omega),
         },
         now: RelativeMotion {
-            dv: [
-                F::of(pred.vx[j] - pred.vx[i]),
-                F::of(pred.vy[j] - pred.vy[i]),
-            ],
-            w_i: F::of(pred.omega[i]),
-            w_j: F::of(pred.omega[j]),
+            dv: [F::of(b.pvx - a.pvx), F::of(b.pvy - a.pvy)],
+            w_i: F::of(a.pomega),
+            w_j: F::of(b.pomega),
         },
     };
-    let r = laws.evaluate(&geom, m_eff, &kin, history, Advance { dt, fresh });
+    let r = laws.evaluate_with_damping(&geom, c.gamma_n, &kin, history, Advance { dt, fresh });
     let near = |value: F, cap: F| {
         cap > F::zero() && value.abs().to_f64() >= (1.0 - CAP_MARGIN) * cap.to_f64()
     };
@@ -75,59 +147,70 @@ pub fn evaluate<F: Real>(
     })
 }
 
-/// Adds the forces and torques of the touching pair `i < j` to both grains and counts it into `stats`.
-#[inline(always)]
-pub fn apply(g: &mut Grains, i: usize, j: usize, p: &PairForce, stats: &mut ContactStats) {
-    let (fx, fy) = (p.fx, p.fy);
-    g.fx[i] -= fx;
-    g.fy[i] -= fy;
-    g.fx[j] += fx;
-    g.fy[j] += fy;
-    g.torque[i] += p.torque_i;
-    g.torque[j] += p.torque_j;
-
-    stats.contacts += 1;
-    let overlap = p.overlap;
-    stats.max_overlap = stats.max_overlap.max(overlap);
-    // The overlap guard's statistic (see `DeepestContact::record`).
-    let r_min = g.radius[i].min(g.radius[j]);
-    let (id_i, id_j) = (g.id[i], g.id[j]);
-    stats.sliding += usize::from(p.sliding);
-    stats.rolling_at_cap += usize::from(p.rolling_at_cap);
-    if !g.is_free(j) {
-        stats.force_on_fixed[0] += fx;
-        stats.force_on_fixed[1] += fy;
-        stats.deepest_fixed.record(overlap, r_min, id_i, id_j);
-    } else if !g.is_free(i) {
-        stats.force_on_fixed[0] -= fx;
-        stats.force_on_fixed[1] -= fy;
-        stats.deepest_fixed.record(overlap, r_min, id_i, id_j);
-    } else {
-        stats.deepest_free.record(overlap, r_min, id_i, id_j);
-    }
+/// Where the force loop adds pair results: the grains' force and torque columns (cleared first by the caller),
+/// with what the statistics need, borrowed apart so that the loop's index checks are shared.
+pub struct ForceSink<'a> {
+    fx: &'a mut [f64],
+    fy: &'a mut [f64],
+    torque: &'a mut [f64],
+    id: &'a [GrainId],
+    n_free: usize,
 }
 
-/// Evaluates the pair of slots `i < j` if it touches, adds its forces and torques to both grains and
-/// updates `stats` ([`evaluate`] then [`apply`]). Returns whether it touches; a pair that does not touch
-/// leaves `history` alone (the caller drops it). `fresh` says the history was just created (zero).
-#[inline(always)]
-#[allow(clippy::too_many_arguments)]
-pub fn interact<F: Real>(
-    g: &mut Grains,
-    pred: &Predicted,
-    laws: &ContactLaws<F>,
-    i: usize,
-    j: usize,
-    history: &mut [F],
-    fresh: bool,
-    dt: F,
-    stats: &mut ContactStats,
-) -> bool {
-    match evaluate(g, pred, laws, i, j, history, fresh, dt) {
-        Some(p) => {
-            apply(g, i, j, &p, stats);
-            true
+impl<'a> ForceSink<'a> {
+    /// The sink of `g`'s slots.
+    pub fn new(g: &'a mut Grains) -> Self {
+        let n = g.len();
+        Self {
+            fx: &mut g.fx[..n],
+            fy: &mut g.fy[..n],
+            torque: &mut g.torque[..n],
+            id: &g.id[..n],
+            n_free: g.n_free,
         }
-        None => false,
+    }
+
+    /// Adds the forces and torques of the touching pair `i < j` to both grains and counts it into `stats`
+    /// (`r_min`: the smaller radius, [`PairConst::r_min`]).
+    #[inline(always)]
+    pub fn apply(
+        &mut self,
+        i: usize,
+        j: usize,
+        p: &PairForce,
+        r_min: f64,
+        stats: &mut ContactStats,
+    ) {
+        let (fx, fy) = (p.fx, p.fy);
+        self.fx[i] -= fx;
+        self.fy[i] -= fy;
+        self.fx[j] += fx;
+        self.fy[j] += fy;
+        self.torque[i] += p.torque_i;
+        self.torque[j] += p.torque_j;
+        self.count(i, j, p, r_min, stats);
+    }
+
+    /// Counts the touching pair `i < j` into `stats` (the statistics part of [`Self::apply`]).
+    #[inline(always)]
+    pub fn count(&self, i: usize, j: usize, p: &PairForce, r_min: f64, stats: &mut ContactStats) {
+        stats.contacts += 1;
+        let overlap = p.overlap;
+        stats.max_overlap = stats.max_overlap.max(overlap);
+        stats.sliding += usize::from(p.sliding);
+        stats.rolling_at_cap += usize::from(p.rolling_at_cap);
+        // The overlap guard's statistic (see `DeepestContact::record`); ids are read only for a new deepest.
+        let ids = || (self.id[i], self.id[j]);
+        if j >= self.n_free {
+            stats.force_on_fixed[0] += p.fx;
+            stats.force_on_fixed[1] += p.fy;
+            stats.deepest_fixed.record_with(overlap, r_min, ids);
+        } else if i >= self.n_free {
+            stats.force_on_fixed[0] -= p.fx;
+            stats.force_on_fixed[1] -= p.fy;
+            stats.deepest_fixed.record_with(overlap, r_min, ids);
+        } else {
+            stats.deepest_free.record_with(overlap, r_min, ids);
+        }
     }
 }

@@ -26,9 +26,8 @@
 //!   converted by the laws' transfer factors ([`HistoryLayout::swap_ends`]: the rolling displacement flips
 //!   sign, the tangential spring does not).
 //!
-//! The per-step path (skin bound, force loop) allocates nothing and hashes nothing. A deterministic parallel
-//! force loop could evaluate pairs into per-pair buffers and gather them per grain in ascending pair order,
-//! which reproduces the serial sums bit for bit.
+//! The per-step path (skin bound, force loop) allocates nothing and hashes nothing. The force loop reads the
+//! grains packed one cache line each and per-pair constants computed once per rebuild (`pair.rs`).
 
 use std::collections::HashMap;
 use std::sync::{Arc, Mutex, OnceLock};
@@ -36,7 +35,7 @@ use std::sync::{Arc, Mutex, OnceLock};
 use granpile_hooks::{ContactLaws, HistoryLayout, Real};
 use rayon::prelude::*;
 
-use super::pair::{self, PairForce};
+use super::pair::{self, ForceSink, GrainHot, PairConst, PairForce};
 use super::{ContactRecord, ContactStats};
 use crate::engine::step::{clear_forces, Predicted};
 use crate::state::Grains;
@@ -177,6 +176,12 @@ pub(crate) struct VerletList<F> {
     pool: Option<Arc<rayon::ThreadPool>>,
     /// Scratch of the parallel force loop: the result of every pair, in pair order.
     scratch: Vec<Option<PairForce>>,
+    /// The grains as the kernel reads them, packed before every force loop.
+    hot: Vec<GrainHot>,
+    /// Per-pair constants of `pairs`, in pair order; recomputed by the first force loop after a rebuild.
+    consts: Vec<PairConst<F>>,
+    /// `consts` belong to an older list.
+    consts_stale: bool,
 }
 
 impl<F: Real> VerletList<F> {
@@ -200,6 +205,9 @@ impl<F: Real> VerletList<F> {
             rebuilds: 0,
             pool: None,
             scratch: Vec::new(),
+            hot: Vec::new(),
+            consts: Vec::new(),
+            consts_stale: true,
         }
         .with_threads(crate::engine::default_threads())
     }
@@ -295,6 +303,7 @@ impl<F: Real> VerletList<F> {
         self.anchor_y.extend_from_slice(&g.y[..g.n_free]);
         self.moved = 0.0;
         self.rebuilds += 1;
+        self.consts_stale = true;
     }
 
     /// Rebuilds the list from candidate slot pairs (any order, either orientation, duplicates and pairs beyond
@@ -326,10 +335,12 @@ impl<F: Real> VerletList<F> {
         self.keys = keys;
     }
 
-    /// Contact forces at the current positions: clears the forces, then [`pair::interact`] over every listed
-    /// pair in order, advancing histories over `dt` (0: initial forces, no advance), counting into `stats`
-    /// (reset first). The list must not be detached. Inlined into each engine's force stage, where grains, laws,
-    /// list and statistics are fields of one struct: as a call of its own the loop measured 2–3% slower.
+    /// Contact forces at the current positions: clears the forces, packs the grains ([`GrainHot`]), refreshes
+    /// the pair constants after a rebuild ([`PairConst`]), then [`pair::evaluate`] and [`ForceSink::apply`]
+    /// over every listed pair in order, advancing histories over `dt` (0: initial forces, no advance), counting
+    /// into `stats` (reset first). The list must not be detached. Inlined into each engine's force stage, where
+    /// grains, laws, list and statistics are fields of one struct: as a call of its own the loop measured 2–3%
+    /// slower.
     #[inline(always)]
     pub(crate) fn forces(
         &mut self,
@@ -342,24 +353,30 @@ impl<F: Real> VerletList<F> {
         debug_assert!(self.by_id.is_none(), "forces on a detached list");
         clear_forces(g);
         *stats = ContactStats::default();
-        let list = &mut self.pairs;
+        if self.consts_stale {
+            refresh_consts(g, laws, &self.pairs, &mut self.consts);
+            self.consts_stale = false;
+        }
+        GrainHot::pack(g, pred, &mut self.hot);
+        let (list, hot, consts) = (&mut self.pairs, &self.hot[..], &self.consts[..]);
         // In parallel only from outside any rayon pool (a sweep's tasks already fill the machine) and when
         // there is enough work to split.
         if let Some(pool) = &self.pool {
             if list.len() >= PAR_MIN_PAIRS && rayon::current_thread_index().is_none() {
                 let threads = pool.current_num_threads();
+                let scratch = &mut self.scratch;
                 pool.install(|| {
-                    accumulate_par(g, pred, laws, list, dt, stats, threads, &mut self.scratch)
+                    accumulate_par(g, hot, consts, laws, list, dt, stats, threads, scratch)
                 });
                 return;
             }
         }
         // Constant strides let the compiler drop the slice arithmetic of the common layouts.
         match list.stride {
-            0 => accumulate(g, pred, laws, list, dt, stats, 0),
-            1 => accumulate(g, pred, laws, list, dt, stats, 1),
-            2 => accumulate(g, pred, laws, list, dt, stats, 2),
-            s => accumulate(g, pred, laws, list, dt, stats, s),
+            0 => accumulate(g, hot, consts, laws, list, dt, stats, 0),
+            1 => accumulate(g, hot, consts, laws, list, dt, stats, 1),
+            2 => accumulate(g, hot, consts, laws, list, dt, stats, 2),
+            s => accumulate(g, hot, consts, laws, list, dt, stats, s),
         }
     }
 
@@ -466,12 +483,32 @@ fn pairable(g: &Grains, a: u32, b: u32) -> bool {
     }
 }
 
-/// The force loop: [`pair::interact`] over every listed pair in order. A pair that starts touching is evaluated
-/// as fresh, from zero history (zeroing there rather than when a contact ends measured a few percent faster).
+/// The constants of every pair of `list`, in pair order.
+#[cold]
+fn refresh_consts<F: Real>(
+    g: &Grains,
+    laws: &ContactLaws<F>,
+    list: &PairList<F>,
+    out: &mut Vec<PairConst<F>>,
+) {
+    out.clear();
+    out.extend(
+        list.i
+            .iter()
+            .zip(&list.j)
+            .map(|(&i, &j)| PairConst::new(g, laws, i as usize, j as usize)),
+    );
+}
+
+/// The force loop: [`pair::evaluate`] then [`ForceSink::apply`] over every listed pair in order. A pair that
+/// starts touching is evaluated as fresh, from zero history (zeroing there rather than when a contact ends
+/// measured a few percent faster).
 #[inline(always)]
+#[allow(clippy::too_many_arguments)]
 fn accumulate<F: Real>(
     g: &mut Grains,
-    pred: &Predicted,
+    hot: &[GrainHot],
+    consts: &[PairConst<F>],
     laws: &ContactLaws<F>,
     list: &mut PairList<F>,
     dt: F,
@@ -485,33 +522,49 @@ fn accumulate<F: Real>(
         history,
         ..
     } = list;
-    if stride == 0 {
-        for ((&i, &j), t) in i.iter().zip(j.iter()).zip(touching.iter_mut()) {
-            *t = pair::interact(
-                g,
-                pred,
-                laws,
-                i as usize,
-                j as usize,
-                &mut [],
-                !*t,
-                dt,
-                stats,
-            );
-        }
-        return;
-    }
+    let mut sink = ForceSink::new(g);
     let pairs = i
         .iter()
         .zip(j.iter())
         .zip(touching.iter_mut())
-        .zip(history.chunks_exact_mut(stride));
-    for (((&i, &j), t), h) in pairs {
-        let fresh = !*t;
-        if fresh {
-            h.fill(F::zero());
+        .zip(consts.iter());
+    if stride == 0 {
+        for (((&i, &j), t), c) in pairs {
+            *t = serial_pair(&mut sink, hot, c, laws, i, j, !*t, &mut [], dt, stats);
         }
-        *t = pair::interact(g, pred, laws, i as usize, j as usize, h, fresh, dt, stats);
+    } else {
+        for ((((&i, &j), t), c), h) in pairs.zip(history.chunks_exact_mut(stride)) {
+            let fresh = !*t;
+            if fresh {
+                h.fill(F::zero());
+            }
+            *t = serial_pair(&mut sink, hot, c, laws, i, j, fresh, h, dt, stats);
+        }
+    }
+}
+
+/// One pair of the serial loop: evaluated and, if touching, applied. Returns whether it touches.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn serial_pair<F: Real>(
+    sink: &mut ForceSink<'_>,
+    hot: &[GrainHot],
+    c: &PairConst<F>,
+    laws: &ContactLaws<F>,
+    i: u32,
+    j: u32,
+    fresh: bool,
+    h: &mut [F],
+    dt: F,
+    stats: &mut ContactStats,
+) -> bool {
+    let (i, j) = (i as usize, j as usize);
+    match pair::evaluate(&hot[i], &hot[j], c, laws, h, fresh, dt) {
+        Some(p) => {
+            sink.apply(i, j, &p, c.r_min, stats);
+            true
+        }
+        None => false,
     }
 }
 
@@ -540,13 +593,15 @@ fn pool(n: usize) -> Arc<rayon::ThreadPool> {
 }
 
 /// The parallel force loop, bit-identical to [`accumulate`] whatever the thread count: every pair is
-/// evaluated ([`pair::evaluate`], which reads the grains only and writes the pair's own history) in parallel
-/// over chunks of the list, its result kept in `scratch`; then the results are added to the grains and the
-/// statistics serially in pair order ([`pair::apply`]), the same additions in the same order as the serial loop.
+/// evaluated ([`pair::evaluate`], which reads the packed grains only and writes the pair's own history) in
+/// parallel over chunks of the list, its result kept in `scratch`; then the results are added to the grains and
+/// the statistics serially in pair order ([`ForceSink::apply`]), the same additions in the same order as the
+/// serial loop.
 #[allow(clippy::too_many_arguments)]
 fn accumulate_par<F: Real>(
     g: &mut Grains,
-    pred: &Predicted,
+    hot: &[GrainHot],
+    consts: &[PairConst<F>],
     laws: &ContactLaws<F>,
     list: &mut PairList<F>,
     dt: F,
@@ -566,57 +621,38 @@ fn accumulate_par<F: Real>(
         history,
         ..
     } = list;
-    {
-        let g: &Grains = g;
-        let work = scratch
-            .par_chunks_mut(chunk)
-            .zip(touching.par_chunks_mut(chunk))
-            .zip(i.par_chunks(chunk).zip(j.par_chunks(chunk)));
-        if stride == 0 {
-            work.for_each(|((out, t), (ci, cj))| {
-                for k in 0..out.len() {
-                    let p = pair::evaluate(
-                        g,
-                        pred,
-                        laws,
-                        ci[k] as usize,
-                        cj[k] as usize,
-                        &mut [],
-                        !t[k],
-                        dt,
-                    );
-                    t[k] = p.is_some();
-                    out[k] = p;
-                }
-            });
-        } else {
-            work.zip(history.par_chunks_mut(chunk * stride)).for_each(
-                |(((out, t), (ci, cj)), hs)| {
-                    for (k, h) in hs.chunks_exact_mut(stride).enumerate() {
-                        let fresh = !t[k];
-                        if fresh {
-                            h.fill(F::zero());
-                        }
-                        let p = pair::evaluate(
-                            g,
-                            pred,
-                            laws,
-                            ci[k] as usize,
-                            cj[k] as usize,
-                            h,
-                            fresh,
-                            dt,
-                        );
-                        t[k] = p.is_some();
-                        out[k] = p;
+    let one = |i: u32, j: u32, t: &mut bool, c: &PairConst<F>, h: &mut [F]| {
+        let p = pair::evaluate(&hot[i as usize], &hot[j as usize], c, laws, h, !*t, dt);
+        *t = p.is_some();
+        p
+    };
+    let work = scratch
+        .par_chunks_mut(chunk)
+        .zip(touching.par_chunks_mut(chunk))
+        .zip(i.par_chunks(chunk).zip(j.par_chunks(chunk)))
+        .zip(consts.par_chunks(chunk));
+    if stride == 0 {
+        work.for_each(|(((out, t), (ci, cj)), cc)| {
+            for k in 0..out.len() {
+                out[k] = one(ci[k], cj[k], &mut t[k], &cc[k], &mut []);
+            }
+        });
+    } else {
+        work.zip(history.par_chunks_mut(chunk * stride)).for_each(
+            |((((out, t), (ci, cj)), cc), hs)| {
+                for (k, h) in hs.chunks_exact_mut(stride).enumerate() {
+                    if !t[k] {
+                        h.fill(F::zero());
                     }
-                },
-            );
-        }
+                    out[k] = one(ci[k], cj[k], &mut t[k], &cc[k], h);
+                }
+            },
+        );
     }
-    for ((p, &a), &b) in scratch.iter().zip(i.iter()).zip(j.iter()) {
+    let mut sink = ForceSink::new(g);
+    for (((p, &a), &b), c) in scratch.iter().zip(i.iter()).zip(j.iter()).zip(consts) {
         if let Some(p) = p {
-            pair::apply(g, a as usize, b as usize, p, stats);
+            sink.apply(a as usize, b as usize, p, c.r_min, stats);
         }
     }
 }
