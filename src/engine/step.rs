@@ -103,23 +103,28 @@ pub struct Predicted {
 pub fn half_kick(g: &mut Grains, dt: f64, gravity: [f64; 2]) -> bool {
     let h = 0.5 * dt;
     let n = g.n_free;
+    // Columns sliced to one length, so that the loops carry no index checks.
+    let (vx, vy, omega) = (&mut g.vx[..n], &mut g.vy[..n], &mut g.omega[..n]);
+    let (fx, fy, torque) = (&g.fx[..n], &g.fy[..n], &g.torque[..n]);
+    let (inv_m, inv_i) = (&g.inv_mass[..n], &g.inv_inertia[..n]);
     // v_x + v_y + ω is finite iff all three are (short of an overflow near 1e308); reading only.
     let mut moved = true;
     match &g.loads {
         None => {
             for i in 0..n {
-                g.vx[i] += h * (g.fx[i] * g.inv_mass[i] + gravity[0]);
-                g.vy[i] += h * (g.fy[i] * g.inv_mass[i] + gravity[1]);
-                g.omega[i] += h * g.torque[i] * g.inv_inertia[i];
-                moved &= (g.vx[i] + g.vy[i] + g.omega[i]).is_finite();
+                vx[i] += h * (fx[i] * inv_m[i] + gravity[0]);
+                vy[i] += h * (fy[i] * inv_m[i] + gravity[1]);
+                omega[i] += h * torque[i] * inv_i[i];
+                moved &= (vx[i] + vy[i] + omega[i]).is_finite();
             }
         }
         Some(l) => {
+            let (lx, ly, lt) = (&l.fx[..n], &l.fy[..n], &l.torque[..n]);
             for i in 0..n {
-                g.vx[i] += h * ((g.fx[i] + l.fx[i]) * g.inv_mass[i] + gravity[0]);
-                g.vy[i] += h * ((g.fy[i] + l.fy[i]) * g.inv_mass[i] + gravity[1]);
-                g.omega[i] += h * (g.torque[i] + l.torque[i]) * g.inv_inertia[i];
-                moved &= (g.vx[i] + g.vy[i] + g.omega[i]).is_finite();
+                vx[i] += h * ((fx[i] + lx[i]) * inv_m[i] + gravity[0]);
+                vy[i] += h * ((fy[i] + ly[i]) * inv_m[i] + gravity[1]);
+                omega[i] += h * (torque[i] + lt[i]) * inv_i[i];
+                moved &= (vx[i] + vy[i] + omega[i]).is_finite();
             }
         }
     }
@@ -130,16 +135,18 @@ pub fn half_kick(g: &mut Grains, dt: f64, gravity: [f64; 2]) -> bool {
 /// whether every new x, y is finite.
 pub fn drift(g: &mut Grains, dt: f64) -> (f64, bool) {
     let n = g.n_free;
+    let (x, y, angle) = (&mut g.x[..n], &mut g.y[..n], &mut g.angle[..n]);
+    let (vx, vy, omega) = (&g.vx[..n], &g.vy[..n], &g.omega[..n]);
     let mut max2: f64 = 0.0;
     let mut placed = true;
     for i in 0..n {
-        let dx = dt * g.vx[i];
-        let dy = dt * g.vy[i];
-        g.x[i] += dx;
-        g.y[i] += dy;
-        g.angle[i] += dt * g.omega[i];
+        let dx = dt * vx[i];
+        let dy = dt * vy[i];
+        x[i] += dx;
+        y[i] += dy;
+        angle[i] += dt * omega[i];
         max2 = max2.max(dx * dx + dy * dy);
-        placed &= (g.x[i] + g.y[i]).is_finite();
+        placed &= (x[i] + y[i]).is_finite();
     }
     (max2, placed)
 }
@@ -151,19 +158,25 @@ pub fn predict(g: &Grains, dt: f64, gravity: [f64; 2], out: &mut Predicted) {
     out.vx.resize(n, 0.0);
     out.vy.resize(n, 0.0);
     out.omega.resize(n, 0.0);
+    let m = g.n_free;
+    let (ovx, ovy, ow) = (&mut out.vx[..m], &mut out.vy[..m], &mut out.omega[..m]);
+    let (vx, vy, omega) = (&g.vx[..m], &g.vy[..m], &g.omega[..m]);
+    let (fx, fy, torque) = (&g.fx[..m], &g.fy[..m], &g.torque[..m]);
+    let (inv_m, inv_i) = (&g.inv_mass[..m], &g.inv_inertia[..m]);
     match &g.loads {
         None => {
-            for i in 0..g.n_free {
-                out.vx[i] = g.vx[i] + h * (g.fx[i] * g.inv_mass[i] + gravity[0]);
-                out.vy[i] = g.vy[i] + h * (g.fy[i] * g.inv_mass[i] + gravity[1]);
-                out.omega[i] = g.omega[i] + h * g.torque[i] * g.inv_inertia[i];
+            for i in 0..m {
+                ovx[i] = vx[i] + h * (fx[i] * inv_m[i] + gravity[0]);
+                ovy[i] = vy[i] + h * (fy[i] * inv_m[i] + gravity[1]);
+                ow[i] = omega[i] + h * torque[i] * inv_i[i];
             }
         }
         Some(l) => {
-            for i in 0..g.n_free {
-                out.vx[i] = g.vx[i] + h * ((g.fx[i] + l.fx[i]) * g.inv_mass[i] + gravity[0]);
-                out.vy[i] = g.vy[i] + h * ((g.fy[i] + l.fy[i]) * g.inv_mass[i] + gravity[1]);
-                out.omega[i] = g.omega[i] + h * (g.torque[i] + l.torque[i]) * g.inv_inertia[i];
+            let (lx, ly, lt) = (&l.fx[..m], &l.fy[..m], &l.torque[..m]);
+            for i in 0..m {
+                ovx[i] = vx[i] + h * ((fx[i] + lx[i]) * inv_m[i] + gravity[0]);
+                ovy[i] = vy[i] + h * ((fy[i] + ly[i]) * inv_m[i] + gravity[1]);
+                ow[i] = omega[i] + h * (torque[i] + lt[i]) * inv_i[i];
             }
         }
     }
