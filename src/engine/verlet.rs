@@ -182,8 +182,6 @@ pub(crate) struct VerletList<F> {
     consts: Vec<PairConst<F>>,
     /// `consts` belong to an older list.
     consts_stale: bool,
-    /// The pairs of each grain, for the parallel gather; rebuilt when stale.
-    by_grain: ByGrain,
 }
 
 impl<F: Real> VerletList<F> {
@@ -210,7 +208,6 @@ impl<F: Real> VerletList<F> {
             hot: Vec::new(),
             consts: Vec::new(),
             consts_stale: true,
-            by_grain: ByGrain::default(),
         }
         .with_threads(crate::engine::default_threads())
     }
@@ -358,7 +355,6 @@ impl<F: Real> VerletList<F> {
         *stats = ContactStats::default();
         if self.consts_stale {
             refresh_consts(g, laws, &self.pairs, &mut self.consts);
-            self.by_grain.stale = true;
             self.consts_stale = false;
         }
         GrainHot::pack(g, pred, &mut self.hot);
@@ -368,12 +364,9 @@ impl<F: Real> VerletList<F> {
         if let Some(pool) = &self.pool {
             if list.len() >= PAR_MIN_PAIRS && rayon::current_thread_index().is_none() {
                 let threads = pool.current_num_threads();
-                let (scratch, by_grain) = (&mut self.scratch, &mut self.by_grain);
-                by_grain.refresh(g.len(), list);
+                let scratch = &mut self.scratch;
                 pool.install(|| {
-                    accumulate_par(
-                        g, hot, consts, laws, list, dt, stats, threads, scratch, by_grain,
-                    )
+                    accumulate_par(g, hot, consts, laws, list, dt, stats, threads, scratch)
                 });
                 return;
             }
@@ -599,60 +592,11 @@ fn pool(n: usize) -> Arc<rayon::ThreadPool> {
         .clone()
 }
 
-/// The pairs of every grain, for the parallel gather: the pairs where it is `j` (by index, ascending) and the
-/// contiguous block where it is `i` (the list is sorted by `i`).
-#[derive(Clone, Debug, Default)]
-struct ByGrain {
-    /// `incoming[in_start[s]..in_start[s + 1]]`: the pairs `(i, s)`, ascending.
-    in_start: Vec<u32>,
-    incoming: Vec<u32>,
-    /// `out_start[s]..out_start[s + 1]`: the pairs `(s, j)`.
-    out_start: Vec<u32>,
-    /// Scratch cursor of the counting sort.
-    cursor: Vec<u32>,
-    /// Built for an older list.
-    stale: bool,
-}
-
-impl ByGrain {
-    /// Rebuilds the index for `list` over `n` slots if stale (a counting sort, no allocation once grown).
-    fn refresh<F>(&mut self, n: usize, list: &PairList<F>) {
-        if !self.stale && self.in_start.len() == n + 1 {
-            return;
-        }
-        let prefix = |start: &mut Vec<u32>, keys: &[u32]| {
-            start.clear();
-            start.resize(n + 1, 0);
-            for &k in keys {
-                start[k as usize + 1] += 1;
-            }
-            for s in 0..n {
-                start[s + 1] += start[s];
-            }
-        };
-        prefix(&mut self.in_start, &list.j);
-        prefix(&mut self.out_start, &list.i);
-        self.cursor.clear();
-        self.cursor.extend_from_slice(&self.in_start[..n]);
-        self.incoming.clear();
-        self.incoming.resize(list.j.len(), 0);
-        for (k, &j) in list.j.iter().enumerate() {
-            let c = &mut self.cursor[j as usize];
-            self.incoming[*c as usize] = k as u32;
-            *c += 1;
-        }
-        self.stale = false;
-    }
-}
-
-/// The parallel force loop, bit-identical to [`accumulate`] whatever the thread count. Three passes:
-/// 1. every pair is evaluated ([`pair::evaluate`], which reads the packed grains only and writes the pair's own
-///    history) in parallel over chunks of the list, its result kept in `scratch`;
-/// 2. every grain gathers its pairs' results in parallel over chunks of the grains, in ascending pair order: first
-///    the pairs where it is `j` (their `i` is lower, so they come first in the list), then those where it is `i`,
-///    starting from the cleared 0 with the very additions of the serial loop, so the same sums bit for bit;
-/// 3. the statistics are counted serially in pair order ([`ForceSink::count`]: the sums of the force on fixed
-///    grains and the first deepest contact depend on the order).
+/// The parallel force loop, bit-identical to [`accumulate`] whatever the thread count: every pair is
+/// evaluated ([`pair::evaluate`], which reads the packed grains only and writes the pair's own history) in
+/// parallel over chunks of the list, its result kept in `scratch`; then the results are added to the grains and
+/// the statistics serially in pair order ([`ForceSink::apply`]), the same additions in the same order as the
+/// serial loop.
 #[allow(clippy::too_many_arguments)]
 fn accumulate_par<F: Real>(
     g: &mut Grains,
@@ -664,7 +608,6 @@ fn accumulate_par<F: Real>(
     stats: &mut ContactStats,
     threads: usize,
     scratch: &mut Vec<Option<PairForce>>,
-    by_grain: &ByGrain,
 ) {
     let n = list.len();
     let stride = list.stride;
@@ -706,49 +649,10 @@ fn accumulate_par<F: Real>(
             },
         );
     }
-
-    let slots = g.len();
-    let scratch: &[Option<PairForce>] = scratch;
-    let gchunk = slots.div_ceil(4 * threads).max(256);
-    let ByGrain {
-        in_start,
-        incoming,
-        out_start,
-        ..
-    } = by_grain;
-    g.fx[..slots]
-        .par_chunks_mut(gchunk)
-        .zip(g.fy[..slots].par_chunks_mut(gchunk))
-        .zip(g.torque[..slots].par_chunks_mut(gchunk))
-        .enumerate()
-        .for_each(|(c, ((fx, fy), tq))| {
-            let s0 = c * gchunk;
-            for (d, ((fx, fy), tq)) in fx.iter_mut().zip(fy).zip(tq).enumerate() {
-                let s = s0 + d;
-                let (mut sx, mut sy, mut st) = (0.0, 0.0, 0.0);
-                for &k in &incoming[in_start[s] as usize..in_start[s + 1] as usize] {
-                    if let Some(p) = &scratch[k as usize] {
-                        sx += p.fx;
-                        sy += p.fy;
-                        st += p.torque_j;
-                    }
-                }
-                for p in scratch[out_start[s] as usize..out_start[s + 1] as usize]
-                    .iter()
-                    .flatten()
-                {
-                    sx -= p.fx;
-                    sy -= p.fy;
-                    st += p.torque_i;
-                }
-                (*fx, *fy, *tq) = (sx, sy, st);
-            }
-        });
-
-    let sink = ForceSink::new(g);
+    let mut sink = ForceSink::new(g);
     for (((p, &a), &b), c) in scratch.iter().zip(i.iter()).zip(j.iter()).zip(consts) {
         if let Some(p) = p {
-            sink.count(a as usize, b as usize, p, c.r_min, stats);
+            sink.apply(a as usize, b as usize, p, c.r_min, stats);
         }
     }
 }
