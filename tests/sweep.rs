@@ -174,6 +174,38 @@ fn a_sweep_killed_with_sigkill_and_restarted_ends_with_the_uninterrupted_lines()
 }
 
 #[test]
+fn a_rerun_keeps_a_pile_that_ended_short_of_equilibrium_and_does_not_deposit_it_again() {
+    // A relaxation too short for any pile to settle: every pile ends at its time limit.
+    let t = tempfile::tempdir().unwrap();
+    let sweep = write_sweep(
+        t.path(),
+        r#"{"models": ["none"], "lengths": [10], "seeds": [1], "widths": [2.0],
+            "scenario": {"deposition": {"relax_max_time": 0.05}}}"#,
+    );
+    let out = t.path().join("out");
+    let run = || {
+        ok(&[
+            "sweep",
+            &sweep,
+            "--out",
+            out.to_str().unwrap(),
+            "--jobs",
+            "1",
+            "--progress",
+            "never",
+        ])
+    };
+    run();
+    let records = || std::fs::read_to_string(out.join("depositions.jsonl")).unwrap();
+    let first = records();
+    assert_eq!(first.lines().count(), 1, "{first}");
+    assert!(first.contains("\"time_limit\""), "{first}");
+    assert!(!out.join("results.jsonl").exists() || lines(&out).is_empty());
+    run();
+    assert_eq!(records(), first, "the rerun deposited the pile again");
+}
+
+#[test]
 fn the_union_of_shards_is_the_whole_sweep() {
     let t = tempfile::tempdir().unwrap();
     let sweep = write_sweep(t.path(), TINY);

@@ -314,6 +314,9 @@ impl Difference {
 
 impl fmt::Display for Difference {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        if !self.delta.is_finite() {
+            return write!(f, "–");
+        }
         let p = if self.se > 0.0 {
             (2 - self.se.log10().floor() as i32).clamp(0, 6) as usize
         } else {
@@ -367,6 +370,9 @@ pub struct PileStats {
     pub steps_per_s: f64,
     /// Steps of a deposition (median): the cost free of the machine's load.
     pub steps: f64,
+    /// Piles that did not reach equilibrium within the relaxation's time limit (no discharges; their grains,
+    /// h0 and angle are of the state at the limit, their coordination is not counted).
+    pub unsettled: usize,
 }
 
 /// One measured row.
@@ -582,6 +588,7 @@ fn pile_stats(
 ) -> Result<PileStats> {
     let (mut grains, mut h0, mut angle, mut z) = (vec![], vec![], vec![], vec![]);
     let (mut dep_s, mut steps_per_s, mut steps) = (vec![], vec![], vec![]);
+    let mut unsettled = 0;
     for &seed in seeds {
         let ckpt = pile_checkpoint(dir, MODEL, None, variant, length, seed);
         let report_path = ckpt.with_extension("json");
@@ -609,6 +616,10 @@ fn pile_stats(
                 steps_per_s.push(s / w);
             }
         }
+        if rep.get("outcome").and_then(Value::as_str) != Some("equilibrium") {
+            unsettled += 1;
+            continue;
+        }
         let cp = Checkpoint::load(&ckpt)?;
         z.push(coordination(&cp.grains));
     }
@@ -633,12 +644,17 @@ fn pile_stats(
         grains: Estimate::of(&grains).ok_or_else(|| missing("pile"))?,
         h0: Estimate::of(&h0).ok_or_else(|| missing("pile"))?,
         angle: Estimate::of(&angle),
-        coordination: Estimate::of(&z).ok_or_else(|| missing("pile"))?,
+        coordination: Estimate::of(&z).unwrap_or(Estimate {
+            mean: f64::NAN,
+            se: f64::NAN,
+            n: 0,
+        }),
         deposition_s: median(&mut dep_s.clone()),
         discharge_s: median(&mut dis_s),
         work_s: dep_s.iter().sum::<f64>() + coarse_dis,
         steps_per_s: median(&mut steps_per_s),
         steps: median(&mut steps),
+        unsettled,
     })
 }
 
@@ -997,17 +1013,32 @@ impl fmt::Display for TradeoffReport {
         writeln!(f, "\n## Piles (mean ± standard error over seeds)\n")?;
         writeln!(
             f,
-            "| row | grains | h0 (d) | angle (°) | coordination | Δ grains | Δ h0 | Δ angle | Δ coordination |"
+            "*Not at rest*: piles that reached the relaxation's time limit without meeting the equilibrium \
+             criteria (MODEL §5.3); their grains, h0 and angle are of the state at the limit, and they have \
+             no discharges.\n"
         )?;
-        writeln!(f, "|---|---|---|---|---|---|---|---|---|")?;
-        let est = |e: &Estimate| format!("{:.2} ± {:.2}", e.mean, e.se);
+        writeln!(
+            f,
+            "| row | not at rest | grains | h0 (d) | angle (°) | coordination | Δ grains | Δ h0 | Δ angle | \
+             Δ coordination |"
+        )?;
+        writeln!(f, "|---|---|---|---|---|---|---|---|---|---|")?;
+        let est = |e: &Estimate| {
+            if e.n == 0 {
+                "–".to_string()
+            } else {
+                format!("{:.2} ± {:.2}", e.mean, e.se)
+            }
+        };
         for r in &self.rows {
             let p = &r.piles;
             let d = r.vs_reference.as_ref();
             writeln!(
                 f,
-                "| `{}` | {} | {} | {} | {} | {} | {} | {} | {} |",
+                "| `{}` | {} of {} | {} | {} | {} | {} | {} | {} | {} | {} |",
                 r.name,
+                p.unsettled,
+                p.grains.n,
                 est(&p.grains),
                 est(&p.h0),
                 p.angle.as_ref().map_or("–".into(), est),

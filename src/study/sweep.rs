@@ -1053,6 +1053,17 @@ fn ensure_pile(
         same_scenario(&cp, &path)?;
         return Ok(Some((cp, 0.0)));
     }
+    // A pile that ended short of equilibrium has its report but no checkpoint: it is done too (a rerun
+    // deposited it again before, and appended a second record).
+    let report = dir.join(format!("{}.json", plan.key.stem()));
+    if let Ok(text) = fs::read_to_string(&report) {
+        let outcome = serde_json::from_str::<serde_json::Value>(&text)
+            .ok()
+            .and_then(|v| v.get("outcome").cloned());
+        if outcome.is_some_and(|o| o != "equilibrium") {
+            return Ok(None);
+        }
+    }
     let mut deposition = if partial.exists() {
         let cp = Checkpoint::load(&partial)?;
         same_scenario(&cp, &partial)?;
