@@ -38,9 +38,8 @@ use crate::io::fsio::{atomic_write, write_json};
 use crate::progress::ProgressMode;
 use crate::protocol::Fidelity;
 use crate::state::{GrainSpec, Grains};
-use crate::study::results::Outcome;
 use crate::study::sweep::{self, pile_checkpoint, Shard, SweepConfig, SweepOptions};
-use crate::study::{self, Options as AnalysisOptions};
+use crate::study::{self, stats, Options as AnalysisOptions};
 
 /// The reference row's name.
 pub const REFERENCE: &str = "accurate";
@@ -270,16 +269,8 @@ pub struct Estimate {
 impl Estimate {
     /// Of a sample; `None` when empty.
     pub fn of(v: &[f64]) -> Option<Self> {
-        if v.is_empty() {
-            return None;
-        }
-        let n = v.len() as f64;
-        let mean = v.iter().sum::<f64>() / n;
-        let se = if v.len() > 1 {
-            (v.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (n - 1.0) / n).sqrt()
-        } else {
-            0.0
-        };
+        let mean = stats::mean(v)?;
+        let se = stats::sample_sd(v).map_or(0.0, |sd| sd / (v.len() as f64).sqrt());
         Some(Self {
             mean,
             se,
@@ -624,11 +615,10 @@ fn pile_stats(
         z.push(coordination(&cp.grains));
     }
     let mine: Vec<&study::Record> = records.iter().filter(|r| r.variant == variant).collect();
-    let mut dis_s: Vec<f64> = mine.iter().filter_map(|r| r.discharge_wall_s).collect();
+    let dis_s: Vec<f64> = mine.iter().filter_map(|r| r.discharge_wall_s).collect();
     let coarse_dis: f64 = mine
         .iter()
         .filter(|r| coarse.iter().any(|c| (c - r.width).abs() < 1e-9))
-        .filter(|r| r.outcome != Outcome::TimeLimit || r.discharge_wall_s.is_some())
         .filter_map(|r| r.discharge_wall_s)
         .sum();
     let missing = |what: &str| {
@@ -649,26 +639,18 @@ fn pile_stats(
             se: f64::NAN,
             n: 0,
         }),
-        deposition_s: median(&mut dep_s.clone()),
-        discharge_s: median(&mut dis_s),
+        deposition_s: median(&dep_s),
+        discharge_s: median(&dis_s),
         work_s: dep_s.iter().sum::<f64>() + coarse_dis,
-        steps_per_s: median(&mut steps_per_s),
-        steps: median(&mut steps),
+        steps_per_s: median(&steps_per_s),
+        steps: median(&steps),
         unsettled,
     })
 }
 
-fn median(v: &mut [f64]) -> f64 {
-    if v.is_empty() {
-        return f64::NAN;
-    }
-    v.sort_by(f64::total_cmp);
-    let n = v.len();
-    if n % 2 == 1 {
-        v[n / 2]
-    } else {
-        0.5 * (v[n / 2 - 1] + v[n / 2])
-    }
+/// The median, NaN for no values (a row without discharges).
+fn median(v: &[f64]) -> f64 {
+    stats::median(v).unwrap_or(f64::NAN)
 }
 
 /// Mean number of touching contacts per free grain (contacts with the substrate included); 0 without free
@@ -845,13 +827,9 @@ mod plot {
     use super::TradeoffReport;
     use crate::error::Result;
     use crate::io::plot::COLOURS;
-    use crate::study::plots::{save, Draw, Figure};
+    use crate::study::plots::{e, save, Draw, Figure};
 
     struct CostError<'a>(&'a TradeoffReport);
-
-    fn e<T: std::fmt::Display>(err: T) -> String {
-        err.to_string()
-    }
 
     impl Figure for CostError<'_> {
         fn size(&self) -> (u32, u32) {

@@ -22,7 +22,8 @@ fn colour(k: usize) -> RGBColor {
 /// What drawing a figure returns: plotters' errors as text.
 pub(crate) type Draw = std::result::Result<(), String>;
 
-fn e<T: std::fmt::Display>(err: T) -> String {
+/// A plotters error as text.
+pub(crate) fn e<T: std::fmt::Display>(err: T) -> String {
     err.to_string()
 }
 
