@@ -2,8 +2,11 @@
 //!
 //! The heap is scenarios/bench-heap.json, the pile of the LAMMPS reference inputs: 50 × 40 grains on a lattice
 //! of spacing 1.2 falling into a container (a substrate of length 60 between two walls), rescaled for another
-//! grain count: ≈ sqrt(5N/4) columns, as many rows as needed, the substrate as wide as the lattice and the
-//! walls as high. Per engine: build, let the lattice fall and settle for the warm-up steps (default 10 000
+//! grain count: the reference depth of 40 rows (fewer only below 40 grains) and as many columns as needed, the
+//! substrate as wide as the lattice and the walls as high. The depth is held so that every size settles into
+//! the same pile — the same pressure at the base and contacts per grain, only wider — which is what a scaling
+//! measurement must compare (a square lattice of 10⁵ grains would be 340 d deep: 280 grains pressing on the
+//! base, overlaps of 0.3 d at k_n = 1000, not the same physics). Per engine: build, let the lattice fall and settle for the warm-up steps (default 10 000
 //! steps of dt = 2e-3 = 20 time units, the deposition time of the LAMMPS reference in
 //! shared/anchors/lammps), removing grains that escape below the substrate (`remove_below`), then time
 //! `repeats` consecutive blocks of `steps` steps on the dense pile. The rate is (free + fixed grains) × steps /
@@ -86,7 +89,10 @@ pub struct BenchReport {
     pub engines: Vec<EngineBench>,
 }
 
-/// The benchmark heap with about `grains` free grains.
+/// Rows of the reference heap (bench-heap.json), the depth kept at every grain count.
+const REFERENCE_ROWS: usize = 40;
+
+/// The benchmark heap with about `grains` free grains: the reference heap, as deep, wider or narrower.
 pub fn bench_scenario(grains: usize) -> Result<Scenario> {
     if grains == 0 || grains > MAX_GRAINS {
         return Err(Error::input(
@@ -99,7 +105,7 @@ pub fn bench_scenario(grains: usize) -> Result<Scenario> {
         unreachable!("bench-heap.json is a lattice");
     };
     if grains != lattice.columns * lattice.rows {
-        let columns = ((grains as f64 * 1.25).sqrt().round() as usize).clamp(1, grains);
+        let columns = grains.div_ceil(REFERENCE_ROWS);
         lattice.columns = columns;
         lattice.rows = grains.div_ceil(columns);
         lattice.origin[0] = -0.5 * (columns - 1) as f64 * lattice.spacing;
@@ -325,6 +331,18 @@ mod tests {
             assert!(xmax <= half, "{n}: {xmax} > {half}");
         }
         assert!(bench_scenario(0).is_err());
+    }
+
+    #[test]
+    fn rescaled_heap_keeps_the_reference_depth() {
+        for n in [1000, 30_000, 100_000] {
+            let s = bench_scenario(n).unwrap();
+            let GrainSet::Lattice(l) = &s.grains else {
+                unreachable!()
+            };
+            assert_eq!(l.rows, REFERENCE_ROWS, "{n}");
+            assert_eq!(l.columns, n / REFERENCE_ROWS, "{n}");
+        }
     }
 
     #[test]
