@@ -412,11 +412,7 @@ impl Deposition {
         let cfg = &self.rain.scenario.deposition;
         let driver = Driver {
             removal: Some(-cfg.removal_depth),
-            guard: Some(Guard {
-                limits: cfg.overlap_guard,
-                field: "deposition.overlap_guard".into(),
-                k_n: self.rain.scenario.laws.normal.k_n,
-            }),
+            guard: Some(self.rain.guard()),
             until: Until {
                 time: until,
                 step: None,
@@ -456,6 +452,23 @@ impl Deposition {
             Some(report) => Ok(DepositionOutcome { report, checkpoint }),
             None => Err(self.interrupted(opts.checkpoint.clone())),
         }
+    }
+
+    /// Where a deposition that stopped with an error stands: the engine's step count, and the grains at
+    /// fault where they can be told: the first grain holding a NaN or an infinity
+    /// ([`Grains::nonfinite`]), else the pair of the contact beyond the overlap guard
+    /// ([`Guard::offender`]); none for another error. (A sweep records both with the failure.)
+    pub fn fault(&self) -> (u64, Vec<crate::state::GrainId>) {
+        let e = self.engine.as_ref();
+        let grains = match e.grains().nonfinite() {
+            Some(n) => vec![n.id],
+            None => self
+                .rain
+                .guard()
+                .offender(e)
+                .map_or_else(Vec::new, |p| p.to_vec()),
+        };
+        (e.steps(), grains)
     }
 
     /// The interruption of this deposition where it stands, with the checkpoint written at the stop (if any).
@@ -506,6 +519,15 @@ impl Rain {
             session: Instant::now(),
             wall_base: 0.0,
             last_eq: None,
+        }
+    }
+
+    /// The overlap guard of the deposition (`deposition.overlap_guard`).
+    fn guard(&self) -> Guard {
+        Guard {
+            limits: self.scenario.deposition.overlap_guard,
+            field: "deposition.overlap_guard".into(),
+            k_n: self.scenario.laws.normal.k_n,
         }
     }
 

@@ -122,18 +122,33 @@ impl Guard {
     /// placed overlapping (a rain row released into the pile) is pushed apart from its first step: it is
     /// recorded in `max_overlap` but not stopped, an impact is stopped while it digs in.
     pub fn check(&self, e: &dyn Engine) -> Result<()> {
+        match self.violation(e) {
+            Some((c, kind, limit, v_n)) => Err(self.error(e, c, kind, limit, v_n)),
+            None => Ok(()),
+        }
+    }
+
+    /// The two grains of the contact [`Guard::check`] stops the run on, if it does: after a run stopped by
+    /// the guard, the pair at fault (a sweep records it with the failure).
+    pub fn offender(&self, e: &dyn Engine) -> Option<[GrainId; 2]> {
+        self.violation(e).map(|(c, ..)| [c.i, c.j])
+    }
+
+    /// The first contact of the last step beyond its limit and still closing: the contact, its kind, the
+    /// limit and its normal velocity.
+    fn violation(&self, e: &dyn Engine) -> Option<(DeepestContact, &'static str, f64, f64)> {
         let s = e.stats();
-        for (c, kind, limit) in [
+        [
             (s.deepest_free, "free", self.limits.free),
             (s.deepest_fixed, "fixed", self.limits.fixed),
-        ] {
-            if c.fraction > limit {
-                if let Some(v_n) = normal_velocity(e, &c).filter(|&v| v < 0.0) {
-                    return Err(self.error(e, c, kind, limit, v_n));
-                }
-            }
-        }
-        Ok(())
+        ]
+        .into_iter()
+        .filter(|(c, _, limit)| c.fraction > *limit)
+        .find_map(|(c, kind, limit)| {
+            normal_velocity(e, &c)
+                .filter(|&v| v < 0.0)
+                .map(|v_n| (c, kind, limit, v_n))
+        })
     }
 
     /// The error of a contact beyond its limit: when, which grains, how deep, how fast, and the fixes.

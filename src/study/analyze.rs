@@ -2,8 +2,10 @@
 //!
 //! Per model label and substrate length L, for each orifice width w: the number of discharges, ⟨h⟩ and σ_h
 //! (sample standard deviation, n − 1), the same for h/h0, the jamming probability P_clog with a Wilson 95%
-//! interval. Runs that hit the time limit ended neither clogged nor emptied: they are counted and reported,
-//! and left out of every average and of P_clog.
+//! interval. Runs that hit the time limit ended neither clogged nor emptied, and failed runs (a deposition or
+//! discharge stopped by an error: the overlap guard, a NaN; [`super::results::Failure`]) have no result:
+//! both are counted and reported (the failures listed), and left out of every average, of P_clog and of
+//! w_t.
 //!
 //! The threshold w_t(L) is the width where σ_h is largest (MODEL §6), on the grid of widths measured, and
 //! refined by the vertex of the parabola through the largest σ_h and its two neighbours. Its uncertainty
@@ -30,7 +32,7 @@ use rand_chacha::ChaCha8Rng;
 use serde::Serialize;
 
 use super::fit::{self, LinearFit, Point, PowerFit};
-use super::results::{ArchRecord, Dataset, FileSummary, ModelLabel, Outcome, Record};
+use super::results::{ArchRecord, Dataset, FileSummary, ModelLabel, Outcome, Record, Stage};
 use super::stats::{self, Z95};
 
 /// Default lower bound of the median h0 of a length, in d.
@@ -105,6 +107,9 @@ pub struct WidthStats {
     pub emptied: usize,
     /// Of which stopped at the time limit (excluded from the statistics below).
     pub time_limit: usize,
+    /// Of which failed (excluded from the statistics below; not written when 0).
+    #[serde(skip_serializing_if = "is_zero")]
+    pub failed: usize,
     /// ⟨h⟩ over clogged and emptied runs.
     pub mean_h: Option<f64>,
     /// σ_h, sample standard deviation (n − 1).
@@ -181,6 +186,23 @@ pub struct Pdf {
     pub density: Vec<f64>,
 }
 
+fn is_zero(n: &usize) -> bool {
+    *n == 0
+}
+
+/// A failed task of one (model label, L): a pile whose deposition failed (all its widths), or one discharge.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct FailedTask {
+    /// Seed of the pile.
+    pub seed: u64,
+    /// The width of a failed discharge; `None` for a failed deposition (every width of the pile).
+    pub width: Option<f64>,
+    /// The stage that failed.
+    pub stage: Stage,
+    /// The error's text.
+    pub error: String,
+}
+
 /// Piles that emptied at one width and clogged at a wider one.
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct NonMonotone {
@@ -203,6 +225,15 @@ pub struct LengthAnalysis {
     pub median_h0: f64,
     /// Discharges that stopped at the time limit (all widths).
     pub time_limit: usize,
+    /// Records that failed (all widths, both stages; not written when 0).
+    #[serde(skip_serializing_if = "is_zero")]
+    pub failed: usize,
+    /// Piles whose deposition failed (not written when 0).
+    #[serde(skip_serializing_if = "is_zero")]
+    pub failed_piles: usize,
+    /// The failures: each failed pile once, each failed discharge (not written when empty).
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub failures: Vec<FailedTask>,
     /// Why this length is left out of the fits (`None`: used).
     pub excluded: Option<String>,
     /// Whether the piles do not stand (median h0 < min_h0).
@@ -522,14 +553,16 @@ fn length_analysis(
         by_seed.entry(r.seed).or_default().push(r);
     }
     // One h0 per pile; a pile whose records disagree on it is suspicious (records of different piles?).
+    // A failed deposition has no h0: its pile is left out.
     let mut pile_h0 = Vec::with_capacity(by_seed.len());
     let mut bad_h0 = Vec::new();
     for (seed, prs) in &by_seed {
-        let h0s: BTreeSet<u64> = prs.iter().map(|r| r.h0.to_bits()).collect();
+        let h0: Vec<f64> = prs.iter().filter_map(|r| r.h0).collect();
+        let h0s: BTreeSet<u64> = h0.iter().map(|h| h.to_bits()).collect();
         if h0s.len() > 1 {
             bad_h0.push(*seed);
         }
-        pile_h0.push(stats::median(&prs.iter().map(|r| r.h0).collect::<Vec<_>>()).unwrap());
+        pile_h0.extend(stats::median(&h0));
     }
     if !bad_h0.is_empty() {
         warnings.push(format!(
@@ -547,7 +580,35 @@ fn length_analysis(
             warnings.push(format!("{group}: mixes {what} {}", values.join(", ")));
         }
     }
-    let median_h0 = stats::median(&pile_h0).unwrap();
+    // 0 when every pile failed (then the length is left out of the fits for that reason).
+    let median_h0 = stats::median(&pile_h0).unwrap_or(0.0);
+    let mut failures = Vec::new();
+    for (seed, prs) in &by_seed {
+        let mut pile_failed = false;
+        for r in prs {
+            let Some(f) = &r.failure else { continue };
+            match f.stage {
+                Stage::Deposition if pile_failed => continue,
+                Stage::Deposition => pile_failed = true,
+                Stage::Discharge => {}
+            }
+            failures.push(FailedTask {
+                seed: *seed,
+                width: (f.stage == Stage::Discharge).then_some(r.width),
+                stage: f.stage,
+                error: f.error.clone(),
+            });
+        }
+    }
+    failures.sort_by(|a, b| {
+        (a.seed, a.width.unwrap_or(0.0))
+            .partial_cmp(&(b.seed, b.width.unwrap_or(0.0)))
+            .unwrap()
+    });
+    let failed_piles = failures
+        .iter()
+        .filter(|f| f.stage == Stage::Deposition)
+        .count();
 
     // Per width.
     let mut table = Vec::with_capacity(widths.len());
@@ -556,14 +617,17 @@ fn length_analysis(
         let used: Vec<&&Record> = at
             .iter()
             .copied()
-            .filter(|r| r.outcome != Outcome::TimeLimit)
+            .filter(|r| r.outcome.is_result())
             .collect();
-        let hs: Vec<f64> = used.iter().map(|r| r.h).collect();
+        let hs: Vec<f64> = used.iter().filter_map(|r| r.h).collect();
         let rel: Vec<f64> = used
             .iter()
-            .filter(|r| r.h0 > 0.0)
-            .map(|r| r.h / r.h0)
+            .filter_map(|r| match (r.h, r.h0) {
+                (Some(h), Some(h0)) if h0 > 0.0 => Some(h / h0),
+                _ => None,
+            })
             .collect();
+        let count = |o: Outcome| at.iter().filter(|r| r.outcome == o).count();
         let clogged = used
             .iter()
             .filter(|r| r.outcome == Outcome::Clogged)
@@ -579,7 +643,8 @@ fn length_analysis(
             n: at.len(),
             clogged,
             emptied: used.len() - clogged,
-            time_limit: at.len() - used.len(),
+            time_limit: count(Outcome::TimeLimit),
+            failed: count(Outcome::Failed),
             mean_h: stats::mean(&hs),
             sd_h: stats::sample_sd(&hs),
             mean_h_rel: stats::mean(&rel),
@@ -611,11 +676,11 @@ fn length_analysis(
         let (mut first_emptied, mut last_clogged) = (f64::INFINITY, f64::NEG_INFINITY);
         for r in prs {
             match r.outcome {
-                Outcome::TimeLimit => continue,
+                Outcome::TimeLimit | Outcome::Failed => continue,
                 Outcome::Emptied => first_emptied = first_emptied.min(r.width),
                 Outcome::Clogged => last_clogged = last_clogged.max(r.width),
             }
-            row[col(r.width)] = Some(r.h);
+            row[col(r.width)] = r.h;
         }
         if first_emptied < last_clogged {
             non_monotone.push(*seed);
@@ -686,8 +751,13 @@ fn length_analysis(
         }
     });
 
-    let flagged = median_h0 < opts.min_h0;
-    let excluded = if flagged {
+    let flagged = !pile_h0.is_empty() && median_h0 < opts.min_h0;
+    let excluded = if pile_h0.is_empty() {
+        Some(format!(
+            "every pile's deposition failed ({} piles): no result",
+            by_seed.len()
+        ))
+    } else if flagged {
         Some(format!(
             "median h0 = {median_h0:.3} d < {} d (min h0): the piles do not stand",
             opts.min_h0
@@ -729,7 +799,11 @@ fn length_analysis(
         }
         found
     };
-    let h_max = rs.iter().map(|r| r.h0.max(r.h)).fold(0.0, f64::max);
+    let h_max = rs
+        .iter()
+        .flat_map(|r| [r.h0, r.h])
+        .flatten()
+        .fold(0.0, f64::max);
     let h_max = if h_max > 0.0 { h_max } else { 1.0 };
     let pdfs = pdf_widths
         .iter()
@@ -745,6 +819,9 @@ fn length_analysis(
         records: rs.len(),
         median_h0,
         time_limit: table.iter().map(|t| t.time_limit).sum(),
+        failed: table.iter().map(|t| t.failed).sum(),
+        failed_piles,
+        failures,
         excluded,
         flagged,
         threshold,

@@ -70,13 +70,19 @@ fn moments(m: Option<Moments>) -> String {
 impl fmt::Display for Analysis {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         let s = &self.settings;
+        // The failure columns appear only when something failed (older reports are unchanged).
+        let any_failed = self
+            .models
+            .iter()
+            .flat_map(|m| &m.lengths)
+            .any(|l| l.failed > 0);
         writeln!(f, "# granpile analyze\n")?;
         writeln!(
             f,
             "{} file(s), {} discharges ({} identical duplicates counted once). w_t: the width of largest σ_h \
              (MODEL §6), reported as the {}; errors from a bootstrap over piles, B = {}, seed {:#x}. Lengths \
              with median h0 < {} d are flagged and left out of the fits. Runs stopped at the time limit are \
-             counted but left out of every average and of P_clog.\n",
+             counted but left out of every average and of P_clog{}.\n",
             self.inputs.files.len(),
             self.inputs.records,
             self.inputs.duplicates,
@@ -86,7 +92,12 @@ impl fmt::Display for Analysis {
             },
             s.bootstrap,
             s.seed,
-            s.min_h0
+            s.min_h0,
+            if any_failed {
+                "; so are failed runs (a deposition or discharge stopped by an error), listed per length"
+            } else {
+                ""
+            }
         )?;
         for m in &self.models {
             write!(f, "{m}")?;
@@ -100,7 +111,11 @@ impl fmt::Display for Analysis {
                     m.model.clone(),
                     format!("{}", l.length),
                     l.piles.to_string(),
-                    format!("{:.3}", l.median_h0),
+                    if l.failed_piles == l.piles {
+                        "–".into()
+                    } else {
+                        format!("{:.3}", l.median_h0)
+                    },
                     t.map_or("–".into(), |t| pm(t.w_t, t.w_t_err)),
                     t.map_or("–".into(), |t| {
                         let e = match t.method {
@@ -119,25 +134,30 @@ impl fmt::Display for Analysis {
                         Some(_) => "no".into(),
                     },
                 ]);
+                if any_failed {
+                    let row = rows.last_mut().expect("just pushed");
+                    row.insert(10, format!("{} ({} piles)", l.failed, l.failed_piles));
+                }
             }
         }
-        f.write_str(&table(
-            &[
-                "model",
-                "L",
-                "piles",
-                "median h0",
-                "w_t",
-                "16–84%",
-                "w_t (grid)",
-                "w_t (parabola)",
-                "non-monotone",
-                "time limit",
-                "flagged",
-                "in fit",
-            ],
-            &rows,
-        ))?;
+        let mut header = vec![
+            "model",
+            "L",
+            "piles",
+            "median h0",
+            "w_t",
+            "16–84%",
+            "w_t (grid)",
+            "w_t (parabola)",
+            "non-monotone",
+            "time limit",
+            "flagged",
+            "in fit",
+        ];
+        if any_failed {
+            header.insert(10, "failed");
+        }
+        f.write_str(&table(&header, &rows))?;
         writeln!(f, "\n## Fits of w_t(L)\n")?;
         let mut rows = Vec::new();
         for m in &self.models {
@@ -274,10 +294,16 @@ impl fmt::Display for ArchAnalysis {
 
 impl fmt::Display for LengthAnalysis {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        // Every pile failed: no h0 to take the median of.
+        let median_h0 = if self.failed_piles == self.piles {
+            "–".to_string()
+        } else {
+            format!("{:.3} d", self.median_h0)
+        };
         writeln!(
             f,
-            "### L = {} ({} piles, {} discharges, median h0 = {:.3} d)\n",
-            self.length, self.piles, self.records, self.median_h0
+            "### L = {} ({} piles, {} discharges, median h0 = {median_h0})\n",
+            self.length, self.piles, self.records
         )?;
         let rows: Vec<Vec<String>> = self
             .widths
@@ -288,6 +314,7 @@ impl fmt::Display for LengthAnalysis {
                     num(w.gap, 3),
                     w.used().to_string(),
                     w.time_limit.to_string(),
+                    w.failed.to_string(),
                     num(w.mean_h, 3),
                     num(w.sd_h, 3),
                     num(w.mean_h_rel, 3),
@@ -300,21 +327,28 @@ impl fmt::Display for LengthAnalysis {
                 ]
             })
             .collect();
-        f.write_str(&table(
-            &[
-                "w",
-                "gap",
-                "n",
-                "time limit",
-                "⟨h⟩",
-                "σ_h",
-                "⟨h/h0⟩",
-                "σ_h/h0",
-                "P_clog",
-                "95% (Wilson)",
-            ],
-            &rows,
-        ))?;
+        let mut header = vec![
+            "w",
+            "gap",
+            "n",
+            "time limit",
+            "failed",
+            "⟨h⟩",
+            "σ_h",
+            "⟨h/h0⟩",
+            "σ_h/h0",
+            "P_clog",
+            "95% (Wilson)",
+        ];
+        // The failure column appears only when something failed (older reports are unchanged).
+        let mut rows = rows;
+        if self.failed == 0 {
+            header.remove(4);
+            for r in &mut rows {
+                r.remove(4);
+            }
+        }
+        f.write_str(&table(&header, &rows))?;
         writeln!(f)?;
         match &self.threshold {
             Some(t) => writeln!(
@@ -367,6 +401,31 @@ impl fmt::Display for LengthAnalysis {
                 "{} discharge(s) stopped at the time limit: left out of the statistics",
                 self.time_limit
             )?;
+        }
+        if self.failed > 0 {
+            writeln!(
+                f,
+                "{} record(s) failed ({} pile(s) whose deposition failed, at every width; {} discharge(s)): \
+                 left out of the statistics",
+                self.failed,
+                self.failed_piles,
+                self.failures.len() - self.failed_piles
+            )?;
+            const SHOWN: usize = 10;
+            for t in self.failures.iter().take(SHOWN) {
+                let at = match t.width {
+                    Some(w) => format!("seed {}, w = {w}, discharge", t.seed),
+                    None => format!("seed {}, deposition", t.seed),
+                };
+                writeln!(f, "- failed: {at}: {}", t.error)?;
+            }
+            if self.failures.len() > SHOWN {
+                writeln!(
+                    f,
+                    "- … {} more (analysis.json lists them all)",
+                    self.failures.len() - SHOWN
+                )?;
+            }
         }
         if let Some(why) = &self.excluded {
             writeln!(f, "**left out of the fits**: {why}")?;

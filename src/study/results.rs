@@ -9,7 +9,14 @@
 //! ```
 //! - Required: `model`, `rule` (may be `null`), `length`, `seed`, `width`, `gap` (may be `null`), `h0`, `h`,
 //!   `outcome`, `grains_before`, `discharged`, `engine`, `version`, `scenario_hash`. A nullable field must
-//!   still be present, so that a writer that forgot it is caught rather than read as "no value".
+//!   still be present, so that a writer that forgot it is caught rather than read as "no value". `h0`, `h`,
+//!   `grains_before` and `discharged` are `null` only in a failed record (below).
+//! - A task whose run stopped with an error (the overlap guard, a NaN or an infinity: MODEL §4.6, §5.1) is
+//!   recorded with `"outcome": "failed"` and `"failure": {"stage": "deposition" | "discharge", "error":
+//!   "...", "step": 4200, "grains": [17, 254]}` (`step` and `grains` where known). A failed deposition has
+//!   one such line per width of its pile, with `h0`, `h`, `grains_before`, `discharged` and `gap` null; a
+//!   failed discharge has the pile's `h0` and `grains_before`. Like the time-limit runs, failed ones are
+//!   counted and left out of every statistic.
 //! - Optional: `variant` (default `""`), `deposition_wall_s`, `discharge_wall_s`, `arch` (the clogging arch
 //!   of a clogged discharge, `{"grains": 7, "span": 5.2, "height": 3.1}` as the sweep writes it, MODEL §6.4;
 //!   `null` or absent when none was found or recorded).
@@ -88,6 +95,42 @@ pub enum Outcome {
     Emptied,
     /// The maximum simulated time was reached: neither; excluded from the statistics.
     TimeLimit,
+    /// The run stopped with an error ([`Failure`]): no result; excluded from the statistics.
+    Failed,
+}
+
+impl Outcome {
+    /// Whether the run has a result for the statistics: clogged or emptied (not a time limit, not a
+    /// failure).
+    pub fn is_result(self) -> bool {
+        matches!(self, Outcome::Clogged | Outcome::Emptied)
+    }
+}
+
+/// Which stage of a task failed.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Stage {
+    /// The pile's deposition: no discharge of that pile ran.
+    Deposition,
+    /// The discharge at this width.
+    Discharge,
+}
+
+/// Why a task failed: the error that stopped its run (module docs).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Failure {
+    /// The stage that failed.
+    pub stage: Stage,
+    /// The error's text (it names the step, the time, the grains and the fix).
+    pub error: String,
+    /// The engine's step count when the run stopped, where known.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub step: Option<u64>,
+    /// The grains at fault (the non-finite one; the pair beyond the overlap guard), where known.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub grains: Vec<u32>,
 }
 
 /// The clogging arch of a discharge (MODEL §6.4; [`crate::protocol::arch`]), as a sweep record carries it.
@@ -118,16 +161,21 @@ pub struct Record {
     /// Actual free gap between the remaining substrate disks, in d (`null` when a side has none left).
     #[serde(deserialize_with = "Option::deserialize")]
     pub gap: Option<f64>,
-    /// Height over the centre before the discharge, in d.
-    pub h0: f64,
-    /// Height over the centre after the discharge, in d (the order parameter, MODEL §6).
-    pub h: f64,
+    /// Height over the centre before the discharge, in d (`null` for a failed deposition).
+    #[serde(deserialize_with = "Option::deserialize")]
+    pub h0: Option<f64>,
+    /// Height over the centre after the discharge, in d (the order parameter, MODEL §6); `null` for a failed
+    /// run.
+    #[serde(deserialize_with = "Option::deserialize")]
+    pub h: Option<f64>,
     /// How the discharge ended.
     pub outcome: Outcome,
-    /// Free grains before the discharge.
-    pub grains_before: usize,
-    /// Grains that left through the orifice.
-    pub discharged: usize,
+    /// Free grains before the discharge (`null` for a failed deposition).
+    #[serde(deserialize_with = "Option::deserialize")]
+    pub grains_before: Option<usize>,
+    /// Grains that left through the orifice (`null` for a failed run).
+    #[serde(deserialize_with = "Option::deserialize")]
+    pub discharged: Option<usize>,
     /// Engine that ran it.
     pub engine: String,
     /// granpile version that ran it.
@@ -146,6 +194,9 @@ pub struct Record {
     /// The clogging arch, for a clogged discharge whose sweep found one.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub arch: Option<ArchRecord>,
+    /// Why the run failed, for `outcome: failed` (module docs).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub failure: Option<Failure>,
 }
 
 impl Record {
@@ -182,6 +233,7 @@ impl Record {
         check(self.scenario_hash == other.scenario_hash, "scenario_hash");
         check(self.variant == other.variant, "variant");
         check(self.arch == other.arch, "arch");
+        check(self.failure == other.failure, "failure");
         d
     }
 
@@ -209,8 +261,39 @@ impl Record {
         if let Some(g) = self.gap {
             non_negative("gap", g, "in d")?;
         }
-        non_negative("h0", self.h0, "in d")?;
-        non_negative("h", self.h, "in d")?;
+        match (self.outcome, &self.failure) {
+            (Outcome::Failed, None) => {
+                return Err((
+                    "failure",
+                    "a failed record says why: {\"stage\": ..., \"error\": ...}".into(),
+                ))
+            }
+            (Outcome::Failed, Some(_)) => {}
+            (o, Some(_)) => {
+                return Err((
+                    "failure",
+                    format!("only a failed record has one; this one's outcome is {o:?}"),
+                ))
+            }
+            (_, None) => {
+                for (name, missing) in [
+                    ("h0", self.h0.is_none()),
+                    ("h", self.h.is_none()),
+                    ("grains_before", self.grains_before.is_none()),
+                    ("discharged", self.discharged.is_none()),
+                ] {
+                    if missing {
+                        return Err((name, "null only in a failed record: give the value".into()));
+                    }
+                }
+            }
+        }
+        if let Some(h0) = self.h0 {
+            non_negative("h0", h0, "in d")?;
+        }
+        if let Some(h) = self.h {
+            non_negative("h", h, "in d")?;
+        }
         if let Some(t) = self.deposition_wall_s {
             non_negative("deposition_wall_s", t, "s")?;
         }
@@ -227,14 +310,15 @@ impl Record {
             non_negative("arch.span", a.span, "in d")?;
             non_negative("arch.height", a.height, "in d")?;
         }
-        if self.discharged > self.grains_before {
-            return Err((
-                "discharged",
-                format!(
-                    "{} grains discharged out of {} (grains_before): cannot be more",
-                    self.discharged, self.grains_before
-                ),
-            ));
+        if let (Some(out), Some(before)) = (self.discharged, self.grains_before) {
+            if out > before {
+                return Err((
+                    "discharged",
+                    format!(
+                        "{out} grains discharged out of {before} (grains_before): cannot be more"
+                    ),
+                ));
+            }
         }
         match (self.model, self.rule) {
             (Model::ContactLength, None) => Err((
@@ -514,7 +598,7 @@ mod tests {
         let mut b = a.clone();
         b.discharge_wall_s = Some(3.0);
         assert!(a.differences(&b).is_empty());
-        b.h = 1.0;
+        b.h = Some(1.0);
         b.version = "0.2.0".into();
         assert_eq!(a.differences(&b), vec!["h", "version"]);
     }

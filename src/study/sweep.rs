@@ -14,6 +14,17 @@
 //!   whole with one `write` and flushed to disk before the next task starts;
 //! - `depositions.jsonl`: one [`PileRecord`] per pile, written the same way.
 //!
+//! ## Failed tasks
+//! A deposition or discharge that stops with an error of its own run (the overlap guard, MODEL §5.1; a NaN
+//! or an infinity, MODEL §4.6) does not stop the sweep. A failed pile gets its line in `depositions.jsonl`
+//! (and `piles/<pile>.json`) with `"outcome": "failed"` and a [`Failure`] (the error, the step, the grains
+//! at fault); each of its widths gets a results line with `"outcome": "failed"`, stage `deposition`. A failed
+//! discharge gets its results line with `"outcome": "failed"`, stage `discharge`. Failures are deterministic,
+//! so a rerun counts them as done and does not retry them; `analyze` counts and lists them and leaves them
+//! out of the statistics (as time-limit runs). Bad input (a field error) still stops the sweep before
+//! anything runs: every pile's scenario and discharge settings are validated up front; an I/O error stops it
+//! too.
+//!
 //! ## Crash safety
 //! A rerun reads every result file in the folder, skips the tasks whose lines are there, cuts a torn last
 //! line (a SIGKILL between two writes of one line cannot happen since a line is one `write`, but a full disk
@@ -50,10 +61,13 @@ use crate::io::fsio;
 use crate::progress::{Progress, ProgressMode};
 use crate::protocol::arch::find_arch;
 use crate::protocol::deposit::Deposition;
+use crate::protocol::measure::height_at_centre;
+use crate::protocol::orifice::orifice;
 use crate::protocol::{
     self, Cancel, DepositionEnd, DepositionOutcome, DepositionScenario, DepositionSpec,
     DischargeConfig, DischargeEnd, Fidelity, Model, ProtocolOptions,
 };
+use crate::study::results::{Failure, Outcome, Stage};
 
 /// The version written into every record.
 pub const VERSION: &str = env!("CARGO_PKG_VERSION");
@@ -282,18 +296,18 @@ pub struct DischargeRecord {
     pub width: f64,
     /// Actual free gap.
     pub gap: Option<f64>,
-    /// Height over the centre before.
-    pub h0: f64,
-    /// Height over the centre after.
-    pub h: f64,
-    /// clogged | emptied | time_limit.
-    pub outcome: DischargeEnd,
-    /// Free grains before.
-    pub grains_before: usize,
-    /// Grains that left through the orifice.
-    pub discharged: usize,
-    /// Grains that fell past the substrate ends.
-    pub fell_off_ends: usize,
+    /// Height over the centre before (`None` for a failed deposition).
+    pub h0: Option<f64>,
+    /// Height over the centre after (`None` for a failed run).
+    pub h: Option<f64>,
+    /// clogged | emptied | time_limit | failed.
+    pub outcome: Outcome,
+    /// Free grains before (`None` for a failed deposition).
+    pub grains_before: Option<usize>,
+    /// Grains that left through the orifice (`None` for a failed run).
+    pub discharged: Option<usize>,
+    /// Grains that fell past the substrate ends (`None` for a failed run).
+    pub fell_off_ends: Option<usize>,
     /// Engine.
     pub engine: EngineKind,
     /// granpile version.
@@ -302,12 +316,15 @@ pub struct DischargeRecord {
     pub scenario_hash: String,
     /// The clogging arch (MODEL §6.4), for a clogged discharge: its grains, span and height.
     pub arch: Option<ArchSummary>,
-    /// Simulated time of the discharge.
-    pub simulated_time: f64,
+    /// Simulated time of the discharge (`None` for a failed run).
+    pub simulated_time: Option<f64>,
     /// Wall time of the pile's deposition (s; 0 when the pile was reused from an earlier run).
     pub deposition_wall_s: f64,
     /// Wall time of the discharge (s).
     pub discharge_wall_s: f64,
+    /// Why the run failed, for `outcome: failed` (module docs).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub failure: Option<Failure>,
 }
 
 /// The arch of a clogged discharge, as a record carries it.
@@ -335,11 +352,11 @@ pub struct PileRecord {
     /// Seed.
     pub seed: u64,
     /// How the deposition ended.
-    pub outcome: DepositionEnd,
-    /// Grains in the pile.
-    pub grains_in_pile: usize,
-    /// h0.
-    pub h0: f64,
+    pub outcome: PileEnd,
+    /// Grains in the pile (`None` for a failed deposition).
+    pub grains_in_pile: Option<usize>,
+    /// h0 (`None` for a failed deposition).
+    pub h0: Option<f64>,
     /// Free-surface angle (degrees), if measured.
     pub angle_deg: Option<f64>,
     /// Rows released.
@@ -348,6 +365,51 @@ pub struct PileRecord {
     pub scenario_hash: String,
     /// Wall time (s).
     pub wall_s: f64,
+    /// Why the deposition failed, for `outcome: failed` (module docs).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub failure: Option<Failure>,
+}
+
+/// How a sweep's deposition ended: [`DepositionEnd`], or failed.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum PileEnd {
+    /// All equilibrium criteria hold.
+    Equilibrium,
+    /// A phase reached its maximum simulated time.
+    TimeLimit,
+    /// The run stopped with an error (module docs).
+    Failed,
+}
+
+impl From<DepositionEnd> for PileEnd {
+    fn from(e: DepositionEnd) -> Self {
+        match e {
+            DepositionEnd::Equilibrium => PileEnd::Equilibrium,
+            DepositionEnd::TimeLimit => PileEnd::TimeLimit,
+        }
+    }
+}
+
+impl From<DischargeEnd> for Outcome {
+    fn from(e: DischargeEnd) -> Self {
+        match e {
+            DischargeEnd::Clogged => Outcome::Clogged,
+            DischargeEnd::Emptied => Outcome::Emptied,
+            DischargeEnd::TimeLimit => Outcome::TimeLimit,
+        }
+    }
+}
+
+/// Whether an error out of a running deposition or discharge is the run's own failure, which the sweep
+/// records (module docs): the overlap guard's (an [`Error::Input`] naming `*.overlap_guard.*`; every other
+/// input was validated before the sweep started) and a non-finite state. An I/O error and an interruption
+/// are not: they stop the sweep.
+fn is_run_failure(e: &Error) -> bool {
+    matches!(
+        e,
+        Error::Input { .. } | Error::NonFinite { .. } | Error::Checkpoint { .. }
+    )
 }
 
 /// Fields that identify a discharge line, read back from any results file.
@@ -463,6 +525,11 @@ pub struct SweepSummary {
     pub deposited: usize,
     /// Piles whose deposition did not reach equilibrium (their widths are skipped).
     pub unsettled: usize,
+    /// Piles of this shard whose deposition failed (now or in an earlier run; their widths are recorded as
+    /// failed).
+    pub failed_piles: usize,
+    /// Discharges of this shard that failed (now or in an earlier run), piles that failed not counted.
+    pub failed_discharges: usize,
     /// Discharges run now.
     pub discharged: usize,
     /// Discharges already in the results.
@@ -499,6 +566,14 @@ impl fmt::Display for SweepSummary {
             "discharges: {} run now, {} already done",
             self.discharged, self.skipped
         )?;
+        if self.failed_piles + self.failed_discharges > 0 {
+            writeln!(
+                f,
+                "failed: {} pile(s) (deposition; their widths recorded as failed), {} discharge(s): see the \
+                 `failure` of the `\"outcome\": \"failed\"` lines; not retried by a rerun",
+                self.failed_piles, self.failed_discharges
+            )?;
+        }
         if self.refinement_deferred > 0 {
             writeln!(
                 f,
@@ -687,11 +762,19 @@ impl SweepConfig {
             if let Some(f) = self.fidelity {
                 base_discharge.equilibrium = f.equilibrium();
             }
-            let discharge = patched(
+            let discharge: DischargeConfig = patched(
                 &base_discharge,
                 [self.discharge.as_ref(), *vdis],
                 &format!("{vfield}.discharge"),
             )?;
+            // Validated here, before anything runs (a bad value would otherwise fail every discharge).
+            discharge.validate().map_err(|e| {
+                if vname.is_empty() {
+                    e
+                } else {
+                    prefix_field(e, vfield)
+                }
+            })?;
             for &model in &self.models {
                 let rules: Vec<Option<ContactLengthRule>> = if model == Model::ContactLength {
                     self.rules.iter().copied().map(Some).collect()
@@ -857,7 +940,8 @@ fn unsettled_piles(dir: &Path) -> Result<BTreeSet<PileKey>> {
         let text = fs::read_to_string(&p).map_err(|e| Error::io(&p, e))?;
         for line in text.lines() {
             if let Ok(r) = serde_json::from_str::<PileRecord>(line) {
-                if r.outcome != DepositionEnd::Equilibrium {
+                // A failed pile has its lines (outcome failed) at every width: it is not waited for.
+                if r.outcome == PileEnd::TimeLimit {
                     out.insert(pile_key(
                         &r.model,
                         r.rule.as_deref(),
@@ -981,12 +1065,32 @@ pub fn run(cfg: &SweepConfig, opts: &SweepOptions) -> Result<SweepSummary> {
                         Err(e) if e.is_interrupted() => return Ok(()),
                         other => other?,
                     };
-                    progress.inc(1, &plan.key.stem());
-                    let Some((cp, h0_wall)) = pile else {
-                        counts.lock().unwrap().2 += 1;
-                        progress.inc(widths.len() as u64, "");
-                        return Ok(());
+                    let (cp, h0_wall) = match pile {
+                        PileState::Ready(cp, wall) => (cp, wall),
+                        PileState::Unsettled => {
+                            progress.inc(1, &plan.key.stem());
+                            counts.lock().unwrap().2 += 1;
+                            progress.inc(widths.len() as u64, "");
+                            return Ok(());
+                        }
+                        PileState::Failed(failure, now) => {
+                            progress.inc(1, &format!("{}: deposition failed", plan.key.stem()));
+                            if now {
+                                counts.lock().unwrap().0 += 1;
+                            }
+                            // Every width of the pile is done, as failed.
+                            for &w in widths {
+                                if opts.cancel.load(Ordering::Relaxed) {
+                                    return Ok(());
+                                }
+                                let record = failed_pile_record(plan, w, &failure);
+                                sink.append(&record, &results_path)?;
+                                progress.inc(1, "");
+                            }
+                            return Ok(());
+                        }
                     };
+                    progress.inc(1, &plan.key.stem());
                     if h0_wall > 0.0 {
                         counts.lock().unwrap().0 += 1;
                     }
@@ -1001,7 +1105,12 @@ pub fn run(cfg: &SweepConfig, opts: &SweepOptions) -> Result<SweepSummary> {
                         };
                         sink.append(&record, &results_path)?;
                         counts.lock().unwrap().1 += 1;
-                        progress.inc(1, &format!("{} w={w}", plan.key.stem()));
+                        let failed = if record.failure.is_some() {
+                            ": failed"
+                        } else {
+                            ""
+                        };
+                        progress.inc(1, &format!("{} w={w}{failed}", plan.key.stem()));
                         Ok(())
                     })
                 })
@@ -1017,23 +1126,83 @@ pub fn run(cfg: &SweepConfig, opts: &SweepOptions) -> Result<SweepSummary> {
             break;
         }
     }
+    // Failures of this shard's piles, now or in an earlier run: from the lines in the folder.
+    let mine: BTreeSet<&PileKey> = plans.iter().map(|p| &p.key).collect();
+    let mut failed_piles = BTreeSet::new();
+    for ((pile, _), v) in read_results(&opts.out)? {
+        if !mine.contains(&pile) {
+            continue;
+        }
+        match v
+            .get("failure")
+            .and_then(|f| f.get("stage"))
+            .and_then(|s| s.as_str())
+        {
+            Some("deposition") => {
+                failed_piles.insert(pile);
+            }
+            Some(_) => summary.failed_discharges += 1,
+            None => {}
+        }
+    }
+    summary.failed_piles = failed_piles.len();
     summary.wall_s = t0.elapsed().as_secs_f64();
     Ok(summary)
 }
 
-/// The pile's checkpoint, deposited now (or finished from its partial checkpoint) or reused; `None` if its
-/// deposition did not reach equilibrium. The f64 is the deposition's wall time (0 when reused). Cancelled,
-/// the deposition leaves its state in `piles/<pile>.partial.ckpt` (also where `deposition.checkpoint_every`
-/// writes) and returns [`Error::Interrupted`].
+/// Where a pile of the sweep stands ([`ensure_pile`]).
+enum PileState {
+    /// Deposited at equilibrium: its checkpoint, and the deposition's wall time (0 when reused).
+    Ready(Box<Checkpoint>, f64),
+    /// Ended short of equilibrium: its widths are skipped.
+    Unsettled,
+    /// Its deposition failed (module docs); `true` when it failed now, in this run.
+    Failed(Failure, bool),
+}
+
+/// The results line of width `w` of a pile whose deposition failed.
+fn failed_pile_record(plan: &PilePlan, width: f64, failure: &Failure) -> DischargeRecord {
+    DischargeRecord {
+        model: plan.key.model.clone(),
+        rule: plan.key.rule.clone(),
+        variant: plan.key.variant.clone(),
+        length: plan.key.length(),
+        seed: plan.key.seed,
+        width,
+        gap: None,
+        h0: None,
+        h: None,
+        outcome: Outcome::Failed,
+        grains_before: None,
+        discharged: None,
+        fell_off_ends: None,
+        engine: plan.scenario.engine,
+        version: VERSION.to_string(),
+        scenario_hash: plan.scenario_hash.clone(),
+        arch: None,
+        simulated_time: None,
+        deposition_wall_s: 0.0,
+        discharge_wall_s: 0.0,
+        failure: Some(failure.clone()),
+    }
+}
+
+/// The pile's state: its checkpoint, deposited now (or finished from its partial checkpoint) or reused;
+/// unsettled, if its deposition did not reach equilibrium; failed, if its deposition stopped with an error
+/// of its run (module docs), now or in an earlier run (`piles/<pile>.json` says so, and a rerun does not
+/// retry it). Cancelled, the deposition leaves its state in `piles/<pile>.partial.ckpt` (also where
+/// `deposition.checkpoint_every` writes, and where a non-finite state leaves the last good one) and returns
+/// [`Error::Interrupted`].
 fn ensure_pile(
     plan: &PilePlan,
     dir: &Path,
     sink: &LineSink,
     sink_path: &Path,
     cancel: &Cancel,
-) -> Result<Option<(Checkpoint, f64)>> {
+) -> Result<PileState> {
     let path = dir.join(format!("{}.ckpt", plan.key.stem()));
     let partial = dir.join(format!("{}.partial.ckpt", plan.key.stem()));
+    let report_path = dir.join(format!("{}.json", plan.key.stem()));
     let expected = serde_json::to_value(&plan.scenario).expect("serialisable");
     let same_scenario = |cp: &Checkpoint, file: &Path| {
         if cp.scenario == expected {
@@ -1051,17 +1220,38 @@ fn ensure_pile(
     if path.exists() {
         let cp = Checkpoint::load(&path)?;
         same_scenario(&cp, &path)?;
-        return Ok(Some((cp, 0.0)));
+        return Ok(PileState::Ready(Box::new(cp), 0.0));
     }
-    // A pile that ended short of equilibrium has its report but no checkpoint: it is done too (a rerun
-    // deposited it again before, and appended a second record).
-    let report = dir.join(format!("{}.json", plan.key.stem()));
-    if let Ok(text) = fs::read_to_string(&report) {
-        let outcome = serde_json::from_str::<serde_json::Value>(&text)
-            .ok()
-            .and_then(|v| v.get("outcome").cloned());
+    // A pile that ended short of equilibrium, or failed, has its report but no checkpoint: it is done too.
+    if let Ok(text) = fs::read_to_string(&report_path) {
+        let report = serde_json::from_str::<serde_json::Value>(&text).ok();
+        let outcome = report.as_ref().and_then(|v| v.get("outcome").cloned());
+        if outcome.as_ref().is_some_and(|o| o == "failed") {
+            let failed: PileRecord = report
+                .and_then(|v| serde_json::from_value(v).ok())
+                .filter(|r: &PileRecord| r.failure.is_some())
+                .ok_or_else(|| {
+                    Error::input(
+                        "--out",
+                        format!(
+                            "{} is not a failed pile's record; remove it to deposit the pile again",
+                            report_path.display()
+                        ),
+                    )
+                })?;
+            if failed.scenario_hash != plan.scenario_hash {
+                return Err(Error::input(
+                    "--out",
+                    format!(
+                        "{} records a pile of another scenario (the sweep file changed?); use a new --out folder",
+                        report_path.display()
+                    ),
+                ));
+            }
+            return Ok(PileState::Failed(failed.failure.expect("filtered"), false));
+        }
         if outcome.is_some_and(|o| o != "equilibrium") {
-            return Ok(None);
+            return Ok(PileState::Unsettled);
         }
     }
     let mut deposition = if partial.exists() {
@@ -1076,9 +1266,43 @@ fn ensure_pile(
         cancel: cancel.clone(),
         ..ProtocolOptions::default()
     };
-    let Some(report) = deposition.advance(None, &opts)? else {
-        deposition.checkpoint().save(&partial)?;
-        return Err(deposition.interrupted(Some(partial)));
+    let started = Instant::now();
+    let report = match deposition.advance(None, &opts) {
+        Ok(Some(report)) => report,
+        Ok(None) => {
+            deposition.checkpoint().save(&partial)?;
+            return Err(deposition.interrupted(Some(partial)));
+        }
+        Err(e) if is_run_failure(&e) => {
+            let (step, grains) = deposition.fault();
+            let failure = Failure {
+                stage: Stage::Deposition,
+                error: e.to_string(),
+                step: Some(step),
+                grains,
+            };
+            let record = PileRecord {
+                model: plan.key.model.clone(),
+                rule: plan.key.rule.clone(),
+                variant: plan.key.variant.clone(),
+                length: plan.key.length(),
+                seed: plan.key.seed,
+                outcome: PileEnd::Failed,
+                grains_in_pile: None,
+                h0: None,
+                angle_deg: None,
+                rows: deposition.progress().rows,
+                scenario_hash: plan.scenario_hash.clone(),
+                wall_s: deposition.progress().wall_time_s + started.elapsed().as_secs_f64(),
+                failure: Some(failure.clone()),
+            };
+            sink.append(&record, sink_path)?;
+            // The report is the proof the pile is done (a rerun does not retry it): written last. A partial
+            // checkpoint (the last good state of a non-finite run, named in the error) is kept.
+            fsio::write_json(&report_path, &record)?;
+            return Ok(PileState::Failed(failure, true));
+        }
+        Err(e) => return Err(e),
     };
     let outcome = DepositionOutcome {
         report,
@@ -1091,30 +1315,33 @@ fn ensure_pile(
         variant: plan.key.variant.clone(),
         length: plan.key.length(),
         seed: plan.key.seed,
-        outcome: r.outcome,
-        grains_in_pile: r.grains_in_pile,
-        h0: r.h0,
+        outcome: r.outcome.into(),
+        grains_in_pile: Some(r.grains_in_pile),
+        h0: Some(r.h0),
         angle_deg: r.surface.as_ref().map(|s| s.angle_deg),
         rows: r.rows,
         scenario_hash: plan.scenario_hash.clone(),
         wall_s: r.wall_time_s,
+        failure: None,
     };
-    fsio::write_json(&dir.join(format!("{}.json", plan.key.stem())), r)?;
+    fsio::write_json(&report_path, r)?;
     if r.outcome != DepositionEnd::Equilibrium {
         sink.append(&record, sink_path)?;
         let _ = fs::remove_file(&partial);
-        return Ok(None);
+        return Ok(PileState::Unsettled);
     }
     // The checkpoint is the proof the pile is done: written last, atomically.
     outcome.checkpoint.save(&path)?;
     sink.append(&record, sink_path)?;
     let _ = fs::remove_file(&partial);
-    Ok(Some((
-        outcome.checkpoint,
+    Ok(PileState::Ready(
+        Box::new(outcome.checkpoint),
         r.wall_time_s.max(f64::MIN_POSITIVE),
-    )))
+    ))
 }
 
+/// The results line of the discharge of `plan`'s pile at `width`: its result, or, if the run stopped with
+/// an error of its own (module docs), a failed line with the pile's h0 and grains and the error.
 fn discharge_one(
     plan: &PilePlan,
     cp: &Checkpoint,
@@ -1126,7 +1353,46 @@ fn discharge_one(
         cancel: cancel.clone(),
         ..ProtocolOptions::default()
     };
-    let o = protocol::discharge(cp, width, &plan.discharge, &opts)?;
+    let deposition_wall_s = if dep_wall > f64::MIN_POSITIVE {
+        dep_wall
+    } else {
+        0.0
+    };
+    let started = Instant::now();
+    let o = match protocol::discharge(cp, width, &plan.discharge, &opts) {
+        Ok(o) => o,
+        Err(e) if is_run_failure(&e) => {
+            return Ok(DischargeRecord {
+                model: plan.key.model.clone(),
+                rule: plan.key.rule.clone(),
+                variant: plan.key.variant.clone(),
+                length: plan.key.length(),
+                seed: plan.key.seed,
+                width,
+                gap: orifice(&cp.grains, width).gap,
+                h0: Some(height_at_centre(&cp.grains)),
+                h: None,
+                outcome: Outcome::Failed,
+                grains_before: Some(cp.grains.n_free),
+                discharged: None,
+                fell_off_ends: None,
+                engine: plan.discharge.engine.map_or(cp.settings.engine, |o| o.kind),
+                version: VERSION.to_string(),
+                scenario_hash: plan.scenario_hash.clone(),
+                arch: None,
+                simulated_time: None,
+                deposition_wall_s,
+                discharge_wall_s: started.elapsed().as_secs_f64(),
+                failure: Some(Failure {
+                    stage: Stage::Discharge,
+                    error: e.to_string(),
+                    step: None,
+                    grains: Vec::new(),
+                }),
+            })
+        }
+        Err(e) => return Err(e),
+    };
     let r = o.result;
     let arch = (r.outcome == DischargeEnd::Clogged)
         .then(|| find_arch(&o.checkpoint.grains))
@@ -1145,22 +1411,19 @@ fn discharge_one(
         seed: plan.key.seed,
         width,
         gap: r.gap,
-        h0: r.h0,
-        h: r.h,
-        outcome: r.outcome,
-        grains_before: r.grains_before,
-        discharged: r.discharged,
-        fell_off_ends: r.fell_off_ends,
+        h0: Some(r.h0),
+        h: Some(r.h),
+        outcome: r.outcome.into(),
+        grains_before: Some(r.grains_before),
+        discharged: Some(r.discharged),
+        fell_off_ends: Some(r.fell_off_ends),
         engine: r.engine,
         version: VERSION.to_string(),
         scenario_hash: plan.scenario_hash.clone(),
-        simulated_time: r.simulated_time,
-        deposition_wall_s: if dep_wall > f64::MIN_POSITIVE {
-            dep_wall
-        } else {
-            0.0
-        },
+        simulated_time: Some(r.simulated_time),
+        deposition_wall_s,
         discharge_wall_s: r.wall_time_s,
+        failure: None,
     })
 }
 
@@ -1183,7 +1446,10 @@ fn refinement(
             continue;
         }
         *have.entry(pile.group()).or_default() += 1;
-        if v.get("outcome").and_then(|o| o.as_str()) == Some("time_limit") {
+        if matches!(
+            v.get("outcome").and_then(|o| o.as_str()),
+            Some("time_limit" | "failed")
+        ) {
             continue;
         }
         // h/h0: piles of one group differ in size, and the transition is where ⟨h/h0⟩ falls.

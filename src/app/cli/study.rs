@@ -200,8 +200,8 @@ fn draw_one_arch(records: &[Record], out: &Path) -> Result<Vec<PathBuf>> {
             r.length,
             r.seed,
             r.width,
-            r.h,
-            r.h0
+            r.h.unwrap_or(0.0),
+            r.h0.unwrap_or(0.0)
         )),
         ..RenderOptions::default()
     };
