@@ -252,6 +252,87 @@ fn time_limit_runs_are_counted_and_excluded() {
 }
 
 #[test]
+fn failed_runs_are_counted_listed_and_excluded() {
+    let ws = widths();
+    let base = synth(TRUTH, &[50.0], &ws, 60, 7);
+    // Seed 0's deposition failed (every width), seed 1's discharges at w = 3..4 failed: the analysis must be
+    // that of the sweep without those records, bit for bit (bootstrap included), apart from the counts.
+    let hit = |w: f64| (3.0..=4.0).contains(&w);
+    let mut with_failed = Vec::new();
+    let mut without = Vec::new();
+    for l in &base {
+        let v: Value = serde_json::from_str(l).unwrap();
+        let (seed, w) = (v["seed"].as_u64().unwrap(), v["width"].as_f64().unwrap());
+        let mut t = v.clone();
+        if seed == 0 {
+            for k in ["h0", "h", "gap", "grains_before", "discharged"] {
+                t[k] = Value::Null;
+            }
+            t["outcome"] = "failed".into();
+            t["failure"] = json!({"stage": "deposition", "error": "deposition.overlap_guard.free: at step 7",
+                                  "step": 7, "grains": [300, 301]});
+            with_failed.push(t.to_string());
+        } else if seed == 1 && hit(w) {
+            t["h"] = Value::Null;
+            t["discharged"] = Value::Null;
+            t["outcome"] = "failed".into();
+            t["failure"] =
+                json!({"stage": "discharge", "error": format!("non-finite state at w = {w}")});
+            with_failed.push(t.to_string());
+        } else {
+            with_failed.push(l.clone());
+            without.push(l.clone());
+        }
+    }
+    let opts = Options::default();
+    let a = analyze_lines(&with_failed, &opts);
+    let b = analyze_lines(&without, &opts);
+    let (la, lb) = (length(&a, 0, 50.0), length(&b, 0, 50.0));
+    let n_hit = ws.iter().filter(|&&w| hit(w)).count();
+    assert_eq!(la.failed, ws.len() + n_hit);
+    assert_eq!(la.failed_piles, 1);
+    assert_eq!(la.piles, lb.piles + 1);
+    assert_eq!(la.median_h0, lb.median_h0);
+    assert_eq!(la.threshold, lb.threshold);
+    assert_eq!(la.non_monotone, lb.non_monotone);
+    for (x, y) in la.widths.iter().zip(&lb.widths) {
+        assert_eq!(x.failed, 1 + hit(x.width) as usize);
+        assert_eq!(x.n, y.n + x.failed);
+        assert_eq!((x.used(), x.time_limit), (y.used(), y.time_limit));
+        assert_eq!(
+            (x.mean_h, x.sd_h, x.mean_h_rel, x.p_clog, x.p_clog_lo),
+            (y.mean_h, y.sd_h, y.mean_h_rel, y.p_clog, y.p_clog_lo)
+        );
+    }
+    assert_eq!(a.models[0].fits, b.models[0].fits);
+    // Listed: the failed pile once, each failed discharge with its width.
+    assert_eq!(la.failures.len(), 1 + n_hit);
+    assert_eq!(
+        (
+            la.failures[0].seed,
+            la.failures[0].width,
+            la.failures[0].stage
+        ),
+        (0, None, results::Stage::Deposition)
+    );
+    assert!(la.failures[1..]
+        .iter()
+        .all(|f| f.seed == 1 && f.width.is_some_and(hit) && f.stage == results::Stage::Discharge));
+    let md = a.to_string();
+    assert!(
+        md.contains("- failed: seed 0, deposition: deposition.overlap_guard.free"),
+        "{md}"
+    );
+    assert!(
+        md.contains("- failed: seed 1, w = 3, discharge: non-finite state at w = 3"),
+        "{md}"
+    );
+    // Without failures, neither the report nor the JSON mentions them.
+    assert!(!b.to_string().contains("failed"));
+    assert!(!serde_json::to_string(&b).unwrap().contains("failed"));
+}
+
+#[test]
 fn shards_merge_and_conflicting_duplicates_are_refused() {
     let lines = synth(TRUTH, &[50.0, 100.0], &widths(), 40, 3);
     let n = lines.len();

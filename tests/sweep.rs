@@ -1,6 +1,7 @@
 //! `granpile sweep` through the real binary: a killed and restarted sweep ends with exactly the lines of an
 //! uninterrupted one, the union of shards equals the whole sweep, the thread count does not change a line,
-//! bad sweep files are refused naming the field, and (opt-in, with a local Slurm) a job array runs it.
+//! a pile or discharge that fails is recorded and the sweep goes on, bad sweep files are refused naming the
+//! field before anything runs, and (opt-in, with a local Slurm) a job array runs it.
 //!
 //! Piles are L = 10 d (a fraction of a second each) so the file stays fast.
 
@@ -205,6 +206,185 @@ fn a_rerun_keeps_a_pile_that_ended_short_of_equilibrium_and_does_not_deposit_it_
     assert_eq!(records(), first, "the rerun deposited the pile again");
 }
 
+/// A pile whose deposition trips the overlap guard (a `fixed` limit of 0.05 substrate radii, which the rain's
+/// first landing on the substrate exceeds), a pile whose discharges trip it (0.01 of the smaller radius, which
+/// resting contacts already exceed once they move), and the baseline.
+const FAILING: &str = r#"{
+  "models": ["fixed"],
+  "lengths": [10],
+  "seeds": [1],
+  "widths": [1.5, 3.5],
+  "variants": [
+    {"name": "deep", "scenario": {"deposition": {"overlap_guard": {"fixed": 0.05}}}},
+    {"name": "shallow", "discharge": {"overlap_guard": {"free": 0.01, "fixed": 0.01}}}
+  ]
+}"#;
+
+#[test]
+fn a_failing_pile_or_discharge_is_recorded_and_the_sweep_goes_on() {
+    let t = tempfile::tempdir().unwrap();
+    let sweep = write_sweep(t.path(), FAILING);
+    let out = t.path().join("out");
+    let run = || {
+        ok(&[
+            "sweep",
+            &sweep,
+            "--out",
+            out.to_str().unwrap(),
+            "--jobs",
+            "2",
+            "--progress",
+            "never",
+        ])
+    };
+    let summary = run();
+    assert!(
+        summary.contains("failed: 1 pile(s)") && summary.contains("2 discharge(s)"),
+        "{summary}"
+    );
+    // The failed pile: its record names the guard, the step and the pair, and nothing of a pile.
+    let piles: Vec<serde_json::Value> = std::fs::read_to_string(out.join("depositions.jsonl"))
+        .unwrap()
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    assert_eq!(piles.len(), 3);
+    let deep = piles.iter().find(|p| p["variant"] == "deep").unwrap();
+    assert_eq!(deep["outcome"], "failed", "{deep}");
+    assert!(
+        deep["h0"].is_null() && deep["grains_in_pile"].is_null(),
+        "{deep}"
+    );
+    let f = &deep["failure"];
+    assert_eq!(f["stage"], "deposition");
+    let error = f["error"].as_str().unwrap();
+    assert!(
+        error.starts_with("deposition.overlap_guard.fixed: at step "),
+        "{error}"
+    );
+    let step = f["step"].as_u64().unwrap();
+    assert!(error.contains(&format!("at step {step} ")), "{error}");
+    let pair: Vec<u64> = f["grains"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|g| g.as_u64().unwrap())
+        .collect();
+    assert_eq!(pair.len(), 2, "{f}");
+    assert!(
+        error.contains(&format!(
+            "free grain {} and fixed grain {}",
+            pair[0], pair[1]
+        )),
+        "{error}"
+    );
+    for p in piles.iter().filter(|p| p["variant"] != "deep") {
+        assert_eq!(p["outcome"], "equilibrium", "{p}");
+        assert!(p.get("failure").is_none(), "{p}");
+    }
+    // Every task has its line: the baseline's results, the failed pile's widths, the failed discharges.
+    let all = lines(&out);
+    assert_eq!(all.len(), 6, "{all:#?}");
+    let by = |variant: &str| -> Vec<serde_json::Value> {
+        all.iter()
+            .map(|l| serde_json::from_str::<serde_json::Value>(l).unwrap())
+            .filter(|v| v["variant"] == variant)
+            .collect()
+    };
+    for v in by("") {
+        assert!(
+            v["outcome"] == "clogged" || v["outcome"] == "emptied",
+            "{v}"
+        );
+        assert!(v["h"].is_number() && v.get("failure").is_none(), "{v}");
+    }
+    for v in by("deep") {
+        assert_eq!(v["outcome"], "failed", "{v}");
+        assert_eq!(v["failure"]["stage"], "deposition", "{v}");
+        assert_eq!(v["failure"]["error"], f["error"]);
+        assert!(v["h0"].is_null() && v["h"].is_null(), "{v}");
+    }
+    let baseline_h0 = by("")[0]["h0"].clone();
+    for v in by("shallow") {
+        assert_eq!(v["outcome"], "failed", "{v}");
+        assert_eq!(v["failure"]["stage"], "discharge", "{v}");
+        let e = v["failure"]["error"].as_str().unwrap();
+        assert!(e.starts_with("discharge.overlap_guard."), "{e}");
+        // The pile itself is the baseline's (the variant changes only the discharge).
+        assert_eq!(v["h0"], baseline_h0, "{v}");
+        assert!(v["h"].is_null() && v["grains_before"].is_number(), "{v}");
+    }
+
+    // A rerun retries nothing and writes nothing.
+    let depositions = std::fs::read_to_string(out.join("depositions.jsonl")).unwrap();
+    let again = run();
+    assert!(
+        again.contains("0 deposited now") && again.contains("0 run now, 6 already done"),
+        "{again}"
+    );
+    assert!(again.contains("failed: 1 pile(s)"), "{again}");
+    assert_eq!(lines(&out), all);
+    assert_eq!(
+        std::fs::read_to_string(out.join("depositions.jsonl")).unwrap(),
+        depositions
+    );
+
+    // The analysis counts the failures per width and per length, lists them and leaves them out.
+    let results = out.join("results.jsonl");
+    let json: serde_json::Value =
+        serde_json::from_str(&ok(&["analyze", results.to_str().unwrap(), "--json"])).unwrap();
+    let length = |label: &str| {
+        let m = json["models"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|m| m["model"] == label)
+            .unwrap_or_else(|| panic!("no {label}"));
+        m["lengths"][0].clone()
+    };
+    let deep = length("fixed:deep");
+    assert_eq!(
+        (deep["failed"].as_u64(), deep["failed_piles"].as_u64()),
+        (Some(2), Some(1))
+    );
+    assert_eq!(deep["failures"].as_array().unwrap().len(), 1, "{deep}");
+    assert!(
+        deep["excluded"].as_str().unwrap().contains("failed"),
+        "{deep}"
+    );
+    let shallow = length("fixed:shallow");
+    assert_eq!(shallow["failed"].as_u64(), Some(2), "{shallow}");
+    assert!(shallow.get("failed_piles").is_none(), "{shallow}");
+    for l in [&deep, &shallow] {
+        for w in l["widths"].as_array().unwrap() {
+            assert_eq!(w["failed"].as_u64(), Some(1), "{w}");
+            assert_eq!(
+                (w["clogged"].as_u64(), w["emptied"].as_u64()),
+                (Some(0), Some(0))
+            );
+            assert!(w["mean_h"].is_null() && w["p_clog"].is_null(), "{w}");
+        }
+    }
+    let base = length("fixed");
+    assert!(base.get("failed").is_none(), "{base}");
+    let used: u64 = base["widths"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|w| w["clogged"].as_u64().unwrap() + w["emptied"].as_u64().unwrap())
+        .sum();
+    assert_eq!(used, 2);
+    let md = ok(&["analyze", results.to_str().unwrap()]);
+    assert!(
+        md.contains("- failed: seed 1, deposition: deposition.overlap_guard.fixed"),
+        "{md}"
+    );
+    assert!(
+        md.contains("- failed: seed 1, w = 1.5, discharge: discharge.overlap_guard."),
+        "{md}"
+    );
+}
+
 #[test]
 fn the_union_of_shards_is_the_whole_sweep() {
     let t = tempfile::tempdir().unwrap();
@@ -285,6 +465,17 @@ fn bad_sweep_files_are_refused_naming_the_field() {
             "variants[0]",
             "k_n",
         ),
+        // The discharge settings are checked before anything runs, too.
+        (
+            r#"{"models": ["none"], "lengths": [10], "seeds": [1], "widths": [2], "discharge": {"max_time": -1}}"#,
+            "discharge.max_time",
+            "> 0",
+        ),
+        (
+            r#"{"models": ["none"], "lengths": [10], "seeds": [1], "widths": [2], "variants": [{"name": "v", "discharge": {"overlap_guard": {"free": 0}}}]}"#,
+            "variants[0]: discharge.overlap_guard.free",
+            "> 0",
+        ),
     ];
     for (i, (text, field, needle)) in cases.iter().enumerate() {
         let p = t.path().join(format!("bad{i}.json"));
@@ -307,6 +498,10 @@ fn bad_sweep_files_are_refused_naming_the_field() {
             "case {i}: expected {needle:?} in: {stderr}"
         );
         assert!(!stderr.contains("panicked"), "{stderr}");
+        assert!(
+            !t.path().join("o").join("piles").exists(),
+            "case {i}: something ran"
+        );
     }
     let o = granpile(&["sweep", "x.json", "--shard", "3/3"]);
     assert_eq!(o.status.code(), Some(2));

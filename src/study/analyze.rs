@@ -9,7 +9,8 @@
 //!
 //! The threshold w_t(L) is the width where σ_h is largest (MODEL §6), on the grid of widths measured, and
 //! refined by the vertex of the parabola through the largest σ_h and its two neighbours. Its uncertainty
-//! comes from a bootstrap over piles: the seeds of (label, L) are resampled with replacement, each drawn
+//! comes from a bootstrap over piles: the seeds of (label, L) that have a result at some width are
+//! resampled with replacement, each drawn
 //! pile bringing its discharges at every width, σ_h(w) is recomputed at every width and the peak located
 //! again; the spread of the B replicates is the error. The grid argmax can only take grid values, so its
 //! error adds the quantisation spread Δw/√12 (Δw the local grid step) to the bootstrap's. The generator is
@@ -685,7 +686,11 @@ fn length_analysis(
         if first_emptied < last_clogged {
             non_monotone.push(*seed);
         }
-        rows.push(row);
+        // A pile without a result at any width (its deposition failed) is not resampled: it would only
+        // thin the replicates.
+        if row.iter().any(Option::is_some) {
+            rows.push(row);
+        }
     }
 
     let sd: Vec<Option<f64>> = table.iter().map(|t| t.sd_h).collect();

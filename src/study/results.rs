@@ -593,6 +593,43 @@ mod tests {
     }
 
     #[test]
+    fn a_failed_record_says_why_and_only_it_may_lack_a_result() {
+        let failure = r#"{"stage": "deposition", "error": "deposition.overlap_guard.fixed: at step 9", "step": 9, "grains": [3, 1]}"#;
+        let mut v: serde_json::Value = serde_json::from_str(LINE).unwrap();
+        for k in ["h0", "h", "grains_before", "discharged", "gap"] {
+            v[k] = serde_json::Value::Null;
+        }
+        v["outcome"] = "failed".into();
+        v["failure"] = serde_json::from_str(failure).unwrap();
+        let r = parse_line(&v.to_string()).unwrap();
+        assert_eq!(r.outcome, Outcome::Failed);
+        assert!(!r.outcome.is_result());
+        let f = r.failure.as_ref().unwrap();
+        assert_eq!(
+            (f.stage, f.step, f.grains.clone()),
+            (Stage::Deposition, Some(9), vec![3, 1])
+        );
+        assert_eq!(parse_line(&serde_json::to_string(&r).unwrap()).unwrap(), r);
+        // Without its failure, or a result without its values, or a failure on a result: named.
+        let field = |v: &serde_json::Value| parse_line(&v.to_string()).unwrap_err().0;
+        let mut no_why = v.clone();
+        no_why.as_object_mut().unwrap().remove("failure");
+        assert_eq!(field(&no_why), "failure");
+        let mut not_failed = v.clone();
+        not_failed["outcome"] = "clogged".into();
+        assert_eq!(field(&not_failed), "failure");
+        not_failed.as_object_mut().unwrap().remove("failure");
+        assert_eq!(field(&not_failed), "h0");
+        assert_eq!(
+            field(&serde_json::from_str(&with("h", "null")).unwrap()),
+            "h"
+        );
+        let mut bad_stage = v.clone();
+        bad_stage["failure"]["stage"] = "rain".into();
+        assert_eq!(field(&bad_stage), "failure.stage");
+    }
+
+    #[test]
     fn differences_ignore_wall_times_only() {
         let a = parse_line(LINE).unwrap();
         let mut b = a.clone();
