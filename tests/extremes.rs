@@ -751,3 +751,82 @@ fn the_cli_exits_2_on_a_nan_and_says_where_the_last_good_state_is() {
         assert!(Checkpoint::load(&ckpt).is_ok());
     }
 }
+
+/// #9 item 4 at deposition: a deposition whose state goes infinite stops at once with [`Error::NonFinite`]
+/// naming the step and the grain, writes its last good state where its checkpoint goes, and the CLI exits 2.
+#[test]
+fn a_deposition_that_goes_infinite_stops_naming_step_and_grain_and_keeps_its_last_good_state() {
+    use granpile::protocol::{Deposition, ProtocolOptions};
+    for engine in [EngineKind::Native, EngineKind::Rapier] {
+        let (cp, id) = overloaded_deposition(engine);
+        let start = cp.steps;
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("pile.ckpt");
+        // The library: the error and the last good state.
+        let opts = ProtocolOptions {
+            checkpoint: Some(path.clone()),
+            ..ProtocolOptions::default()
+        };
+        let (message, written) = match Deposition::from_checkpoint(&cp).unwrap().run(&opts) {
+            Err(Error::NonFinite {
+                message,
+                checkpoint,
+            }) => (message, checkpoint),
+            other => panic!("{engine:?}: {:?}", other.map(|o| o.report)),
+        };
+        assert_eq!(written.as_deref(), Some(path.as_path()), "{message}");
+        let step: u64 = message
+            .strip_prefix("non-finite state after step ")
+            .and_then(|m| m.split(' ').next())
+            .and_then(|s| s.parse().ok())
+            .unwrap_or_else(|| panic!("{engine:?}: {message}"));
+        assert!(step > start + 1000 && step < start + 2000, "{message}");
+        assert!(
+            message.contains(&format!("grain {id} (slot 0): "))
+                && message.contains("velocity (inf"),
+            "{engine:?}: {message}"
+        );
+        assert!(message.contains("carries a load (1e308, 0.0)"), "{message}");
+        let good = Checkpoint::load(&path).unwrap();
+        assert_eq!(
+            good.steps,
+            start + 1000 * ((step - 1 - start) / 1000),
+            "{message}"
+        );
+        assert!(
+            message.contains(&format!("(step {}, t = ", good.steps)),
+            "{message}"
+        );
+        assert!(good.grains.nonfinite().is_none());
+        // It is a deposition's: resumable, and resumed it fails again at the same step (deterministic).
+        let again = Deposition::from_checkpoint(&good)
+            .unwrap()
+            .run(&ProtocolOptions::default());
+        match again {
+            Err(Error::NonFinite { message: m, .. }) => assert!(
+                m.starts_with(&format!("non-finite state after step {step} ")),
+                "{m}"
+            ),
+            other => panic!("{engine:?}: {:?}", other.map(|o| o.report)),
+        }
+
+        // The command line: `deposit --resume` exits 2, says where, overwrites the file with the last good
+        // state.
+        cp.save(&path).unwrap();
+        let o = std::process::Command::new(env!("CARGO_BIN_EXE_granpile"))
+            .args(["deposit", "--quiet", "--resume"])
+            .arg(&path)
+            .output()
+            .unwrap();
+        let stderr = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{stderr}");
+        assert!(
+            stderr.starts_with(&format!("error: non-finite state after step {step} ")),
+            "{stderr}"
+        );
+        assert!(stderr.contains(&format!("grain {id} (slot 0)")), "{stderr}");
+        assert!(stderr.contains(&path.display().to_string()), "{stderr}");
+        assert!(!stderr.contains("panicked"), "{stderr}");
+        assert_eq!(Checkpoint::load(&path).unwrap().steps, good.steps);
+    }
+}

@@ -11,6 +11,8 @@ use std::time::{Duration, Instant};
 
 use granpile::study::sweep::canonical_lines;
 
+mod common;
+
 const BIN: &str = env!("CARGO_BIN_EXE_granpile");
 
 /// Two models, two seeds, three widths, refinement: 4 piles, 12 coarse + refined discharges.
@@ -383,6 +385,72 @@ fn a_failing_pile_or_discharge_is_recorded_and_the_sweep_goes_on() {
         md.contains("- failed: seed 1, w = 1.5, discharge: discharge.overlap_guard."),
         "{md}"
     );
+}
+
+/// A pile that goes non-finite in a sweep (the fault injected as in tests/extremes.rs: a checkpoint of the
+/// pile's own deposition carrying a load of 1e308, left as the partial checkpoint the sweep resumes) is
+/// recorded as failed, naming the step and the grain, its last good state kept; the other pile is discharged.
+#[test]
+fn a_pile_that_goes_non_finite_is_recorded_with_its_step_and_grain() {
+    let t = tempfile::tempdir().unwrap();
+    let sweep = write_sweep(
+        t.path(),
+        r#"{"models": ["fixed"], "lengths": [10], "seeds": [1, 2], "widths": [1.5]}"#,
+    );
+    let out = t.path().join("out");
+    let (cp, id) = common::overloaded_deposition(granpile::engine::EngineKind::Native);
+    let partial = out.join("piles").join("fixed-L10-s1.partial.ckpt");
+    std::fs::create_dir_all(partial.parent().unwrap()).unwrap();
+    cp.save(&partial).unwrap();
+    let summary = ok(&[
+        "sweep",
+        &sweep,
+        "--out",
+        out.to_str().unwrap(),
+        "--jobs",
+        "1",
+        "--progress",
+        "never",
+    ]);
+    assert!(
+        summary.contains("failed: 1 pile(s)") && summary.contains("0 discharge(s)"),
+        "{summary}"
+    );
+    let piles: Vec<serde_json::Value> = std::fs::read_to_string(out.join("depositions.jsonl"))
+        .unwrap()
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    let one = piles.iter().find(|p| p["seed"] == 1).unwrap();
+    assert_eq!(one["outcome"], "failed", "{one}");
+    let f = &one["failure"];
+    let step = f["step"].as_u64().unwrap();
+    let error = f["error"].as_str().unwrap();
+    assert!(
+        error.starts_with(&format!("non-finite state after step {step} ")),
+        "{error}"
+    );
+    assert!(error.contains(&format!("grain {id} (slot 0)")), "{error}");
+    assert_eq!(f["grains"], serde_json::json!([id]));
+    // The last good state, where the error says it is.
+    assert!(error.contains(&partial.display().to_string()), "{error}");
+    let good = granpile::io::checkpoint::Checkpoint::load(&partial).unwrap();
+    assert!(good.steps > cp.steps && good.steps < step, "{error}");
+    let two = piles.iter().find(|p| p["seed"] == 2).unwrap();
+    assert_eq!(two["outcome"], "equilibrium", "{two}");
+    let results: Vec<serde_json::Value> = lines(&out)
+        .iter()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    assert_eq!(results.len(), 2);
+    for r in &results {
+        if r["seed"] == 1 {
+            assert_eq!(r["outcome"], "failed", "{r}");
+            assert_eq!(r["failure"], *f, "{r}");
+        } else {
+            assert!(r["h"].is_number() && r.get("failure").is_none(), "{r}");
+        }
+    }
 }
 
 #[test]

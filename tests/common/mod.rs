@@ -130,3 +130,30 @@ pub fn observed_order(dts: &[f64], errs: &[f64]) -> f64 {
     let sxx: f64 = xs.iter().map(|x| (x - mx) * (x - mx)).sum();
     sxy / sxx
 }
+
+/// A paused deposition (L = 10, the `fixed` preset, seed 1, t = 5: rows falling on the first grains) whose
+/// checkpoint gets a constant load of 1e308 on one free grain.
+///
+/// No valid deposition scenario reaches a NaN: its dt is checked against every stability bound before it
+/// starts (item 5), the overlap guard stops an impact long before a force could overflow, and gravity and the
+/// release height cannot be set beyond what f64 steps. So the fault is injected the one way a deposition's
+/// input can carry it without a test hook: its checkpoint, a valid file (every value finite) resumed by
+/// `granpile deposit --resume` or a sweep. With d ≈ 1 the load overflows the grain's velocity after some 1300
+/// steps, past the driver's first copy of the last good state (every 1000 steps).
+pub fn overloaded_deposition(engine: EngineKind) -> (granpile::io::checkpoint::Checkpoint, u32) {
+    use granpile::protocol::{
+        Deposition, DepositionScenario, DepositionSpec, Model, ProtocolOptions,
+    };
+    let spec = DepositionSpec::preset(Model::Fixed, 10.0, engine, 1);
+    let scenario = DepositionScenario::from_json(&serde_json::to_string(&spec).unwrap()).unwrap();
+    let mut d = Deposition::new(&scenario).unwrap();
+    assert!(d
+        .advance(Some(5.0), &ProtocolOptions::default())
+        .unwrap()
+        .is_none());
+    let mut cp = d.checkpoint();
+    assert!(cp.grains.n_free > 0);
+    let id = cp.grains.id[0];
+    assert!(cp.grains.set_load(id, [1e308, 0.0], 0.0));
+    (cp, id)
+}
