@@ -135,10 +135,11 @@ pub fn observed_order(dts: &[f64], errs: &[f64]) -> f64 {
 /// checkpoint gets a constant load of 1e308 on one free grain.
 ///
 /// No valid deposition scenario reaches a NaN: its dt is checked against every stability bound before it
-/// starts (item 5), the overlap guard stops an impact long before a force could overflow, and gravity and the
-/// release height cannot be set beyond what f64 steps. So the fault is injected the one way a deposition's
-/// input can carry it without a test hook: its checkpoint, a valid file (every value finite) resumed by
-/// `granpile deposit --resume` or a sweep. With d ≈ 1 the load overflows the grain's velocity after some 1300
+/// starts (item 5), the overlap guard stops an impact long before a force could overflow, and gravity is
+/// fixed (a release height of 1e300 d, beyond f64's resolution, piles rows onto each other: the guard stops
+/// it, and with the guard raised to 1e300 the rain only reaches its time limit). So the fault is injected the
+/// one way a deposition's input can carry it without a test hook: its checkpoint, a valid file (every value
+/// finite) resumed by `granpile deposit --resume` or a sweep. With d ≈ 1 the load overflows the grain's velocity after some 1300
 /// steps, past the driver's first copy of the last good state (every 1000 steps).
 pub fn overloaded_deposition(engine: EngineKind) -> (granpile::io::checkpoint::Checkpoint, u32) {
     use granpile::protocol::{
