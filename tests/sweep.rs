@@ -454,6 +454,67 @@ fn a_pile_that_goes_non_finite_is_recorded_with_its_step_and_grain() {
 }
 
 #[test]
+fn a_dry_run_counts_the_tasks_and_estimates_their_cost_from_measured_ones() {
+    let t = tempfile::tempdir().unwrap();
+    let sweep = write_sweep(t.path(), TINY);
+    let dir = |name: &str| t.path().join(name).to_str().unwrap().to_string();
+    let dry = |out: &str, extra: &[&str]| {
+        let mut args = vec!["sweep", &sweep, "--out", out, "--dry-run"];
+        args.extend(extra);
+        ok(&args)
+    };
+    // Nothing measured: counts only. 4 piles × 3 coarse widths; refine span 0.5 at step 0.5 adds at most
+    // 3 widths per pile.
+    let fresh = dry(&dir("fresh"), &[]);
+    assert!(
+        fresh.starts_with(
+            "piles: 4 (0 done), discharges: 12 at the coarse widths (0 done), at most 12 refined"
+        ),
+        "{fresh}"
+    );
+    assert!(fresh.contains("no CPU estimate"), "{fresh}");
+    assert!(
+        !t.path().join("fresh").join("piles").exists(),
+        "a dry run ran something"
+    );
+    // A finished sweep: everything done, nothing left to cost.
+    let done = dir("done");
+    ok(&["sweep", &sweep, "--out", &done, "--progress", "never"]);
+    let n = lines(Path::new(&done)).len();
+    let again = dry(&done, &[]);
+    assert!(
+        again.starts_with(&format!(
+            "piles: 4 (4 done), discharges: 12 at the coarse widths (12 done), at most {} refined",
+            12 - (n - 12)
+        )),
+        "{again}"
+    );
+    assert!(again.contains("measured, 2 piles"), "{again}");
+    // Its task times cost another sweep's piles: the same lengths measured, another scaled from them.
+    let other = write_sweep(
+        t.path(),
+        r#"{"models": ["fixed"], "lengths": [10, 20], "seeds": [1], "widths": [2]}"#,
+    );
+    let results = format!("{done}/results.jsonl");
+    let plan = ok(&[
+        "sweep",
+        &other,
+        "--out",
+        &dir("other"),
+        "--dry-run",
+        "--costs",
+        &results,
+    ]);
+    assert!(plan.contains("fixed L = 10: 1 piles"), "{plan}");
+    assert!(plan.contains("fixed L = 20: 1 piles"), "{plan}");
+    assert!(plan.contains("scaled from L = 10 as L^2.5"), "{plan}");
+    assert!(
+        plan.contains("estimated CPU time of what remains: "),
+        "{plan}"
+    );
+}
+
+#[test]
 fn the_union_of_shards_is_the_whole_sweep() {
     let t = tempfile::tempdir().unwrap();
     let sweep = write_sweep(t.path(), TINY);

@@ -960,22 +960,348 @@ fn unsettled_piles(dir: &Path) -> Result<BTreeSet<PileKey>> {
 fn read_results(dir: &Path) -> Result<Vec<(TaskKey, serde_json::Value)>> {
     let mut out = Vec::new();
     for path in result_files(dir)? {
-        let text = fs::read_to_string(&path).map_err(|e| Error::io(&path, e))?;
-        let complete = text.rfind('\n').map_or("", |i| &text[..=i]);
-        for (n, line) in complete.lines().enumerate() {
-            if line.trim().is_empty() {
-                continue;
-            }
-            let bad = |m: String| Error::input(format!("{}:{}", path.display(), n + 1), m);
-            let value: serde_json::Value =
-                serde_json::from_str(line).map_err(|e| bad(format!("not a JSON line: {e}")))?;
-            let k: LineKey = serde_json::from_value(value.clone())
-                .map_err(|e| bad(format!("not a discharge record: {e}")))?;
-            let pile = pile_key(&k.model, k.rule.as_deref(), &k.variant, k.length, k.seed);
-            out.push(((pile, snap(k.width).to_bits()), value));
-        }
+        out.extend(read_result_file(&path)?);
     }
     Ok(out)
+}
+
+/// Complete lines of one results file, with their keys.
+fn read_result_file(path: &Path) -> Result<Vec<(TaskKey, serde_json::Value)>> {
+    let mut out = Vec::new();
+    let text = fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+    let complete = text.rfind('\n').map_or("", |i| &text[..=i]);
+    for (n, line) in complete.lines().enumerate() {
+        if line.trim().is_empty() {
+            continue;
+        }
+        let bad = |m: String| Error::input(format!("{}:{}", path.display(), n + 1), m);
+        let value: serde_json::Value =
+            serde_json::from_str(line).map_err(|e| bad(format!("not a JSON line: {e}")))?;
+        let k: LineKey = serde_json::from_value(value.clone())
+            .map_err(|e| bad(format!("not a discharge record: {e}")))?;
+        let pile = pile_key(&k.model, k.rule.as_deref(), &k.variant, k.length, k.seed);
+        out.push(((pile, snap(k.width).to_bits()), value));
+    }
+    Ok(out)
+}
+
+/// Exponent of the cost's growth with L (cost ∝ L^p) when a model's costs are measured at one length only:
+/// the `none` model's measured growth from L = 25 to 100 (deposition 2.7 s → 66 s, discharge 0.075 s →
+/// 2.3 s on this machine: p ≈ 2.3 and 2.5).
+pub const COST_EXPONENT: f64 = 2.5;
+
+/// What a sweep would run, and an estimate of its CPU time (`granpile sweep --dry-run`).
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct DryRun {
+    /// Piles of this shard.
+    pub piles: usize,
+    /// Of which already deposited (or recorded as unsettled or failed) in the output folder.
+    pub piles_done: usize,
+    /// Discharges at the coarse widths.
+    pub coarse: usize,
+    /// Of which already in the results.
+    pub coarse_done: usize,
+    /// At most this many refined discharges more (the exact set depends on the coarse results).
+    pub refined_max: usize,
+    /// Per (model label, L).
+    pub groups: Vec<GroupCost>,
+    /// Estimated CPU time of what remains (s), when every group has a cost.
+    pub cpu_s: Option<f64>,
+    /// Where the costs come from.
+    pub cost_files: Vec<PathBuf>,
+}
+
+/// The estimated cost of one (model label, L) of a dry run.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct GroupCost {
+    /// `model[/rule][:variant]`.
+    pub label: String,
+    /// L.
+    pub length: f64,
+    /// Piles still to deposit.
+    pub piles: usize,
+    /// Discharges still to run (coarse, plus at most the refined ones).
+    pub discharges: usize,
+    /// Seconds per deposition.
+    pub deposition_s: Option<f64>,
+    /// Seconds per discharge.
+    pub discharge_s: Option<f64>,
+    /// How the costs were obtained: `measured (n piles)`, `scaled from L = 50 (L^2.31)`, or `no timing`.
+    pub basis: String,
+    /// Estimated seconds of the group's remaining tasks.
+    pub cpu_s: Option<f64>,
+}
+
+impl fmt::Display for DryRun {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        writeln!(
+            f,
+            "piles: {} ({} done), discharges: {} at the coarse widths ({} done){}",
+            self.piles,
+            self.piles_done,
+            self.coarse,
+            self.coarse_done,
+            if self.refined_max > 0 {
+                format!(", at most {} refined", self.refined_max)
+            } else {
+                String::new()
+            }
+        )?;
+        let rows: Vec<String> = self
+            .groups
+            .iter()
+            .map(|g| {
+                let s = |v: Option<f64>| v.map_or("–".to_string(), |x| format!("{x:.2} s"));
+                format!(
+                    "  {} L = {}: {} piles × {}, {} discharges × {} = {} ({})",
+                    g.label,
+                    g.length,
+                    g.piles,
+                    s(g.deposition_s),
+                    g.discharges,
+                    s(g.discharge_s),
+                    g.cpu_s.map_or("–".to_string(), hours),
+                    g.basis
+                )
+            })
+            .collect();
+        for r in rows {
+            writeln!(f, "{r}")?;
+        }
+        match self.cpu_s {
+            Some(t) => write!(
+                f,
+                "estimated CPU time of what remains: {} (task wall times of {}, single-threaded tasks; \
+                 refined widths at their most; divide by --jobs for the wall time on idle cores)",
+                hours(t),
+                if self.cost_files.is_empty() {
+                    "the output folder's results".to_string()
+                } else {
+                    self.cost_files
+                        .iter()
+                        .map(|p| p.display().to_string())
+                        .collect::<Vec<_>>()
+                        .join(", ")
+                }
+            ),
+            None => write!(
+                f,
+                "no CPU estimate: some groups have no timing; give --costs RESULTS.jsonl (a finished \
+                 sweep's results, e.g. docs/study/medium/short-results.jsonl)"
+            ),
+        }
+    }
+}
+
+fn hours(s: f64) -> String {
+    if s >= 3600.0 {
+        format!("{:.1} CPU-hours", s / 3600.0)
+    } else {
+        format!("{:.1} CPU-minutes", s / 60.0)
+    }
+}
+
+/// Measured seconds per deposition and per discharge of each (model, rule, L), from results lines: a pile's
+/// deposition time is the largest `deposition_wall_s` of its lines (0 on lines of a reused pile), its
+/// discharges' their `discharge_wall_s`; failed lines are left out. Baseline lines only, unless a group has
+/// none.
+type CostKey = (String, Option<String>, u64);
+
+fn measured_costs(
+    lines: &[(TaskKey, serde_json::Value)],
+) -> BTreeMap<CostKey, (Vec<f64>, Vec<f64>)> {
+    let mut dep: BTreeMap<(PileKey, bool), f64> = BTreeMap::new();
+    let mut dis: BTreeMap<(CostKey, bool), Vec<f64>> = BTreeMap::new();
+    for ((pile, _), v) in lines {
+        if v.get("outcome").and_then(|o| o.as_str()) == Some("failed") {
+            continue;
+        }
+        let num = |k: &str| v.get(k).and_then(|x| x.as_f64()).unwrap_or(0.0);
+        let base = pile.variant.is_empty();
+        let d = dep.entry((pile.clone(), base)).or_default();
+        *d = d.max(num("deposition_wall_s"));
+        let key = (
+            pile.model.clone(),
+            pile.rule.clone(),
+            pile.length().to_bits(),
+        );
+        dis.entry((key, base))
+            .or_default()
+            .push(num("discharge_wall_s"));
+    }
+    let mut out: BTreeMap<CostKey, (Vec<f64>, Vec<f64>)> = BTreeMap::new();
+    // Baseline timings win; a group measured only in variants uses those.
+    for want_base in [true, false] {
+        for ((pile, base), t) in &dep {
+            let key = (
+                pile.model.clone(),
+                pile.rule.clone(),
+                pile.length().to_bits(),
+            );
+            if *base == want_base && *t > 0.0 && (want_base || !out.contains_key(&key)) {
+                out.entry(key).or_default().0.push(*t);
+            }
+        }
+        for ((key, base), ts) in &dis {
+            if *base == want_base && (want_base || out.get(key).is_none_or(|c| c.1.is_empty())) {
+                out.entry(key.clone()).or_default().1.extend(ts);
+            }
+        }
+    }
+    out
+}
+
+/// Seconds per task of (model, rule) at L: measured, or scaled from the measured lengths (module docs of
+/// [`dry_run`]).
+fn cost_at(
+    costs: &BTreeMap<CostKey, (Vec<f64>, Vec<f64>)>,
+    model: &str,
+    rule: Option<&str>,
+    length: f64,
+) -> (Option<f64>, Option<f64>, String) {
+    let mean = |v: &[f64]| (!v.is_empty()).then(|| v.iter().sum::<f64>() / v.len() as f64);
+    let mine: Vec<(f64, Option<f64>, Option<f64>, usize)> = costs
+        .iter()
+        .filter(|((m, r, _), _)| m == model && r.as_deref() == rule)
+        .map(|((_, _, l), (d, s))| (f64::from_bits(*l), mean(d), mean(s), d.len()))
+        .filter(|c| c.1.is_some() && c.2.is_some())
+        .collect();
+    if let Some(c) = mine.iter().find(|c| c.0 == length) {
+        return (c.1, c.2, format!("measured, {} piles", c.3));
+    }
+    // The two measured lengths nearest L (in log L) give the exponent; one alone, COST_EXPONENT.
+    let mut by_distance = mine.clone();
+    by_distance.sort_by(|a, b| {
+        (a.0.ln() - length.ln())
+            .abs()
+            .total_cmp(&(b.0.ln() - length.ln()).abs())
+    });
+    match by_distance.as_slice() {
+        [] => (None, None, "no timing".into()),
+        [a] => {
+            let k = (length / a.0).powf(COST_EXPONENT);
+            (
+                a.1.map(|t| t * k),
+                a.2.map(|t| t * k),
+                format!("scaled from L = {} as L^{COST_EXPONENT}", a.0),
+            )
+        }
+        [a, b, ..] => {
+            let p = |x: f64, y: f64| (y / x).ln() / (b.0 / a.0).ln();
+            let (pd, ps) = (p(a.1.unwrap(), b.1.unwrap()), p(a.2.unwrap(), b.2.unwrap()));
+            let scale = |t: f64, p: f64| t * (length / a.0).powf(p);
+            (
+                Some(scale(a.1.unwrap(), pd)),
+                Some(scale(a.2.unwrap(), ps)),
+                format!(
+                    "scaled from L = {} and {} (depositions L^{pd:.2}, discharges L^{ps:.2})",
+                    a.0, b.0
+                ),
+            )
+        }
+    }
+}
+
+/// What (this shard of) a sweep would run, without running it: piles and discharges, those already done in
+/// `opts.out`, and the CPU time of the rest estimated from measured task times: of `cost_files` (results
+/// files of earlier sweeps) if given, else of the results already in `opts.out`. A (model, rule, L) not
+/// measured is scaled from the model's measured lengths: by the power of L that the two nearest give, or
+/// by L^[`COST_EXPONENT`] from one. Variants are costed as their model.
+pub fn dry_run(cfg: &SweepConfig, opts: &SweepOptions, cost_files: &[PathBuf]) -> Result<DryRun> {
+    let plans: Vec<PilePlan> = cfg
+        .plans()?
+        .into_iter()
+        .enumerate()
+        .filter(|(i, _)| i % opts.shard.count == opts.shard.index)
+        .map(|(_, p)| p)
+        .collect();
+    let done: BTreeSet<TaskKey> = read_results(&opts.out)?
+        .into_iter()
+        .map(|(k, _)| k)
+        .collect();
+    let mut timing = Vec::new();
+    if cost_files.is_empty() {
+        timing = read_results(&opts.out)?;
+    } else {
+        for p in cost_files {
+            timing.extend(read_result_file(p)?);
+        }
+    }
+    let costs = measured_costs(&timing);
+    let coarse = cfg.widths.widths();
+    let refined_per_pile = cfg
+        .refine
+        .as_ref()
+        .map_or(0, |r| 2 * (r.span / r.step + 1e-9).floor() as usize + 1);
+    let piles_dir = opts.out.join("piles");
+    let mut run = DryRun {
+        piles: plans.len(),
+        piles_done: 0,
+        coarse: plans.len() * coarse.len(),
+        coarse_done: 0,
+        refined_max: 0,
+        groups: Vec::new(),
+        cpu_s: Some(0.0),
+        cost_files: cost_files.to_vec(),
+    };
+    let mut groups: BTreeMap<(String, u64), GroupCost> = BTreeMap::new();
+    let labels: HashMap<PileKey, String> = plans
+        .iter()
+        .map(|p| {
+            let mut l = p.key.model.clone();
+            if let Some(r) = &p.key.rule {
+                l += &format!("/{r}");
+            }
+            if !p.key.variant.is_empty() {
+                l += &format!(":{}", p.key.variant);
+            }
+            (p.key.clone(), l)
+        })
+        .collect();
+    for p in &plans {
+        let stem = p.key.stem();
+        let pile_done = piles_dir.join(format!("{stem}.ckpt")).exists()
+            || piles_dir.join(format!("{stem}.json")).exists();
+        let coarse_done = coarse
+            .iter()
+            .filter(|w| done.contains(&(p.key.clone(), w.to_bits())))
+            .count();
+        let refined_done = done
+            .iter()
+            .filter(|(k, w)| *k == p.key && !coarse.iter().any(|c| c.to_bits() == *w))
+            .count();
+        run.piles_done += pile_done as usize;
+        run.coarse_done += coarse_done;
+        let refined_left = refined_per_pile.saturating_sub(refined_done);
+        run.refined_max += refined_left;
+        let key = (labels[&p.key].clone(), p.key.length().to_bits());
+        let g = groups.entry(key.clone()).or_insert_with(|| {
+            let (d, s, basis) =
+                cost_at(&costs, &p.key.model, p.key.rule.as_deref(), p.key.length());
+            GroupCost {
+                label: key.0,
+                length: p.key.length(),
+                piles: 0,
+                discharges: 0,
+                deposition_s: d,
+                discharge_s: s,
+                basis,
+                cpu_s: None,
+            }
+        });
+        g.piles += !pile_done as usize;
+        g.discharges += coarse.len() - coarse_done + refined_left;
+    }
+    for mut g in groups.into_values() {
+        g.cpu_s = match (g.deposition_s, g.discharge_s) {
+            (Some(d), Some(s)) => Some(g.piles as f64 * d + g.discharges as f64 * s),
+            _ if g.piles + g.discharges == 0 => Some(0.0),
+            _ => None,
+        };
+        run.cpu_s = run.cpu_s.zip(g.cpu_s).map(|(a, b)| a + b);
+        run.groups.push(g);
+    }
+    Ok(run)
 }
 
 /// Runs (this shard of) a sweep; returns what it did. Finished lines survive any interruption.
@@ -1656,6 +1982,31 @@ pub fn emit_slurm(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn costs_are_measured_or_scaled_by_the_measured_power_of_l() {
+        let mut costs = BTreeMap::new();
+        let key = |m: &str, l: f64| (m.to_string(), None, l.to_bits());
+        costs.insert(key("fixed", 25.0), (vec![1.0, 3.0], vec![0.1, 0.1]));
+        costs.insert(key("fixed", 50.0), (vec![8.0], vec![0.4]));
+        costs.insert(key("none", 25.0), (vec![2.0], vec![0.2]));
+        let (d, s, basis) = cost_at(&costs, "fixed", None, 25.0);
+        assert_eq!((d, s), (Some(2.0), Some(0.1)));
+        assert_eq!(basis, "measured, 2 piles");
+        // 2 → 8 and 0.1 → 0.4 from L = 25 to 50: L^2 for both; at 100 four times the cost at 50.
+        let (d, s, basis) = cost_at(&costs, "fixed", None, 100.0);
+        assert!((d.unwrap() - 32.0).abs() < 1e-9 && (s.unwrap() - 1.6).abs() < 1e-9);
+        assert!(basis.contains("L^2.00"), "{basis}");
+        let (d, _, basis) = cost_at(&costs, "none", None, 50.0);
+        assert!(
+            (d.unwrap() - 2.0 * 2f64.powf(COST_EXPONENT)).abs() < 1e-9,
+            "{basis}"
+        );
+        assert_eq!(
+            cost_at(&costs, "contact_length", Some("chord"), 50.0).2,
+            "no timing"
+        );
+    }
 
     #[test]
     fn widths_lie_on_a_grid_that_includes_both_ends() {

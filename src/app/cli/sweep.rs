@@ -34,6 +34,14 @@ pub struct SweepArgs {
     /// Merge every shard's results in DIR into DIR/results.jsonl (sorted, duplicates removed) and stop.
     #[arg(long)]
     pub merge: bool,
+    /// Print what the sweep (or --shard) would run: piles and discharges, how many the output folder already
+    /// holds, and the CPU time of the rest estimated from measured task times; then stop.
+    #[arg(long)]
+    pub dry_run: bool,
+    /// With --dry-run: a results file (of an earlier sweep, e.g. docs/study/medium/short-results.jsonl) whose
+    /// task times give the costs; repeatable. Default: the results already in the output folder.
+    #[arg(long, value_name = "RESULTS", requires = "dry_run")]
+    pub costs: Vec<PathBuf>,
     /// Progress display.
     #[command(flatten)]
     pub progress: ProgressArgs,
@@ -88,6 +96,21 @@ pub fn execute(a: SweepArgs) -> Result<()> {
         Some(n) => n as usize,
         None => std::thread::available_parallelism().map_or(1, |n| n.get()),
     };
+    if a.dry_run {
+        let plan = sweep::dry_run(
+            &cfg,
+            &SweepOptions {
+                out,
+                jobs,
+                shard,
+                progress: a.progress.mode(),
+                cancel: Default::default(),
+            },
+            &a.costs,
+        )?;
+        println!("{plan}");
+        return Ok(());
+    }
     let cancel = cancel_on_signals()?;
     let summary = sweep::run(
         &cfg,
