@@ -109,6 +109,40 @@ fn an_uninterrupted_sweep_writes_every_task_once_whatever_the_thread_count() {
     ] {
         assert!(first.get(field).is_some(), "missing {field} in {first}");
     }
+    // Every task's CPU time on its thread is recorded (for cost estimates): a thread's CPU time cannot
+    // exceed the wall time it ran for (up to the clocks' granularity).
+    let raw = std::fs::read_to_string(a.join("results.jsonl")).unwrap();
+    let mut costed = std::collections::BTreeSet::new();
+    for line in raw.lines() {
+        let v: serde_json::Value = serde_json::from_str(line).unwrap();
+        let num = |k: &str| v[k].as_f64().unwrap_or_else(|| panic!("no {k} in {v}"));
+        let (cpu, wall) = (num("discharge_cpu_s"), num("discharge_wall_s"));
+        assert!(
+            cpu >= 0.0 && cpu <= wall + 0.01,
+            "{cpu} s CPU in {wall} s wall: {v}"
+        );
+        // The pile's deposition cost is on the lines of the pass that deposited it (not the refinement's).
+        if let Some(d) = v.get("deposition_cpu_s") {
+            assert!(d.as_f64().unwrap() >= 0.0, "{v}");
+            costed.insert((v["model"].to_string(), v["seed"].to_string()));
+        }
+    }
+    assert_eq!(
+        costed.len(),
+        4,
+        "every pile's deposition CPU time is on some line"
+    );
+    let piles = std::fs::read_to_string(a.join("depositions.jsonl")).unwrap();
+    for line in piles.lines() {
+        let v: serde_json::Value = serde_json::from_str(line).unwrap();
+        let cpu = v["cpu_s"]
+            .as_f64()
+            .unwrap_or_else(|| panic!("no cpu_s in {v}"));
+        assert!(
+            cpu >= 0.0 && cpu <= v["wall_s"].as_f64().unwrap() + 0.01,
+            "{v}"
+        );
+    }
 }
 
 #[test]

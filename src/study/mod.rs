@@ -12,6 +12,7 @@
 //! plots into a folder.
 
 pub mod analyze;
+pub mod cpu;
 pub mod fit;
 pub mod plots;
 pub mod report;

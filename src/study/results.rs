@@ -17,7 +17,8 @@
 //!   one such line per width of its pile, with `h0`, `h`, `grains_before`, `discharged` and `gap` null; a
 //!   failed discharge has the pile's `h0` and `grains_before`. Like the time-limit runs, failed ones are
 //!   counted and left out of every statistic.
-//! - Optional: `variant` (default `""`), `deposition_wall_s`, `discharge_wall_s`, `arch` (the clogging arch
+//! - Optional: `variant` (default `""`), `deposition_wall_s`, `discharge_wall_s`, `deposition_cpu_s`,
+//!   `discharge_cpu_s` (the task's CPU time on its sweep thread, [`crate::study::cpu`]), `arch` (the clogging arch
 //!   of a clogged discharge, `{"grains": 7, "span": 5.2, "height": 3.1}` as the sweep writes it, MODEL §6.4;
 //!   `null` or absent when none was found or recorded).
 //! - Unknown fields are ignored (forward compatibility: a later sweep tool may add fields).
@@ -191,6 +192,12 @@ pub struct Record {
     /// Wall time of the discharge, s.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub discharge_wall_s: Option<f64>,
+    /// CPU time of the deposition, s (on its sweep thread; absent when the pile was resumed or reused).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub deposition_cpu_s: Option<f64>,
+    /// CPU time of the discharge, s (on its sweep thread).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub discharge_cpu_s: Option<f64>,
     /// The clogging arch, for a clogged discharge whose sweep found one.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub arch: Option<ArchRecord>,
@@ -299,6 +306,12 @@ impl Record {
         }
         if let Some(t) = self.discharge_wall_s {
             non_negative("discharge_wall_s", t, "s")?;
+        }
+        if let Some(t) = self.deposition_cpu_s {
+            non_negative("deposition_cpu_s", t, "s")?;
+        }
+        if let Some(t) = self.discharge_cpu_s {
+            non_negative("discharge_cpu_s", t, "s")?;
         }
         if let Some(a) = &self.arch {
             if a.grains == 0 {

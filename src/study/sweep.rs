@@ -67,6 +67,7 @@ use crate::protocol::{
     self, Cancel, DepositionEnd, DepositionOutcome, DepositionScenario, DepositionSpec,
     DischargeConfig, DischargeEnd, Fidelity, Model, ProtocolOptions,
 };
+use crate::study::cpu;
 use crate::study::results::{Failure, Outcome, Stage};
 
 /// The version written into every record.
@@ -322,6 +323,13 @@ pub struct DischargeRecord {
     pub deposition_wall_s: f64,
     /// Wall time of the discharge (s).
     pub discharge_wall_s: f64,
+    /// CPU time of the pile's deposition on its sweep thread (s; absent when the pile was reused or resumed
+    /// from a partial checkpoint, whose earlier part is not counted).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub deposition_cpu_s: Option<f64>,
+    /// CPU time of the discharge on its sweep thread (s).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub discharge_cpu_s: Option<f64>,
     /// Why the run failed, for `outcome: failed` (module docs).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub failure: Option<Failure>,
@@ -365,6 +373,9 @@ pub struct PileRecord {
     pub scenario_hash: String,
     /// Wall time (s).
     pub wall_s: f64,
+    /// CPU time on its sweep thread (s; absent for a pile resumed from a partial checkpoint).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub cpu_s: Option<f64>,
     /// Why the deposition failed, for `outcome: failed` (module docs).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub failure: Option<Failure>,
@@ -1102,8 +1113,9 @@ fn hours(s: f64) -> String {
 }
 
 /// Measured seconds per deposition and per discharge of each (model, rule, L), from results lines: a pile's
-/// deposition time is the largest `deposition_wall_s` of its lines (0 on lines of a reused pile), its
-/// discharges' their `discharge_wall_s`; failed lines are left out. Baseline lines only, unless a group has
+/// deposition time is the largest `deposition_cpu_s` of its lines, or, on lines without CPU times (older
+/// sweeps), of its `deposition_wall_s` (0 on lines of a reused pile); its discharges' their `discharge_cpu_s`,
+/// else `discharge_wall_s`. Wall times overstate the cost on a shared machine. Failed lines are left out. Baseline lines only, unless a group has
 /// none.
 type CostKey = (String, Option<String>, u64);
 
@@ -1116,10 +1128,11 @@ fn measured_costs(
         if v.get("outcome").and_then(|o| o.as_str()) == Some("failed") {
             continue;
         }
-        let num = |k: &str| v.get(k).and_then(|x| x.as_f64()).unwrap_or(0.0);
+        let num = |k: &str| v.get(k).and_then(|x| x.as_f64());
+        let cost = |cpu: &str, wall: &str| num(cpu).or_else(|| num(wall)).unwrap_or(0.0);
         let base = pile.variant.is_empty();
         let d = dep.entry((pile.clone(), base)).or_default();
-        *d = d.max(num("deposition_wall_s"));
+        *d = d.max(cost("deposition_cpu_s", "deposition_wall_s"));
         let key = (
             pile.model.clone(),
             pile.rule.clone(),
@@ -1127,7 +1140,7 @@ fn measured_costs(
         );
         dis.entry((key, base))
             .or_default()
-            .push(num("discharge_wall_s"));
+            .push(cost("discharge_cpu_s", "discharge_wall_s"));
     }
     let mut out: BTreeMap<CostKey, (Vec<f64>, Vec<f64>)> = BTreeMap::new();
     // Baseline timings win; a group measured only in variants uses those.
@@ -1391,8 +1404,8 @@ pub fn run(cfg: &SweepConfig, opts: &SweepOptions) -> Result<SweepSummary> {
                         Err(e) if e.is_interrupted() => return Ok(()),
                         other => other?,
                     };
-                    let (cp, h0_wall) = match pile {
-                        PileState::Ready(cp, wall) => (cp, wall),
+                    let (cp, h0_wall, h0_cpu) = match pile {
+                        PileState::Ready(cp, wall, cpu) => (cp, wall, cpu),
                         PileState::Unsettled => {
                             progress.inc(1, &plan.key.stem());
                             counts.lock().unwrap().2 += 1;
@@ -1424,7 +1437,7 @@ pub fn run(cfg: &SweepConfig, opts: &SweepOptions) -> Result<SweepSummary> {
                         if opts.cancel.load(Ordering::Relaxed) {
                             return Ok(());
                         }
-                        let record = match discharge_one(plan, &cp, w, h0_wall, &cancel) {
+                        let record = match discharge_one(plan, &cp, w, (h0_wall, h0_cpu), &cancel) {
                             // Cut mid-flow: no line (a rerun runs this width again).
                             Err(e) if e.is_interrupted() => return Ok(()),
                             other => other?,
@@ -1478,8 +1491,9 @@ pub fn run(cfg: &SweepConfig, opts: &SweepOptions) -> Result<SweepSummary> {
 
 /// Where a pile of the sweep stands ([`ensure_pile`]).
 enum PileState {
-    /// Deposited at equilibrium: its checkpoint, and the deposition's wall time (0 when reused).
-    Ready(Box<Checkpoint>, f64),
+    /// Deposited at equilibrium: its checkpoint, the deposition's wall time (0 when reused) and its CPU
+    /// time (when deposited from scratch now).
+    Ready(Box<Checkpoint>, f64, Option<f64>),
     /// Ended short of equilibrium: its widths are skipped.
     Unsettled,
     /// Its deposition failed (module docs); `true` when it failed now, in this run.
@@ -1509,6 +1523,8 @@ fn failed_pile_record(plan: &PilePlan, width: f64, failure: &Failure) -> Dischar
         simulated_time: None,
         deposition_wall_s: 0.0,
         discharge_wall_s: 0.0,
+        deposition_cpu_s: None,
+        discharge_cpu_s: None,
         failure: Some(failure.clone()),
     }
 }
@@ -1546,7 +1562,7 @@ fn ensure_pile(
     if path.exists() {
         let cp = Checkpoint::load(&path)?;
         same_scenario(&cp, &path)?;
-        return Ok(PileState::Ready(Box::new(cp), 0.0));
+        return Ok(PileState::Ready(Box::new(cp), 0.0, None));
     }
     // A pile that ended short of equilibrium, or failed, has its report but no checkpoint: it is done too.
     if let Ok(text) = fs::read_to_string(&report_path) {
@@ -1587,6 +1603,12 @@ fn ensure_pile(
     } else {
         Deposition::new(&plan.scenario)?
     };
+    // CPU time only for a pile deposited from scratch here (a resumed one's earlier part is not known).
+    let cpu_start = if partial.exists() {
+        None
+    } else {
+        cpu::thread_cpu_s()
+    };
     let opts = ProtocolOptions {
         checkpoint: Some(partial.clone()),
         cancel: cancel.clone(),
@@ -1620,6 +1642,7 @@ fn ensure_pile(
                 rows: deposition.progress().rows,
                 scenario_hash: plan.scenario_hash.clone(),
                 wall_s: deposition.progress().wall_time_s + started.elapsed().as_secs_f64(),
+                cpu_s: cpu::since(cpu_start),
                 failure: Some(failure.clone()),
             };
             sink.append(&record, sink_path)?;
@@ -1648,6 +1671,7 @@ fn ensure_pile(
         rows: r.rows,
         scenario_hash: plan.scenario_hash.clone(),
         wall_s: r.wall_time_s,
+        cpu_s: cpu::since(cpu_start),
         failure: None,
     };
     fsio::write_json(&report_path, r)?;
@@ -1663,6 +1687,7 @@ fn ensure_pile(
     Ok(PileState::Ready(
         Box::new(outcome.checkpoint),
         r.wall_time_s.max(f64::MIN_POSITIVE),
+        record.cpu_s,
     ))
 }
 
@@ -1672,7 +1697,7 @@ fn discharge_one(
     plan: &PilePlan,
     cp: &Checkpoint,
     width: f64,
-    dep_wall: f64,
+    (dep_wall, deposition_cpu_s): (f64, Option<f64>),
     cancel: &Cancel,
 ) -> Result<DischargeRecord> {
     let opts = ProtocolOptions {
@@ -1685,6 +1710,7 @@ fn discharge_one(
         0.0
     };
     let started = Instant::now();
+    let cpu_start = cpu::thread_cpu_s();
     let o = match protocol::discharge(cp, width, &plan.discharge, &opts) {
         Ok(o) => o,
         Err(e) if is_run_failure(&e) => {
@@ -1709,6 +1735,8 @@ fn discharge_one(
                 simulated_time: None,
                 deposition_wall_s,
                 discharge_wall_s: started.elapsed().as_secs_f64(),
+                deposition_cpu_s,
+                discharge_cpu_s: cpu::since(cpu_start),
                 failure: Some(Failure {
                     stage: Stage::Discharge,
                     error: e.to_string(),
@@ -1749,6 +1777,8 @@ fn discharge_one(
         simulated_time: Some(r.simulated_time),
         deposition_wall_s,
         discharge_wall_s: r.wall_time_s,
+        deposition_cpu_s,
+        discharge_cpu_s: cpu::since(cpu_start),
         failure: None,
     })
 }
@@ -1888,8 +1918,14 @@ pub fn merge(dir: &Path) -> Result<usize> {
 pub fn strip_times(v: &serde_json::Value) -> serde_json::Value {
     let mut v = v.clone();
     if let Some(o) = v.as_object_mut() {
-        o.remove("deposition_wall_s");
-        o.remove("discharge_wall_s");
+        for k in [
+            "deposition_wall_s",
+            "discharge_wall_s",
+            "deposition_cpu_s",
+            "discharge_cpu_s",
+        ] {
+            o.remove(k);
+        }
     }
     v
 }
