@@ -11,7 +11,7 @@ use granpile_hooks::{Advance, ContactGeometry, ContactLaws, Kinematics, LawConfi
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
-use super::verlet::VerletList;
+use super::verlet::{VerletList, BUDGET_DIAMETERS};
 use super::{ContactRecord, Engine, Setup};
 use crate::state::{assert_bit_identical, mass_for_diameter, GrainId, GrainSpec, Grains};
 
@@ -34,6 +34,9 @@ pub(super) struct Listed {
     /// The grains with the free ones at their positions of the last rebuild.
     pub(super) at_rebuild: Grains,
     pub(super) skin: f64,
+    /// The displacement budgets of the free slots and the watched pairs of the last rebuild.
+    pub(super) budgets: Vec<f64>,
+    pub(super) watched: Vec<(u32, u32)>,
 }
 
 impl Listed {
@@ -54,6 +57,8 @@ impl Listed {
             stride: p.stride,
             at_rebuild,
             skin: v.skin(),
+            budgets: v.budgets().per_grain().to_vec(),
+            watched: v.budgets().watched(),
         }
     }
 }
@@ -915,10 +920,12 @@ pub(super) fn detection_runs_only_on_displacement<E: Subject>(build: impl Fn(Set
     e.run(5_000);
     assert_eq!(e.detections(), settled, "a resting grain never re-detects");
 
-    // Free fall from rest: one detection per skin/2 of fall.
+    // Free fall from rest, alone: one detection per budget B = BUDGET_DIAMETERS d of fall (no other grain is
+    // near, so the grain has the largest budget).
     let mut g = Grains::new();
     g.push(&free(0.0, 0.0, 1.0));
-    let skin = 0.2;
+    let skin: f64 = 0.2;
+    let budget = (0.5 * skin).max(BUDGET_DIAMETERS * 1.0);
     let mut e = build(setup(g, laws(false), 1e-3, 1.0, skin));
     assert_eq!(e.detections(), 1);
     let n = 3_000;
@@ -928,13 +935,106 @@ pub(super) fn detection_runs_only_on_displacement<E: Subject>(build: impl Fn(Set
     let v_max = t;
     let extra = (e.detections() - 1) as f64;
     assert!((-e.grains().y[0] - fall).abs() < 1e-9);
+    assert!(extra <= fall / budget, "{extra} detections for {fall}");
     assert!(
-        extra <= fall / (0.5 * skin),
+        extra >= fall / (budget + v_max * 1e-3) - 1.0,
         "{extra} detections for {fall}"
     );
+}
+
+/// Every unlisted, unwatched pair at the last rebuild has a gap of at least the sum of its grains' budgets
+/// (0 for a fixed grain), no budget exceeds the largest, and some budget exceeds `skin / 2`.
+fn check_budgets(e: &impl Subject, what: &str) {
+    let l = e.listed();
+    let (g, b) = (&l.at_rebuild, &l.budgets);
+    let pairs = l.pairs.expect("attached");
+    assert_eq!(b.len(), g.n_free, "{what}: budgets");
+    let budget = |s: usize| if g.is_free(s) { b[s] } else { 0.0 };
+    let b_max = (0.5 * l.skin)
+        .max(BUDGET_DIAMETERS * 2.0 * g.radius[..g.n_free].iter().copied().fold(0.0, f64::max));
     assert!(
-        extra >= fall / (0.5 * skin + v_max * 1e-3) - 1.0,
-        "{extra} detections for {fall}"
+        b.iter().all(|&v| v <= b_max),
+        "{what}: a budget above {b_max}"
+    );
+    assert!(
+        b.iter().any(|&v| v > 0.5 * l.skin),
+        "{what}: no budget above skin / 2"
+    );
+    for i in 0..g.n_free {
+        for j in i + 1..g.len() {
+            let p = (i as u32, j as u32);
+            if pairs.binary_search(&p).is_ok() || l.watched.contains(&p) {
+                continue;
+            }
+            let gap = (g.x[j] - g.x[i]).hypot(g.y[j] - g.y[i]) - g.radius[i] - g.radius[j];
+            assert!(gap >= l.skin, "{what}: unlisted pair {p:?} at gap {gap}");
+            assert!(
+                budget(i) + budget(j) < gap,
+                "{what}: pair {p:?} at gap {gap} with budgets {} + {}",
+                budget(i),
+                budget(j)
+            );
+        }
+    }
+}
+
+/// Rows of grains falling in lock step (as the rain does) onto a resting heap, with a few grains thrown
+/// sideways: at every step every touching pair is listed, each rebuild's list is the canonical one, and the
+/// trajectories are those of detection at every step, bit for bit. The displacement budgets (and the watched
+/// pairs of the rows) make rebuilds rarer than the uniform `skin / 2` rule would: fewer than one per
+/// `skin / 2` of the fastest grain's fall.
+pub(super) fn budgets_keep_every_contact_listed<E: Subject>(build: impl Fn(Setup) -> E) {
+    let rain = |skin: f64| {
+        let mut g = small_heap();
+        let top = (0..g.n_free).map(|s| g.y[s]).fold(0.0, f64::max);
+        let mut rng = Rng::new(7);
+        for row in 0..3 {
+            let mut x = -4.0;
+            while x < 4.0 {
+                let d = rng.range(0.95, 1.05);
+                g.push(&free(x + 0.5 * d, top + 3.0 + 2.5 * row as f64, d));
+                x += d + rng.range(0.21, 0.6);
+            }
+        }
+        for k in 0..3 {
+            let mut s = free(-6.0 + 6.0 * k as f64, top + 1.5, 1.0);
+            s.velocity = [3.0 - 3.0 * k as f64, 1.0];
+            g.push(&s);
+        }
+        build(setup(g, laws(true), 1e-3, 1.0, skin))
+    };
+    let skin = 0.2;
+    let mut e = rain(skin);
+    let mut reference = rain(0.0);
+    let (mut fastest_fall, mut rebuilds) = (0.0, 0);
+    for step in 0..3_000 {
+        let before = e.detections();
+        let y0: Vec<f64> = e.grains().y.clone();
+        e.step();
+        reference.step();
+        let g = e.grains();
+        fastest_fall += (0..g.n_free)
+            .map(|s| (y0[s] - g.y[s]).abs())
+            .fold(0.0, f64::max);
+        if e.detections() != before {
+            check_list(&e, &format!("rebuild at step {step}"));
+            check_budgets(&e, &format!("rebuild at step {step}"));
+            rebuilds += 1;
+        }
+        let listed = e.listed().pairs.expect("attached");
+        for p in brute_force(g, 0.0) {
+            assert!(
+                listed.binary_search(&p).is_ok(),
+                "step {step}: touching pair {p:?} not listed"
+            );
+        }
+    }
+    assert_same(&reference, &e, "budgets against detection at every step");
+    assert!(e.stats().contacts > 50, "{}", e.stats().contacts);
+    let uniform = fastest_fall / (0.5 * skin);
+    assert!(
+        (rebuilds as f64) < 0.8 * uniform,
+        "{rebuilds} rebuilds, the uniform rule would take about {uniform:.0}"
     );
 }
 
@@ -956,6 +1056,7 @@ macro_rules! engine_contract {
             resting_grain_forces_match_direct_sum,
             removing_substrate_under_a_grain_drops_it,
             detection_runs_only_on_displacement,
+            budgets_keep_every_contact_listed,
         );
     };
     (@each $build:expr; $($test:ident),* $(,)?) => {

@@ -77,7 +77,8 @@ pub struct Setup {
     /// Gravity vector.
     pub gravity: [f64; 2],
     /// Verlet skin: pairs closer than their contact distance plus `skin` are kept between re-detections, and
-    /// detection runs again once any grain has moved more than `skin / 2` since the last one.
+    /// detection runs again once any grain has used up its displacement budget (at least about `skin / 2`,
+    /// more for grains far from others; `engine/verlet.rs`) since the last one.
     pub skin: f64,
 }
 

@@ -1,5 +1,5 @@
 //! The Verlet pair list both engines step: pairs in canonical order with their contact history (structure of
-//! arrays), the skin check that says when to rebuild it, the force loop over it, and the carrying of history
+//! arrays), the displacement budgets that say when to rebuild it, the force loop over it, and the carrying of history
 //! across rebuilds and slot changes. An engine only supplies the candidate pairs of a rebuild: the native
 //! engine from its cell list ([`VerletList::rebuild_sorted`]), the Rapier engine from rapier2d's broad phase
 //! ([`VerletList::rebuild_from_candidates`]).
@@ -9,10 +9,14 @@
 //!   distance `< r_i + r_j + skin` at the rebuild positions, strictly ascending by `(i, j)`. The force loop adds
 //!   the same numbers in the same order however and whenever the list was built, so trajectories depend
 //!   neither on the skin, nor on checkpoint restarts, nor on the engine.
-//! - **Complete.** The list is rebuilt before any free grain is more than `skin / 2` from its position at the
-//!   last rebuild (its anchor), so no pair can have closed a gap of `skin` unseen: every touching pair is
-//!   listed. `moved` bounds the largest displacement from above (a sum of per-step maxima), tightened to the
-//!   exact value whenever it passes `skin / 2`.
+//! - **Complete.** Every touching pair is listed. A rebuild gives each free grain a displacement budget and
+//!   watches some pairs ([`Budgets`]) such that no unlisted pair can close its gap (`≥ skin`) while every
+//!   grain stays within its budget of its position at the rebuild (its anchor) and every watched pair's
+//!   relative displacement stays below its gap; the list is rebuilt before that can fail. A grain far from
+//!   all others (a rain grain in free fall) gets a budget of up to `B` (a quarter diameter), one whose
+//!   nearest unlisted neighbour is at the skin about `skin / 2` (the former uniform rule). `moved` bounds
+//!   the displacement since the last exact measure from above (a sum of per-step maxima); the exact measure
+//!   runs when it passes the least room left (`slack`).
 //! - **History.** `touching[k]` says pair `k` touched at the last force evaluation; its `stride` history values
 //!   are then live, oriented from slot `i` to slot `j`; otherwise they are dead (never read, zeroed when the
 //!   pair starts touching). A pair that stops touching loses its history; one that starts touching is *fresh*
@@ -167,10 +171,17 @@ pub(crate) struct VerletList<F> {
     /// Free grains' positions at the last rebuild, by slot.
     anchor_x: Vec<f64>,
     anchor_y: Vec<f64>,
-    /// Upper bound of the largest displacement since the last rebuild.
+    /// Upper bound of the largest displacement since the last exact measure (or rebuild).
     moved: f64,
+    /// How far the grains may move before the list can be incomplete (see [`Budgets`]).
+    budgets: Budgets,
+    /// Lower bound, at the last exact measure, of the room left under every budget and watched pair:
+    /// `moved` may grow this far before a grain can be over its budget.
+    slack: f64,
     /// Scratch: sort keys of the candidate pairs.
     keys: Vec<u64>,
+    /// Scratch: unlisted candidates within the search gap, with their squared centre distance.
+    near: Vec<(u64, f64)>,
     rebuilds: u64,
     /// The force loop's thread pool (`None`: serial).
     pool: Option<Arc<rayon::ThreadPool>>,
@@ -201,7 +212,10 @@ impl<F: Real> VerletList<F> {
             anchor_x: Vec::new(),
             anchor_y: Vec::new(),
             moved: 0.0,
+            budgets: Budgets::default(),
+            slack: 0.0,
             keys: Vec::new(),
+            near: Vec::new(),
             rebuilds: 0,
             pool: None,
             scratch: Vec::new(),
@@ -249,6 +263,12 @@ impl<F: Real> VerletList<F> {
         self.rebuilds
     }
 
+    /// The displacement budgets of the last rebuild.
+    #[cfg(test)]
+    pub(crate) fn budgets(&self) -> &Budgets {
+        &self.budgets
+    }
+
     /// Whether the contacts are held by id, waiting for a rebuild at the new slots.
     #[cfg(test)]
     pub(crate) fn is_detached(&self) -> bool {
@@ -256,41 +276,67 @@ impl<F: Real> VerletList<F> {
     }
 
     /// Whether the list must be rebuilt before the next force evaluation, given the largest squared
-    /// displacement of this step's drift: detached, or some free grain more than `skin / 2` from its anchor.
+    /// displacement of this step's drift: detached, or some free grain over its budget, or some watched pair
+    /// closer than it may come (see [`Budgets`]).
     #[inline]
     pub(crate) fn needs_rebuild(&mut self, g: &Grains, max_drift2: f64) -> bool {
         if self.by_id.is_some() {
             return true;
         }
         self.moved += max_drift2.sqrt();
-        self.moved > 0.5 * self.skin && self.measure(g)
+        self.moved > self.slack && self.measure(g)
     }
 
-    /// The running bound says a grain may be `skin / 2` away: measure exactly.
+    /// The running bound says a grain may be over its budget: measure exactly. Returns whether some grain is
+    /// over its budget or some watched pair has closed its gap; else records the room left as the new slack.
     #[inline(never)]
     fn measure(&mut self, g: &Grains) -> bool {
-        let mut max2: f64 = 0.0;
-        for s in 0..g.n_free {
-            let (dx, dy) = (g.x[s] - self.anchor_x[s], g.y[s] - self.anchor_y[s]);
-            max2 = max2.max(dx * dx + dy * dy);
+        let n = g.n_free;
+        let (x, y) = (&g.x[..n], &g.y[..n]);
+        let (ax, ay) = (&self.anchor_x[..n], &self.anchor_y[..n]);
+        let b = &self.budgets.b[..n];
+        let mut room = f64::INFINITY;
+        for s in 0..n {
+            let (dx, dy) = (x[s] - ax[s], y[s] - ay[s]);
+            room = room.min(b[s] - (dx * dx + dy * dy).sqrt());
         }
-        self.moved = max2.sqrt();
-        self.moved > 0.5 * self.skin
+        let w = &self.budgets;
+        for k in 0..w.wi.len() {
+            let (i, j) = (w.wi[k] as usize, w.wj[k] as usize);
+            let dx = (x[j] - ax[j]) - (x[i] - ax[i]);
+            let dy = (y[j] - ay[j]) - (y[i] - ay[i]);
+            // Both grains move: the pair's relative displacement grows by up to twice the running bound.
+            room = room.min(0.5 * (w.wgap[k] - (dx * dx + dy * dy).sqrt()));
+        }
+        self.moved = 0.0;
+        self.slack = room;
+        // NaN room (a non-finite position) rebuilds.
+        room.is_nan() || room < 0.0
+    }
+
+    /// The gap below which a rebuild must report an unlisted pair to [`Budgets::note`] at the current grains
+    /// (at least the skin): candidate sources must cover centre distances up to `r_i + r_j + search`.
+    pub(crate) fn search(&self, g: &Grains) -> f64 {
+        Budgets::limits(g, self.skin).2.max(self.skin)
     }
 
     /// Rebuilds the list at the current positions from a source that writes the canonical list itself:
-    /// `fill` appends exactly the pairs of the module docs, in ascending `(i, j)`, to the two (empty) vectors.
+    /// `fill` appends exactly the pairs of the module docs, in ascending `(i, j)`, to the two (empty) vectors,
+    /// and reports every other pair with a free member and a gap below [`Self::search`] to
+    /// [`Budgets::note`], in any order.
     pub(crate) fn rebuild_sorted(
         &mut self,
         g: &Grains,
-        fill: impl FnOnce(&mut Vec<u32>, &mut Vec<u32>),
+        fill: impl FnOnce(&mut Vec<u32>, &mut Vec<u32>, &mut Budgets),
     ) {
         std::mem::swap(&mut self.pairs, &mut self.spare);
         if let Some(by_id) = self.by_id.take() {
             self.spare = self.to_slots(g, &by_id);
         }
         self.pairs.clear();
-        fill(&mut self.pairs.i, &mut self.pairs.j);
+        self.budgets.reset(g, self.skin);
+        fill(&mut self.pairs.i, &mut self.pairs.j, &mut self.budgets);
+        self.budgets.finish();
         debug_assert!(
             (1..self.pairs.len()).all(|k| key(self.pairs.i[k - 1], self.pairs.j[k - 1])
                 < key(self.pairs.i[k], self.pairs.j[k])),
@@ -302,6 +348,7 @@ impl<F: Real> VerletList<F> {
         self.anchor_y.clear();
         self.anchor_y.extend_from_slice(&g.y[..g.n_free]);
         self.moved = 0.0;
+        self.slack = self.budgets.least;
         self.rebuilds += 1;
         self.consts_stale = true;
     }
@@ -314,25 +361,40 @@ impl<F: Real> VerletList<F> {
         candidates: impl IntoIterator<Item = (usize, usize)>,
     ) {
         let skin = self.skin;
+        let search = self.search(g);
         let mut keys = std::mem::take(&mut self.keys);
+        let mut near = std::mem::take(&mut self.near);
         keys.clear();
-        keys.extend(candidates.into_iter().filter_map(|(a, b)| {
+        near.clear();
+        for (a, b) in candidates {
             let (i, j) = if a < b { (a, b) } else { (b, a) };
             // Fixed slots follow the free ones: a fixed `i` is a fixed–fixed pair.
             if i == j || !g.is_free(i) {
-                return None;
+                continue;
             }
             let (dx, dy) = (g.x[j] - g.x[i], g.y[j] - g.y[i]);
-            let reach = g.radius[i] + g.radius[j] + skin;
-            (dx * dx + dy * dy < reach * reach).then(|| key(i as u32, j as u32))
-        }));
+            let d2 = dx * dx + dy * dy;
+            let rr = g.radius[i] + g.radius[j];
+            if d2 < (rr + skin) * (rr + skin) {
+                keys.push(key(i as u32, j as u32));
+            } else if d2 < (rr + search) * (rr + search) {
+                near.push((key(i as u32, j as u32), d2));
+            }
+        }
         keys.sort_unstable();
         keys.dedup();
-        self.rebuild_sorted(g, |i, j| {
+        // Sorted, so that duplicates collapse and watched pairs come in one order whatever Rapier's.
+        near.sort_unstable_by_key(|p| p.0);
+        near.dedup_by_key(|p| p.0);
+        self.rebuild_sorted(g, |i, j, budgets| {
             i.extend(keys.iter().map(|&k| (k >> 32) as u32));
             j.extend(keys.iter().map(|&k| k as u32));
+            for &(k, d2) in &near {
+                budgets.note(g, (k >> 32) as usize, k as u32 as usize, d2.sqrt());
+            }
         });
         self.keys = keys;
+        self.near = near;
     }
 
     /// Contact forces at the current positions: clears the forces, packs the grains ([`GrainHot`]), refreshes
@@ -472,6 +534,138 @@ impl<F: Real> VerletList<F> {
             }
         }
         out.sorted(|_, _| true)
+    }
+}
+
+/// Largest displacement budget `B`, in largest free diameters (and never less than `skin / 2`). The pair search
+/// must then cover gaps up to `2 B` instead of the skin, so its cells widen from `d + skin` to `d + 2 B`;
+/// callgrind of the first 38 600 steps of the L = 50 `fixed` deposition (the rain): uniform `skin / 2` 3120
+/// rebuilds, 6.42e9 instructions; `B` = 0.25 d 1370 rebuilds, 5.86e9; `B` = 0.5 d 1059 rebuilds, 6.19e9
+/// (the search costs more than the rebuilds it saves).
+pub(crate) const BUDGET_DIAMETERS: f64 = 0.25;
+
+/// Split of a pair's gap between its grains: in proportion to their speeds at the rebuild plus this fraction
+/// of the faster speed each.
+const SHARE_FLOOR: f64 = 0.1;
+
+/// Safety margin of every budget and watched gap, relative to the largest reach `r_i + r_j` (no skin): covers
+/// the rounding of the gaps formed at a rebuild and of the kernel's own overlap test (`F` = f32 included).
+const BUDGET_MARGIN: f64 = 1e-5;
+
+/// Per-grain displacement budgets, and watched pairs, set at a rebuild: the list stays complete (every
+/// touching pair listed) as long as every free grain is within its budget `b_i` of its anchor and every
+/// watched pair's relative displacement is below its gap.
+///
+/// For every unlisted pair `(i, j)` (gap `≥ skin` at the rebuild) with a gap below `search = 2 B + ε`:
+/// - `j` fixed: `b_i ≤ gap − ε` (fixed grains never move);
+/// - both free and moving alike (`|u_i − u_j| ≤ max(|u_i|, |u_j|) / 2` at the rebuild, e.g. a rain row
+///   falling in lock step, where budgets would be half the gaps between neighbours in the row): the pair is
+///   *watched*, `|Δ_i − Δ_j| < gap − ε`;
+/// - else `b_i ≤ w_i (gap − ε)`, `b_j ≤ (1 − w_i)(gap − ε)`, the share `w_i` growing with the grain's speed
+///   at the rebuild ([`SHARE_FLOOR`]): a grain falling onto a resting one may close most of the gap.
+///
+/// Every budget is at most `B`, so a pair beyond the search gap (`≥ 2 B + ε`) cannot close it unseen either.
+/// In all cases the distance of an unlisted pair drops by less than `gap − ε`: it cannot touch. `ε`
+/// ([`BUDGET_MARGIN`]) covers the rounding of gaps and of the kernel's overlap test. With skin 0 the
+/// budgets are 0 (a rebuild after every displacement, as documented for the skin).
+///
+/// The budgets only decide *when* to rebuild: the list built is always the canonical one of the module docs
+/// (all pairs with gap `< skin`, ascending), touching pairs are always in it, and non-touching pairs add
+/// nothing, so forces and trajectories do not depend on them, bit for bit. What limits the gain is that a
+/// pair must be listed before it touches: in the rain, with contacts forming every few steps, some rebuild
+/// has to fall in the few steps during which each new pair's gap is below the skin.
+#[derive(Clone, Debug, Default)]
+pub(crate) struct Budgets {
+    /// Budget of each free slot.
+    b: Vec<f64>,
+    /// Watched pairs: lower slot, higher slot, and how far their relative displacement may grow.
+    wi: Vec<u32>,
+    wj: Vec<u32>,
+    wgap: Vec<f64>,
+    /// Largest budget `B`.
+    b_max: f64,
+    /// Safety margin `ε`.
+    eps: f64,
+    /// The least budget (or half watched gap), after [`Self::finish`].
+    least: f64,
+}
+
+impl Budgets {
+    /// `(B, ε, search)` for the grains and skin.
+    fn limits(g: &Grains, skin: f64) -> (f64, f64, f64) {
+        if skin <= 0.0 {
+            return (0.0, 0.0, 0.0);
+        }
+        let r_free = g.radius[..g.n_free].iter().copied().fold(0.0, f64::max);
+        let r_all = g.radius.iter().copied().fold(r_free, f64::max);
+        let b_max = (0.5 * skin).max(BUDGET_DIAMETERS * 2.0 * r_free);
+        let eps = BUDGET_MARGIN * (r_free + r_all);
+        (b_max, eps, 2.0 * b_max + eps)
+    }
+
+    /// Every free grain at budget `B`, no watched pair.
+    fn reset(&mut self, g: &Grains, skin: f64) {
+        let (b_max, eps, _) = Self::limits(g, skin);
+        self.b_max = b_max;
+        self.eps = eps;
+        self.b.clear();
+        self.b.resize(g.n_free, b_max);
+        self.wi.clear();
+        self.wj.clear();
+        self.wgap.clear();
+    }
+
+    /// An unlisted pair of slots `i < j`, `i` free, with centre distance `dist` and a gap below the search
+    /// gap ([`VerletList::search`]): lowers the budgets or watches the pair (see the type docs).
+    #[inline]
+    pub(crate) fn note(&mut self, g: &Grains, i: usize, j: usize, dist: f64) {
+        let allowed = dist - g.radius[i] - g.radius[j] - self.eps;
+        if !g.is_free(j) {
+            self.b[i] = self.b[i].min(allowed);
+            return;
+        }
+        let (ui, uj) = ([g.vx[i], g.vy[i]], [g.vx[j], g.vy[j]]);
+        let (dx, dy) = (uj[0] - ui[0], uj[1] - ui[1]);
+        let (si, sj) = (ui[0].hypot(ui[1]), uj[0].hypot(uj[1]));
+        let fast = si.max(sj);
+        if 2.0 * dx.hypot(dy) <= fast && fast > 0.0 {
+            self.wi.push(i as u32);
+            self.wj.push(j as u32);
+            self.wgap.push(allowed);
+        } else {
+            // The faster grain gets the larger share (a resting grain hardly uses its own); the shares sum to 1.
+            let floor = SHARE_FLOOR * fast;
+            let wi = if fast > 0.0 {
+                (si + floor) / (si + sj + 2.0 * floor)
+            } else {
+                0.5
+            };
+            self.b[i] = self.b[i].min(wi * allowed);
+            self.b[j] = self.b[j].min((1.0 - wi) * allowed);
+        }
+    }
+
+    /// Records the least budget or half watched gap.
+    fn finish(&mut self) {
+        let b = self.b.iter().copied().fold(f64::INFINITY, f64::min);
+        let w = self.wgap.iter().copied().fold(f64::INFINITY, f64::min);
+        self.least = b.min(0.5 * w);
+    }
+
+    /// Budget of each free slot.
+    #[cfg(test)]
+    pub(crate) fn per_grain(&self) -> &[f64] {
+        &self.b
+    }
+
+    /// Watched pairs.
+    #[cfg(test)]
+    pub(crate) fn watched(&self) -> Vec<(u32, u32)> {
+        self.wi
+            .iter()
+            .copied()
+            .zip(self.wj.iter().copied())
+            .collect()
     }
 }
 

@@ -9,6 +9,7 @@
 //! count is therefore capped relative to the number of grains, growing the cell size instead (the search stays
 //! correct, only the candidates per cell grow).
 
+use crate::engine::verlet::Budgets;
 use crate::state::Grains;
 
 /// Relative inflation of the cell size, so that rounding in the cell index never puts two grains closer than
@@ -123,8 +124,17 @@ impl CellList {
 
     /// Writes the Verlet list of the binned grains into `pi`, `pj` (cleared first): every slot pair `i < j`
     /// with `i` free (so never fixed–fixed, since fixed slots follow the free ones) and centre distance
-    /// `< r_i + r_j + skin`, in ascending `(i, j)` order.
-    pub(super) fn pairs(&mut self, g: &Grains, skin: f64, pi: &mut Vec<u32>, pj: &mut Vec<u32>) {
+    /// `< r_i + r_j + skin`, in ascending `(i, j)` order; reports the other such pairs closer than
+    /// `r_i + r_j + search` (`search ≥ skin`, within the binning's cell size) to `budgets`.
+    pub(super) fn pairs(
+        &mut self,
+        g: &Grains,
+        skin: f64,
+        search: f64,
+        pi: &mut Vec<u32>,
+        pj: &mut Vec<u32>,
+        budgets: &mut Budgets,
+    ) {
         pi.clear();
         pj.clear();
         let nx = self.nx;
@@ -145,9 +155,13 @@ impl CellList {
                         continue;
                     }
                     let (dx, dy) = (g.x[js] - xi, g.y[js] - yi);
-                    let reach = ri + g.radius[js] + skin;
-                    if dx * dx + dy * dy < reach * reach {
+                    let d2 = dx * dx + dy * dy;
+                    let rr = ri + g.radius[js];
+                    let (reach, far) = (rr + skin, rr + search);
+                    if d2 < reach * reach {
                         row.push(j);
+                    } else if d2 < far * far {
+                        budgets.note(g, i, js, d2.sqrt());
                     }
                 }
             }

@@ -2,8 +2,9 @@
 //! Verlet list (`engine/verlet.rs`); the speed reference and the cross-check of the Rapier engine.
 //!
 //! A step is `half_kick → drift → predict → detect → forces → half_kick` (MODEL §4, see
-//! [`crate::engine::step`]). *detect* rebuilds the Verlet list when some grain has moved more than `skin / 2`
-//! since the last rebuild: the cell list (`cells.rs`) bins the grains and writes the canonical list directly.
+//! [`crate::engine::step`]). *detect* rebuilds the Verlet list when some grain has used up its displacement
+//! budget since the last rebuild (`engine/verlet.rs`, `Budgets`): the cell list (`cells.rs`) bins the grains,
+//! writes the canonical list directly and reports the nearby unlisted pairs that set the budgets.
 //! After grains are added, removed or restored the list is rebuilt at once (a rebuild costs about one step), so
 //! it is always the list of the current slots.
 
@@ -58,15 +59,16 @@ impl<F: Real> NativeEngine<F> {
         self.verlet.skin()
     }
 
-    /// Detection: the cell list writes the Verlet list at the current positions.
+    /// Detection: the cell list writes the Verlet list, and the displacement budgets, at the current positions.
     fn detect(&mut self) {
         let (g, cells, skin) = (&self.grains, &mut self.cells, self.verlet.skin());
-        self.verlet.rebuild_sorted(g, |i, j| {
+        let search = self.verlet.search(g);
+        self.verlet.rebuild_sorted(g, |i, j, budgets| {
             let r_free = g.radius[..g.n_free].iter().copied().fold(0.0, f64::max);
             let r_all = g.radius.iter().copied().fold(r_free, f64::max);
-            // Every pair has a free member, so no reach exceeds r_free + r_all + skin.
-            cells.bin(g, r_free + r_all + skin);
-            cells.pairs(g, skin, i, j);
+            // Every pair has a free member, so no searched reach exceeds r_free + r_all + search.
+            cells.bin(g, r_free + r_all + search);
+            cells.pairs(g, skin, search, i, j, budgets);
         });
     }
 }

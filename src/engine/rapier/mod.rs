@@ -11,8 +11,9 @@
 //!   positions every step (never from Rapier's f32 manifolds, never one step stale).
 //!
 //! ## Detection
-//! Runs with `prediction = skin` (plus a few f32 ulps of the scene's extent, so that f32 rounding cannot hide
-//! a pair) when some free grain has moved more than `skin / 2` since the last detection, or after grains were
+//! Runs with `prediction` = the Verlet list's search gap (the skin, widened for the displacement budgets of
+//! `engine/verlet.rs`; plus a few f32 ulps of the scene's extent, so that f32 rounding cannot hide a pair)
+//! when some free grain has used up its displacement budget since the last detection, or after grains were
 //! added, removed or restored: then once, at the next step, however many changes came in between (a
 //! detection costs about ten steps here). Rapier's candidates are filtered in f64 to the pairs closer than
 //! `R_i + R_j + skin` and sorted into the canonical order, so the list is a pure function of the f64 positions
@@ -121,11 +122,12 @@ impl RapierEngine {
         (self.world.body_count(), self.world.collider_count())
     }
 
-    /// Prediction distance for Rapier: the skin plus a margin of f32 ulps of the scene's extent, so that every
-    /// pair within `R_i + R_j + skin` in f64 has overlapping f32 AABBs.
+    /// Prediction distance for Rapier: the Verlet list's search gap (the skin, or more for the displacement
+    /// budgets) plus a margin of f32 ulps of the scene's extent, so that every pair within `R_i + R_j +
+    /// search` in f64 has overlapping f32 AABBs.
     fn prediction(&self) -> f32 {
         let g = &self.grains;
-        let skin = self.verlet.skin();
+        let skin = self.verlet.search(g);
         let extent = (0..g.len())
             .map(|s| g.x[s].abs().max(g.y[s].abs()) + g.radius[s])
             .fold(0.0_f64, f64::max);
