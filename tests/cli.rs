@@ -144,11 +144,6 @@ fn run_native_f64_writes_the_documented_outputs() {
 }
 
 #[test]
-fn run_native_f32_writes_the_documented_outputs() {
-    check_run("native", "f32");
-}
-
-#[test]
 fn run_rapier_writes_the_documented_outputs() {
     check_run("rapier", "f64");
 }
@@ -237,11 +232,11 @@ fn bench_json_is_one_object_with_both_engines() {
 
 #[test]
 fn bench_json_one_engine() {
-    let v = bench_json(&["--engine", "native", "--precision", "f32"]);
+    let v = bench_json(&["--engine", "native", "--precision", "f64"]);
     let engines = v["engines"].as_array().unwrap();
     assert_eq!(engines.len(), 1);
     assert_eq!(engines[0]["engine"], "native");
-    assert_eq!(engines[0]["precision"], "f32");
+    assert_eq!(engines[0]["precision"], "f64");
 }
 
 #[test]
@@ -262,18 +257,15 @@ fn usage_errors_exit_2() {
 }
 
 #[test]
-fn bench_refuses_f32_with_rapier() {
-    let o = granpile(&[
-        "bench",
-        "--engine",
-        "rapier",
-        "--precision",
-        "f32",
-        "--json",
-    ]);
+fn bench_refuses_f32() {
+    let o = granpile(&["bench", "--precision", "f32", "--json"]);
     let stderr = String::from_utf8_lossy(&o.stderr);
     assert_eq!(o.status.code(), Some(2));
     assert!(stderr.starts_with("error: --precision: "), "{stderr}");
+    assert!(
+        stderr.contains("f32 was removed") && stderr.contains("docs/SPEED.md"),
+        "{stderr}"
+    );
     assert!(o.stdout.is_empty());
 }
 

@@ -1,6 +1,6 @@
 //! Stable or refused at every extreme (issue #9 items 4–5), each in both engines: stiffness k_n from 1e2 to
 //! 1e6 with the derived dt, μ = 0 and 10, rolling l_c up to 0.5 d, polydispersity 0 and 50 %, impacts up to
-//! 50 √(gd) (the overlap guard, MODEL §5.5), coordinates up to 1e4 d (f64 and the f32 kernel), a grain resting
+//! 50 √(gd) (the overlap guard, MODEL §5.5), coordinates up to 1e4 d, a grain resting
 //! 10⁶ steps on the 0.1 d substrate, one grain alone, 10⁵ grains; the stability bounds of MODEL §4.6 are the
 //! real ones (stable just below, unstable just above); a NaN or an infinity stops a run at once, naming the step,
 //! the grain and the quantity, with the last good state saved.
@@ -352,18 +352,6 @@ fn coordinates_up_to_1e4_d() {
             );
         }
     }
-    // The f32 kernel (native engine) takes separations formed in f64, so its error does not grow with the
-    // coordinates: the same restitution error at 1e4 d as at the origin (measured: 3.7e-8 at both).
-    let (e64, _) = head_on(EngineKind::Native, Precision::F64, &laws, 1.0, [0.0, 0.0]);
-    let (e32, _) = head_on(EngineKind::Native, Precision::F32, &laws, 1.0, [0.0, 0.0]);
-    let (e32far, _) = head_on(EngineKind::Native, Precision::F32, &laws, 1.0, [1e4, 1e4]);
-    println!(
-        "f32 restitution error: {:e} at the origin, {:e} at 1e4 d",
-        (e32 - e64).abs(),
-        (e32far - e64).abs()
-    );
-    assert!((e32 - e64).abs() < 1e-6, "{e32} {e64}");
-    assert!((e32far - e32).abs() < 1e-9, "{e32far} {e32}");
 }
 
 #[test]

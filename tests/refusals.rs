@@ -154,26 +154,41 @@ fn infinite_number() {
     );
 }
 
+/// f32 was removed (docs/SPEED.md, "f32: removed"): the field is named, with why and the fix.
 #[test]
-fn f32_with_rapier_in_the_scenario() {
+fn f32_in_the_scenario() {
     refuse(
         &edit(
             r#""engine": "native","#,
-            r#""engine": "rapier", "precision": "f32","#,
+            r#""engine": "native", "precision": "f32","#,
         ),
         &[],
         "precision",
-        &["native"],
+        &[
+            "f32 was removed",
+            "slower than f64",
+            "docs/SPEED.md",
+            "use \"f64\"",
+        ],
     );
 }
 
 #[test]
-fn f32_with_rapier_from_the_command_line() {
+fn f32_from_the_command_line() {
     refuse(
         BASE,
-        &["--engine", "rapier", "--precision", "f32"],
-        "precision",
-        &["native"],
+        &["--precision", "f32"],
+        "--precision",
+        &["f32 was removed", "docs/SPEED.md"],
+    );
+}
+
+#[test]
+fn deposition_f32_names_the_path() {
+    refuse_deposition(
+        &DEPOSITION.replace(r#""length": 12"#, r#""length": 12, "precision": "f32""#),
+        "deposition.precision",
+        &["f32 was removed", "docs/SPEED.md", "(line 3, column"],
     );
 }
 

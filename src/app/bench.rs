@@ -36,8 +36,6 @@ pub struct BenchOptions {
     pub repeats: usize,
     /// Untimed steps before the first block.
     pub warmup: u64,
-    /// Kernel precision of the native engine (the rapier engine is always f64).
-    pub native_precision: Precision,
 }
 
 impl Default for BenchOptions {
@@ -48,7 +46,6 @@ impl Default for BenchOptions {
             steps: 1000,
             repeats: 3,
             warmup: 10_000,
-            native_precision: Precision::F64,
         }
     }
 }
@@ -253,11 +250,7 @@ pub fn bench(opts: &BenchOptions) -> Result<BenchReport> {
     let scenario = bench_scenario(opts.grains)?;
     let mut engines = Vec::new();
     for &kind in &opts.engines {
-        let precision = match kind {
-            EngineKind::Native => opts.native_precision,
-            EngineKind::Rapier => Precision::F64,
-        };
-        engines.push(bench_engine(&scenario, kind, precision, opts)?);
+        engines.push(bench_engine(&scenario, kind, Precision::F64, opts)?);
     }
     Ok(BenchReport { engines })
 }
@@ -286,10 +279,7 @@ impl fmt::Display for BenchReport {
                 f,
                 "{:<8} {:<9} {:>7} {:>7} {:>7} {:>18.4e} {:>10} {:>10} {:>12}",
                 e.engine.to_string(),
-                match e.precision {
-                    Precision::F64 => "f64",
-                    Precision::F32 => "f32",
-                },
+                e.precision.to_string(),
                 e.grains,
                 e.free_grains,
                 e.steps,

@@ -219,10 +219,7 @@ impl fmt::Display for Summary {
              ({:.3e} particle-steps/s)",
             self.scenario,
             self.engine,
-            match self.precision {
-                Precision::F64 => "f64",
-                Precision::F32 => "f32",
-            },
+            self.precision,
             self.grains,
             self.free_grains,
             self.steps,

@@ -69,8 +69,6 @@ pub struct Row {
 pub struct Integration {
     /// Steps per half period of the fastest mode.
     pub resolution: f64,
-    /// Kernel precision.
-    pub precision: Precision,
     /// Engine.
     pub engine: EngineKind,
     /// k_n.
@@ -79,7 +77,6 @@ pub struct Integration {
 
 const DEFAULT_INTEGRATION: Integration = Integration {
     resolution: 50.0,
-    precision: Precision::F64,
     engine: EngineKind::Native,
     k_n: 1000.0,
 };
@@ -149,17 +146,6 @@ pub fn rows() -> Vec<Row> {
         resolution_row("dt200", "dt: 200 steps per half period (dt ÷4)", 200.0),
         resolution_row("dt25", "dt: 25 steps per half period (dt ×2)", 25.0),
         resolution_row("dt12", "dt: 12.5 steps per half period (dt ×4)", 12.5),
-        Row {
-            name: "f32",
-            knob: "precision",
-            setting: "f32 kernel (native engine)",
-            scenario: json!({"deposition": {"precision": "f32"}}),
-            discharge: None,
-            two_grain: Some(Integration {
-                precision: Precision::F32,
-                ..DEFAULT_INTEGRATION
-            }),
-        },
         Row {
             name: "rapier",
             knob: "engine",
@@ -711,7 +697,6 @@ fn two_grain_laws(k_n: f64) -> LawConfig {
 pub fn two_grain(i: Integration) -> Result<TwoGrain> {
     let reference = Integration {
         resolution: 1000.0,
-        precision: Precision::F64,
         engine: EngineKind::Native,
         k_n: i.k_n,
     };
@@ -772,7 +757,7 @@ fn impacts(i: Integration, phase: f64) -> Result<(f64, f64, f64)> {
         grains.push(&right);
         let mut e = engine::build(
             i.engine,
-            i.precision,
+            Precision::F64,
             Setup {
                 grains,
                 laws: laws.clone(),

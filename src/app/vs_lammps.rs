@@ -192,10 +192,7 @@ pub fn vs_lammps(opts: &BenchOptions, lammps: Option<&Path>) -> Result<VsLammpsR
     std::fs::write(&input, IN_BENCH).map_err(|e| Error::io(&input, e))?;
 
     let mut engines: Vec<(String, Box<dyn Engine>)> = vec![("native f64".into(), first)];
-    for (name, kind, precision) in [
-        ("native f32", EngineKind::Native, Precision::F32),
-        ("rapier f64", EngineKind::Rapier, Precision::F64),
-    ] {
+    for (name, kind, precision) in [("rapier f64", EngineKind::Rapier, Precision::F64)] {
         let mut e = engine::build(
             kind,
             precision,

@@ -1,6 +1,6 @@
 //! The engine contract: what every engine must do, written once as functions generic over the engine and
 //! instantiated for each (native f64, Rapier with either [`Detection`]) by [`engine_contract!`] at the end.
-//! Engine-specific tests stay with their engine (native: cell list, f32; Rapier: its sets, detection variants),
+//! Engine-specific tests stay with their engine (native: cell list; Rapier: its sets, detection variants),
 //! reusing these helpers. Run: `cargo test --release --lib engine::`.
 
 use std::collections::BTreeSet;
@@ -969,7 +969,7 @@ macro_rules! engine_contract {
 }
 
 mod native {
-    engine_contract!(crate::engine::native::NativeEngine::<f64>::new);
+    engine_contract!(crate::engine::native::NativeEngine::new);
 }
 
 mod rapier {

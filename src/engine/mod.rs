@@ -54,15 +54,48 @@ impl fmt::Display for EngineKind {
     }
 }
 
-/// Float type of the native engine's contact kernel and history (state stays f64).
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+/// Float type of the contact kernel and history: f64 only. The f32 kernel was removed (docs/SPEED.md,
+/// "f32: removed"): it was slower than f64 and its force noise kept piles from reaching the equilibrium
+/// thresholds. The field stays so that `"precision": "f64"` keeps reading; `"f32"` is refused with
+/// [`PRECISION_F32_REMOVED`].
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Precision {
     /// f64 everywhere.
     #[default]
     F64,
-    /// f32 kernel on f64 state (separations are formed in f64, then rounded).
-    F32,
+}
+
+/// Why `f32` is refused where a precision is read (scenario fields, `--precision`, checkpoints).
+pub const PRECISION_F32_REMOVED: &str = "f32 was removed: it was slower than f64 (4.59× vs 5.18× LAMMPS) \
+     and f32 piles never reach the equilibrium thresholds (at x ~ 50 d its spacing ~4e-6 d times k_n = 1000 is a \
+     force noise above the 1e-4 threshold); use \"f64\" or leave the field out (docs/SPEED.md, \"f32: removed\")";
+
+impl std::str::FromStr for Precision {
+    type Err = String;
+
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "f64" => Ok(Precision::F64),
+            "f32" => Err(PRECISION_F32_REMOVED.to_string()),
+            other => Err(format!("expected \"f64\", got {other:?}")),
+        }
+    }
+}
+
+impl<'de> Deserialize<'de> for Precision {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        let s = String::deserialize(d)?;
+        s.parse().map_err(serde::de::Error::custom)
+    }
+}
+
+impl fmt::Display for Precision {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(match self {
+            Precision::F64 => "f64",
+        })
+    }
 }
 
 /// Everything an engine needs to start: the initial grains and the physics.
@@ -309,17 +342,17 @@ pub fn build(kind: EngineKind, precision: Precision, setup: Setup) -> Box<dyn En
 }
 
 /// Builds an engine of the given kind; `detection` says how the Rapier engine finds candidate pairs (the
-/// native engine ignores it, as the Rapier engine ignores `precision`: it is always f64).
+/// native engine ignores it; `precision` is f64, the only one).
 pub fn build_with(
     kind: EngineKind,
     precision: Precision,
     detection: Detection,
     setup: Setup,
 ) -> Box<dyn Engine> {
-    match (kind, precision) {
-        (EngineKind::Rapier, _) => Box::new(rapier::RapierEngine::with_detection(setup, detection)),
-        (EngineKind::Native, Precision::F64) => Box::new(native::NativeEngine::<f64>::new(setup)),
-        (EngineKind::Native, Precision::F32) => Box::new(native::NativeEngine::<f32>::new(setup)),
+    let Precision::F64 = precision;
+    match kind {
+        EngineKind::Rapier => Box::new(rapier::RapierEngine::with_detection(setup, detection)),
+        EngineKind::Native => Box::new(native::NativeEngine::new(setup)),
     }
 }
 

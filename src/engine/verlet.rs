@@ -662,13 +662,12 @@ mod parallel_tests {
     use crate::app::bench::bench_scenario;
     use crate::engine::{build, EngineKind, Precision};
 
-    /// 1, 2 and 3 force-loop threads give the same state, bit for bit, on both engines and both precisions.
+    /// 1, 2 and 3 force-loop threads give the same state, bit for bit, on both engines.
     #[test]
     fn thread_count_does_not_change_the_pile() {
         let s = bench_scenario(120).unwrap();
         for (kind, precision) in [
             (EngineKind::Native, Precision::F64),
-            (EngineKind::Native, Precision::F32),
             (EngineKind::Rapier, Precision::F64),
         ] {
             let hashes: Vec<(u64, usize)> = [1, 2, 3]

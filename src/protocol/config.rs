@@ -90,7 +90,7 @@ pub struct DepositionConfig {
     /// Verlet skin passed to the engine, in d; ≥ 0. Default 0.2.
     #[serde(default = "default_skin")]
     pub skin: f64,
-    /// Kernel precision of the native engine: `f64` or `f32`. Default `f64`.
+    /// Kernel precision: `f64`, the only one (`f32` was removed, docs/SPEED.md). Default `f64`.
     #[serde(default)]
     pub precision: Precision,
     /// Overlap, in d, at which a contact_length rolling stiffness is evaluated for the stability bound; > 0.
@@ -474,7 +474,7 @@ pub struct DischargeConfig {
 pub struct EngineOverride {
     /// Engine: `native` or `rapier`. Required.
     pub kind: crate::engine::EngineKind,
-    /// Kernel precision: `f64` or `f32` (native only). Default `f64`.
+    /// Kernel precision: `f64`, the only one (`f32` was removed, docs/SPEED.md). Default `f64`.
     #[serde(default)]
     pub precision: Precision,
 }

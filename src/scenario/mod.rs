@@ -60,7 +60,7 @@ pub struct ScenarioSpec {
     /// Engine: `native` or `rapier`. Default `native` (the faster; both step the same laws).
     #[serde(default = "default_engine")]
     pub engine: EngineKind,
-    /// Kernel precision: `f64` or `f32` (native engine only). Default `f64`.
+    /// Kernel precision: `f64`, the only one (`f32` was removed, docs/SPEED.md). Default `f64`.
     #[serde(default)]
     pub precision: Precision,
     /// Seed of every random draw of the scene (ChaCha8), a whole number ≥ 0. Default 0.
@@ -161,13 +161,6 @@ impl ScenarioSpec {
                      '-', '_' and '.' (not first)",
                     self.name
                 ),
-            ));
-        }
-        if self.engine == EngineKind::Rapier && self.precision == Precision::F32 {
-            return Err(Error::input(
-                "precision",
-                "f32 is available with the native engine only; use \"engine\": \"native\" (or --engine native) \
-                 or \"precision\": \"f64\"",
             ));
         }
         ContactLaws::compile(&self.laws)?;
@@ -403,7 +396,7 @@ mod tests {
             (r#""duration": 1"#, r#""duration": 1, "skin": 1.5"#, "skin"),
             (
                 r#""duration": 1"#,
-                r#""duration": 1, "engine": "rapier", "precision": "f32""#,
+                r#""duration": 1, "precision": "f32""#,
                 "precision",
             ),
             (r#""name": "t""#, r#""name": "../x""#, "name"),

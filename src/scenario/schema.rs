@@ -87,10 +87,11 @@ impl JsonSchema for Precision {
     }
     fn json_schema(_: &mut SchemaGenerator) -> Schema {
         json_schema!({
-            "description": "Float type of the native engine's contact kernel and history: `f64` (default) \
-                or `f32` (native engine only; the state stays f64).",
+            "description": "Float type of the contact kernel and history: `f64`, the only one (`f32` was \
+                removed: slower than f64, and its force noise kept piles from reaching the equilibrium \
+                thresholds; docs/SPEED.md, \"f32: removed\").",
             "type": "string",
-            "enum": ["f64", "f32"]
+            "enum": ["f64"]
         })
     }
 }
@@ -151,7 +152,7 @@ mod tests {
             assert!(engines.contains(&s.as_str().unwrap().to_string()));
         }
         let precisions = names(Precision::json_schema(&mut g).to_value());
-        for p in [Precision::F64, Precision::F32] {
+        for p in [Precision::F64] {
             let s = serde_json::to_value(p).unwrap();
             assert!(precisions.contains(&s.as_str().unwrap().to_string()));
         }

@@ -2,10 +2,10 @@
 
 use clap::Args;
 
-use super::{say, say_json, whole};
+use super::{precision, say, say_json, whole};
 use crate::app::bench::{self, BenchOptions};
 use crate::engine::{EngineKind, Precision};
-use crate::error::{Error, Result};
+use crate::error::Result;
 use crate::scenario::MAX_GRAINS;
 
 /// `granpile bench`.
@@ -27,11 +27,11 @@ pub struct BenchArgs {
     /// as the LAMMPS reference deposition); grains spilling past the substrate are removed meanwhile.
     #[arg(long, default_value_t = 10_000, allow_negative_numbers = true, value_parser = whole(0, u64::MAX))]
     pub warmup: u64,
-    /// Kernel precision of the native engine (the rapier engine is always f64).
-    #[arg(long, value_enum, default_value_t = Precision::F64)]
+    /// Kernel precision: f64, the only one (f32 was removed, docs/SPEED.md "f32: removed").
+    #[arg(long, default_value_t = Precision::F64, value_parser = precision)]
     pub precision: Precision,
     /// Compare with LAMMPS: the settled heap as a LAMMPS data file with bench/lammps/in.bench (laws matched),
-    /// LAMMPS and the native f64, native f32 and rapier engines timed in alternating rounds (`--repeats`
+    /// LAMMPS and the native and rapier engines (f64) timed in alternating rounds (`--repeats`
     /// rounds of `--steps` steps). Run it pinned to one core: `taskset -c 0 granpile bench --vs-lammps`.
     #[arg(long)]
     pub vs_lammps: bool,
@@ -48,12 +48,7 @@ pub struct BenchArgs {
 
 /// Runs `granpile bench`.
 pub fn execute(a: BenchArgs) -> Result<()> {
-    if a.engine == Some(EngineKind::Rapier) && a.precision == Precision::F32 {
-        return Err(Error::input(
-            "--precision",
-            "f32 is available with the native engine only; use --engine native or drop --precision",
-        ));
-    }
+    let Precision::F64 = a.precision;
     crate::engine::set_default_threads(a.threads as usize);
     let opts = BenchOptions {
         engines: match a.engine {
@@ -64,7 +59,6 @@ pub fn execute(a: BenchArgs) -> Result<()> {
         steps: a.steps,
         repeats: a.repeats as usize,
         warmup: a.warmup,
-        native_precision: a.precision,
     };
     if a.vs_lammps {
         let report = crate::app::vs_lammps::vs_lammps(&opts, a.lammps.as_deref())?;

@@ -15,8 +15,8 @@ use granpile_hooks::rolling::{ContactLengthRule, RollingConfig};
 use granpile_hooks::LawConfig;
 
 use super::{
-    cancel_on_signals, check_output, check_picture, frames, precision_name, say, say_json, whole,
-    ProgressArgs, CHECKPOINT,
+    cancel_on_signals, check_output, check_picture, frames, say, say_json, whole, ProgressArgs,
+    CHECKPOINT,
 };
 use crate::check;
 use crate::engine::EngineKind;
@@ -311,7 +311,7 @@ impl fmt::Display for Report<'_> {
             r.seed,
             Rolling(self.0),
             r.engine,
-            precision_name(r.precision),
+            r.precision,
             r.dt
         )?;
         // The rest is the report's own summary (src/protocol/deposit.rs).

@@ -30,7 +30,7 @@ pub mod tradeoff;
 use std::io::Write;
 use std::path::{Path, PathBuf};
 
-use clap::{Args, Parser, Subcommand, ValueEnum};
+use clap::{Args, Parser, Subcommand};
 
 pub use bench::BenchArgs;
 pub use deposit::DepositArgs;
@@ -208,11 +208,10 @@ fn whole(
     }
 }
 
-/// The command-line spelling of a precision (`f64`, `f32`).
-// Belongs as `impl Display for Precision` in src/engine/mod.rs, as `EngineKind` has.
-fn precision_name(p: Precision) -> String {
-    p.to_possible_value()
-        .map_or_else(|| format!("{p:?}"), |v| v.get_name().to_string())
+/// The clap value parser of `--precision`: `f64`; `f32` is refused with why it was removed
+/// ([`crate::engine::PRECISION_F32_REMOVED`]). clap prefixes the flag and exits with code 2.
+fn precision(text: &str) -> std::result::Result<Precision, String> {
+    text.parse()
 }
 
 /// What an output path must be ([`check_output`]).
@@ -391,7 +390,8 @@ mod tests {
             repeats("0").unwrap_err(),
             "must be a whole number from 1 to 1000, got 0"
         );
-        assert_eq!(precision_name(Precision::F32), "f32");
+        assert_eq!(precision("f64"), Ok(Precision::F64));
+        assert!(precision("f32").unwrap_err().contains("docs/SPEED.md"));
     }
 
     #[test]

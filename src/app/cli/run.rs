@@ -5,7 +5,7 @@ use std::path::PathBuf;
 
 use clap::Args;
 
-use super::{cancel_on_signals, check_output, precision_name, say, OutputKind, ProgressArgs};
+use super::{cancel_on_signals, check_output, precision, say, OutputKind, ProgressArgs};
 use crate::app::run::{
     self, RunOptions, Summary, ENERGY_PLOT_FILE, FINAL_PICTURE_FILE, FINAL_STATE_FILE, SERIES_FILE,
     SUMMARY_FILE,
@@ -26,8 +26,8 @@ pub struct RunArgs {
     /// Threads of the force loop (0: all cores). Results are bit-identical whatever the count.
     #[arg(long, default_value_t = 0)]
     pub threads: usize,
-    /// Kernel precision, overriding the scenario's (f32 needs the native engine).
-    #[arg(long, value_enum)]
+    /// Kernel precision, overriding the scenario's: f64, the only one (f32 was removed, docs/SPEED.md).
+    #[arg(long, value_parser = precision)]
     pub precision: Option<Precision>,
     /// Output folder (default `out/<scenario name>`).
     #[arg(long, value_name = "DIR")]
@@ -112,7 +112,7 @@ impl fmt::Display for SummaryText<'_> {
              ({:.3e} particle-steps/s)\nfinal: kinetic energy {:.4e}, {} contacts, max overlap {:.3e}",
             s.scenario,
             s.engine,
-            precision_name(s.precision),
+            s.precision,
             s.grains,
             s.free_grains,
             s.steps,

@@ -9,30 +9,30 @@
 
 mod cells;
 
-use granpile_hooks::{ContactLaws, Real};
+use granpile_hooks::ContactLaws;
 
 use super::{ContactRecord, ContactStats, Engine, EngineKind, GrainId, GrainSpec, Grains, Setup};
 use crate::engine::step::{self, predict, Clock, Predicted, Stages};
 use crate::engine::verlet::VerletList;
 use cells::CellList;
 
-/// The hand-rolled engine, generic over the float type of the contact kernel and history (state stays f64).
-pub struct NativeEngine<F: Real> {
+/// The hand-rolled engine (f64 state, kernel and history).
+pub struct NativeEngine {
     grains: Grains,
     pred: Predicted,
-    laws: ContactLaws<F>,
+    laws: ContactLaws<f64>,
     clock: Clock,
     stats: ContactStats,
-    verlet: VerletList<F>,
+    verlet: VerletList<f64>,
     cells: CellList,
 }
 
-impl<F: Real> NativeEngine<F> {
+impl NativeEngine {
     /// Builds the engine: builds the pair list and computes the initial forces with `Advance { dt: 0 }` (no
     /// history advance; the dashpots see the initial velocities). Contacts found then are ordinary (not fresh)
     /// contacts at the first step. A negative or non-finite skin counts as 0 (detection at every step).
     pub fn new(setup: Setup) -> Self {
-        let laws = setup.laws.to_precision::<F>();
+        let laws = setup.laws;
         let mut e = Self {
             grains: setup.grains,
             pred: Predicted::default(),
@@ -71,7 +71,7 @@ impl<F: Real> NativeEngine<F> {
     }
 }
 
-impl<F: Real> Stages for NativeEngine<F> {
+impl Stages for NativeEngine {
     fn parts(&mut self) -> (&mut Grains, &mut Predicted, &mut Clock) {
         (&mut self.grains, &mut self.pred, &mut self.clock)
     }
@@ -83,7 +83,6 @@ impl<F: Real> Stages for NativeEngine<F> {
     }
 
     fn force_stage(&mut self, dt: f64) {
-        let dt = F::of(dt);
         (self.verlet).forces(
             &mut self.grains,
             &self.pred,
@@ -94,7 +93,7 @@ impl<F: Real> Stages for NativeEngine<F> {
     }
 }
 
-impl<F: Real> Engine for NativeEngine<F> {
+impl Engine for NativeEngine {
     fn kind(&self) -> EngineKind {
         EngineKind::Native
     }

@@ -1,12 +1,12 @@
-//! Tests of what is native only: the cell list, the f32 kernel, the list rebuilt at once after slot changes.
+//! Tests of what is native only: the cell list, the list rebuilt at once after slot changes.
 //! The engine contract ([`crate::engine::contract_tests`]) runs on this engine as well.
 
 use super::*;
 use crate::engine::contract_tests::{
-    self as contract, check_list, laws, random_free, scene, setup, Listed, Rng, Subject,
+    check_list, laws, random_free, scene, setup, Listed, Rng, Subject,
 };
 
-impl<F: Real> Subject for NativeEngine<F> {
+impl Subject for NativeEngine {
     fn listed(&self) -> Listed {
         Listed::of(&self.verlet, &self.grains)
     }
@@ -23,7 +23,7 @@ fn stray_grain_caps_the_grid() {
     let mut rng = Rng::new(5);
     g.push(&random_free(&mut rng, 1.0e9, -3.0e8, 0.0));
     let n = g.len();
-    let mut e = NativeEngine::<f64>::new(setup(g, laws(false), 2e-3, 1.0, 0.2));
+    let mut e = NativeEngine::new(setup(g, laws(false), 2e-3, 1.0, 0.2));
     assert!(e.cells.cells() <= (cells::CELLS_PER_GRAIN * n).max(cells::MIN_CELL_CAP));
     check_list(&e, "stray grain");
     for _ in 0..300 {
@@ -41,7 +41,7 @@ fn non_finite_grains_do_not_break_the_list() {
     g.y[1] = f64::INFINITY;
     g.x[2] = 1e307;
     g.x[3] = -1e307;
-    let mut e = NativeEngine::<f64>::new(setup(g, laws(true), 2e-3, 1.0, 0.2));
+    let mut e = NativeEngine::new(setup(g, laws(true), 2e-3, 1.0, 0.2));
     e.run(50);
     assert_eq!(e.steps(), 50);
     assert!(e.pair_count() > 0);
@@ -51,10 +51,9 @@ fn non_finite_grains_do_not_break_the_list() {
 /// The native engine rebuilds at once after every slot change (the Rapier engine waits for the next step).
 #[test]
 fn the_list_follows_slot_changes_at_once() {
-    let mut e =
-        NativeEngine::<f64>::new(setup(scene(4, 80, 10.0, 0.0), laws(true), 2e-3, 1.0, 0.2));
+    let mut e = NativeEngine::new(setup(scene(4, 80, 10.0, 0.0), laws(true), 2e-3, 1.0, 0.2));
     e.run(500);
-    let at_once = |e: &NativeEngine<f64>, what: &str| {
+    let at_once = |e: &NativeEngine, what: &str| {
         assert!(!e.verlet.is_detached(), "{what}: detached");
         check_list(e, what);
     };
@@ -72,15 +71,4 @@ fn the_list_follows_slot_changes_at_once() {
     e.restore_grains(e.grains().clone());
     at_once(&e, "restore grains");
     assert_eq!(e.contacts(), records);
-}
-
-#[test]
-fn trajectories_do_not_depend_on_the_skin_in_f32() {
-    contract::trajectories_do_not_depend_on_the_skin(NativeEngine::<f32>::new);
-    contract::trajectories_do_not_depend_on_the_skin_for_every_layout(NativeEngine::<f32>::new);
-}
-
-#[test]
-fn head_on_collision_conserves_momentum_in_f32() {
-    contract::head_on_collision_conserves_momentum(NativeEngine::<f32>::new);
 }
