@@ -1,12 +1,17 @@
 //! One pair, evaluated the same way in both engines: geometry at the current positions in f64, relative
 //! motion from the half-step and predicted velocities, the hooks kernel, force accumulation and statistics.
 //!
-//! The kernel reads the grains packed one cache line each ([`GrainHot`], refreshed before every force loop)
+//! The force loop evaluates the pairs in blocks ([`evaluate_pairs`], the hooks' branch-free block kernel);
+//! [`evaluate`] is the same pair on its own. The kernel reads the grains packed one cache line each
+//! ([`GrainHot`], refreshed before every force loop)
 //! and the pair's constants ([`PairConst`], computed when the pair list is rebuilt), and the results go
 //! through a [`ForceSink`]: the same arithmetic in the same order as reading the [`Grains`] columns directly,
 //! so the same bits.
 
-use granpile_hooks::{Advance, ContactGeometry, ContactLaws, Kinematics, Real, RelativeMotion};
+use granpile_hooks::{
+    Advance, ContactGeometry, ContactLaws, HistoryLayout, Kinematics, PairBlock, Real,
+    RelativeMotion, BLOCK,
+};
 
 use super::{ContactStats, CAP_MARGIN};
 use crate::engine::step::Predicted;
@@ -155,6 +160,126 @@ pub fn evaluate<F: Real>(
         sliding: near(r.f_t, r.friction_cap),
         rolling_at_cap: near(r.rolling_moment, r.rolling_cap),
     })
+}
+
+/// The force loop's evaluation: pairs `(i[k], j[k])` with their constants, touching flags and histories
+/// (`layout.len` values per pair), through [`ContactLaws::evaluate_block`] (the branch-free, vectorised
+/// kernel; bit for bit what [`evaluate`] gives each pair). A scalar pass over the pairs forms each pair's
+/// separation from the packed grains (in f64, then rounded to `F`), stores whether it touches (the test of
+/// [`ContactGeometry::from_separation`], the same bits) and, without a branch, appends every touching pair
+/// to the block (lanes are written for every pair and kept only for touching ones); a pair that was not
+/// touching is fresh, with zero history. A full block goes through the kernel, then in pair order each of
+/// its pairs gets its history written back and `emit(k, result)`. Histories of pairs that do not touch are
+/// left alone (dead, never read).
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+pub fn evaluate_pairs<F: Real>(
+    hot: &[GrainHot],
+    consts: &[PairConst<F>],
+    laws: &ContactLaws<F>,
+    layout: HistoryLayout,
+    i: &[u32],
+    j: &[u32],
+    touching: &mut [bool],
+    history: &mut [F],
+    dt: F,
+    mut emit: impl FnMut(usize, PairForce),
+) {
+    let n = i.len();
+    let (j, touching, consts) = (&j[..n], &mut touching[..n], &consts[..n]);
+    let stride = layout.len;
+    let history = &mut history[..n * stride];
+    let near = F::of(1.0 - CAP_MARGIN);
+    let mut b = PairBlock::<F>::default();
+    // Pair index of each lane.
+    let mut index = [0usize; BLOCK];
+    let mut flush = |b: &mut PairBlock<F>, index: &[usize; BLOCK], m: usize, history: &mut [F]| {
+        b.pad(m);
+        laws.evaluate_block(b, dt, near);
+        for l in 0..m {
+            let k = index[l];
+            debug_assert!(b.touching[l]);
+            if let Some(s) = layout.tangential {
+                history[k * stride + s] = b.xi[l];
+            }
+            if let Some(s) = layout.rolling {
+                history[k * stride + s] = b.dr[l];
+            }
+            emit(
+                k,
+                PairForce {
+                    fx: b.fx[l].to_f64(),
+                    fy: b.fy[l].to_f64(),
+                    torque_i: b.torque_i[l].to_f64(),
+                    torque_j: b.torque_j[l].to_f64(),
+                    overlap: b.overlap[l].to_f64(),
+                    sliding: b.sliding[l],
+                    rolling_at_cap: b.rolling_at_cap[l],
+                },
+            );
+        }
+    };
+    // Which pairs touch, in chunks of BLOCK pairs: the cheap test for every pair (the touching flags and
+    // the compacted pair indices), then the block's lanes filled for the touching pairs only.
+    let mut m = 0;
+    let mut cand = [0usize; BLOCK];
+    let mut start = 0;
+    while start < n {
+        let end = (start + BLOCK).min(n);
+        let mut c_n = 0;
+        for k in start..end {
+            let (a, g) = (&hot[i[k] as usize], &hot[j[k] as usize]);
+            let c = &consts[k];
+            let (dx, dy) = (F::of(g.x - a.x), F::of(g.y - a.y));
+            let reach = c.r_i + c.r_j;
+            let d2 = dx * dx + dy * dy;
+            let touches = !((d2 >= reach * reach) | (d2 <= F::zero()));
+            // `fresh` is read from the flag before it is overwritten: keep the old flag in the index's
+            // top bit.
+            cand[c_n] = k | (usize::from(touching[k]) << (usize::BITS - 1));
+            touching[k] = touches;
+            c_n += usize::from(touches);
+        }
+        for &packed in &cand[..c_n] {
+            let live = packed >> (usize::BITS - 1) == 1;
+            let k = packed & (usize::MAX >> 1);
+            let (a, g) = (&hot[i[k] as usize], &hot[j[k] as usize]);
+            let c = &consts[k];
+            b.dx[m] = F::of(g.x - a.x);
+            b.dy[m] = F::of(g.y - a.y);
+            b.r_i[m] = c.r_i;
+            b.r_j[m] = c.r_j;
+            b.gamma_n[m] = c.gamma_n;
+            b.half_dvx[m] = F::of(g.vx - a.vx);
+            b.half_dvy[m] = F::of(g.vy - a.vy);
+            b.half_wi[m] = F::of(a.omega);
+            b.half_wj[m] = F::of(g.omega);
+            b.now_dvx[m] = F::of(g.pvx - a.pvx);
+            b.now_dvy[m] = F::of(g.pvy - a.pvy);
+            b.now_wi[m] = F::of(a.pomega);
+            b.now_wj[m] = F::of(g.pomega);
+            b.fresh[m] = !live;
+            b.touches_fixed[m] = c.touches_fixed;
+            if let Some(s) = layout.tangential {
+                let h = history[k * stride + s];
+                b.xi[m] = if live { h } else { F::zero() };
+            }
+            if let Some(s) = layout.rolling {
+                let h = history[k * stride + s];
+                b.dr[m] = if live { h } else { F::zero() };
+            }
+            index[m] = k;
+            m += 1;
+            if m == BLOCK {
+                flush(&mut b, &index, m, history);
+                m = 0;
+            }
+        }
+        start = end;
+    }
+    if m > 0 {
+        flush(&mut b, &index, m, history);
+    }
 }
 
 /// Where the force loop adds pair results: the grains' force and torque columns (cleared first by the caller),
