@@ -192,18 +192,16 @@ pub fn vs_lammps(opts: &BenchOptions, lammps: Option<&Path>) -> Result<VsLammpsR
     std::fs::write(&input, IN_BENCH).map_err(|e| Error::io(&input, e))?;
 
     let mut engines: Vec<(String, Box<dyn Engine>)> = vec![("native f64".into(), first)];
-    for (name, kind, precision) in [("rapier f64", EngineKind::Rapier, Precision::F64)] {
-        let mut e = engine::build(
-            kind,
-            precision,
-            engine::Setup {
-                grains: settled.clone(),
-                ..setup.clone()
-            },
-        );
-        e.restore_contacts(&contacts);
-        engines.push((name.into(), e));
-    }
+    let mut rapier = engine::build(
+        EngineKind::Rapier,
+        Precision::F64,
+        engine::Setup {
+            grains: settled.clone(),
+            ..setup.clone()
+        },
+    );
+    rapier.restore_contacts(&contacts);
+    engines.push(("rapier f64".into(), rapier));
     let gravity = -setup.gravity[1];
     let mut lammps_rates = Vec::new();
     let mut lammps_atoms = 0;

@@ -152,10 +152,8 @@ mod tests {
             assert!(engines.contains(&s.as_str().unwrap().to_string()));
         }
         let precisions = names(Precision::json_schema(&mut g).to_value());
-        for p in [Precision::F64] {
-            let s = serde_json::to_value(p).unwrap();
-            assert!(precisions.contains(&s.as_str().unwrap().to_string()));
-        }
+        let s = serde_json::to_value(Precision::F64).unwrap();
+        assert_eq!(precisions, vec![s.as_str().unwrap().to_string()]);
         let guard = OverlapGuard::json_schema(&mut g).to_value();
         let fields = serde_json::to_value(OverlapGuard::default()).unwrap();
         let fields = fields.as_object().unwrap();
