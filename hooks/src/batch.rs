@@ -205,7 +205,7 @@ impl<F: Real, const TAN: bool, const ROLL: u8, const RV: bool> LaneKernel<F>
 {
     #[inline(always)]
     fn eval(&self, inp: &LaneIn<F>, xi: &mut F, dr: &mut F, dt: F, near: F) -> LaneOut<F> {
-        lane::<F, TAN, ROLL, RV>(&self.0, inp, xi, dr, dt, near)
+        lane::<F, TAN, ROLL, RV, true>(&self.0, inp, xi, dr, dt, near)
     }
 }
 
@@ -384,15 +384,39 @@ fn sel<F: Copy>(c: bool, a: F, b: F) -> F {
     }
 }
 
+/// `if c { a() } else { b }`: a branch when `BR` (the one-pair lane, where `a` is a rare division), a
+/// select computing both otherwise (the block kernel, which must not branch to vectorise). Same value.
+#[inline(always)]
+fn pick<F: Copy, const BR: bool>(c: bool, a: impl FnOnce() -> F, b: F) -> F {
+    if BR {
+        if c {
+            a()
+        } else {
+            b
+        }
+    } else {
+        sel(c, a(), b)
+    }
+}
+
 /// The slider of [`crate::slider::capped_spring`] with its onset weight `w` (1 when unweighted) and the
 /// weighted law's cap `wcap`: returns (value, at the weighted cap); advances `s`.
 #[inline(always)]
-fn slider<F: Real>(k: F, gamma: F, cap: F, s: &mut F, rate: F, w: F, wcap: F) -> (F, bool) {
+#[allow(clippy::too_many_arguments)]
+fn slider<F: Real, const BR: bool>(
+    k: F,
+    gamma: F,
+    cap: F,
+    s: &mut F,
+    rate: F,
+    w: F,
+    wcap: F,
+) -> (F, bool) {
     let damping = gamma * rate;
     let spring = -k * *s;
     let trial = spring - damping;
     let plain_at_cap = trial.abs() > cap;
-    *s = sel(plain_at_cap, -(cap.copysign(trial) + damping) / k, *s);
+    *s = pick::<F, BR>(plain_at_cap, || -(cap.copysign(trial) + damping) / k, *s);
     let trial = spring - w * damping;
     let at = trial.abs() > wcap;
     (sel(at, wcap.copysign(trial), trial), at)
@@ -401,7 +425,7 @@ fn slider<F: Real>(k: F, gamma: F, cap: F, s: &mut F, rate: F, w: F, wcap: F) ->
 /// One pair of the block kernel (module docs): what [`ContactLaws::evaluate_with_damping`] gives it, bit
 /// for bit, computed without branches on the data; `xi` and `dr` are its histories, advanced in place.
 #[inline(always)]
-fn lane<F: Real, const TAN: bool, const ROLL: u8, const RV: bool>(
+fn lane<F: Real, const TAN: bool, const ROLL: u8, const RV: bool, const BR: bool>(
     p: &Params<F>,
     inp: &LaneIn<F>,
     xi: &mut F,
@@ -435,9 +459,9 @@ fn lane<F: Real, const TAN: bool, const ROLL: u8, const RV: bool>(
 
     // Onset: span and weight (1 when unweighted).
     let weighted = advancing & inp.fresh & p.onset;
-    let tau = sel(v_n < zero, (overlap / -v_n).min(dt), dt);
+    let tau = pick::<F, BR>(weighted & (v_n < zero), || (overlap / -v_n).min(dt), dt);
     let span = sel(advancing, sel(weighted, tau, dt), zero);
-    let w = sel(weighted, half + tau / dt, one);
+    let w = pick::<F, BR>(weighted, || half + tau / dt, one);
 
     // Normal.
     let f_el = p.k_n * overlap;
@@ -452,7 +476,7 @@ fn lane<F: Real, const TAN: bool, const ROLL: u8, const RV: bool>(
         let v_t_now = (inp.now_dvx * t[0] + inp.now_dvy * t[1]) - (nw_i * a_i + nw_j * a_j);
         let mut s = *xi + v_t_half * span;
         let cap = p.mu * f_n;
-        let (value, _) = slider(
+        let (value, _) = slider::<F, BR>(
             p.k_t,
             p.gamma_ratio * gamma_n,
             p.mu * f_n_plain,
@@ -490,7 +514,8 @@ fn lane<F: Real, const TAN: bool, const ROLL: u8, const RV: bool>(
         let dr_in = *dr;
         let mut s = dr_in + (inp.half_wi - inp.half_wj) * span;
         let cap = mu_r * f_el;
-        let (value, _) = slider(k_r, gamma_r, cap, &mut s, inp.now_wi - inp.now_wj, w, cap);
+        let (value, _) =
+            slider::<F, BR>(k_r, gamma_r, cap, &mut s, inp.now_wi - inp.now_wj, w, cap);
         // `fixed_pairs`: the same laws without the rolling moment for contacts with a fixed grain.
         let on = !(p.fixed_without_rolling & inp.touches_fixed);
         *dr = sel(on, s, dr_in);
@@ -537,7 +562,7 @@ fn kernel<F: Real, const TAN: bool, const ROLL: u8, const RV: bool>(
             fresh: b.fresh[k],
             touches_fixed: b.touches_fixed[k],
         };
-        let o = lane::<F, TAN, ROLL, RV>(p, &inp, &mut b.xi[k], &mut b.dr[k], dt, near);
+        let o = lane::<F, TAN, ROLL, RV, false>(p, &inp, &mut b.xi[k], &mut b.dr[k], dt, near);
         b.touching[k] = o.touching;
         b.fx[k] = o.fx;
         b.fy[k] = o.fy;
@@ -673,13 +698,15 @@ mod tests {
         }
     }
 
-    /// Every lane of the block kernel, on both instantiations, gives the one-pair kernel's bits.
+    /// Every lane of the block kernel, on both instantiations, and the lane kernel give the one-pair
+    /// kernel's bits.
     #[test]
     fn the_block_kernel_gives_the_one_pair_kernels_bits() {
         let near = 1.0 - 1e-6;
-        let mut instantiations = vec![false];
+        // Some(avx2): the block kernel; None: the lane kernel.
+        let mut instantiations = vec![Some(false), None];
         if block_kernel_uses_avx2() {
-            instantiations.push(true);
+            instantiations.push(Some(true));
         }
         let mut rng = Rng(0x9e37_79b9_7f4a_7c15);
         for (name, laws) in law_sets() {
@@ -714,11 +741,54 @@ mod tests {
                     b.xi[k] = layout.tangential.map_or(0.0, |s| c.history[s]);
                     b.dr[k] = layout.rolling.map_or(0.0, |s| c.history[s]);
                 }
+                // The one-pair lane kernel (with_lane_kernel, branching on its rare divisions), run on
+                // every lane as a third "instantiation" of the block.
+                struct Lanes<'a>(&'a mut PairBlock<f64>, f64, f64);
+                impl LaneVisitor<f64> for Lanes<'_> {
+                    type Output = ();
+                    fn visit<K: LaneKernel<f64>>(self, kernel: K) {
+                        let Lanes(b, dt, near) = self;
+                        for k in 0..BLOCK {
+                            let inp = LaneIn {
+                                dx: b.dx[k],
+                                dy: b.dy[k],
+                                r_i: b.r_i[k],
+                                r_j: b.r_j[k],
+                                gamma_n: b.gamma_n[k],
+                                half_dvx: b.half_dvx[k],
+                                half_dvy: b.half_dvy[k],
+                                half_wi: b.half_wi[k],
+                                half_wj: b.half_wj[k],
+                                now_dvx: b.now_dvx[k],
+                                now_dvy: b.now_dvy[k],
+                                now_wi: b.now_wi[k],
+                                now_wj: b.now_wj[k],
+                                fresh: b.fresh[k],
+                                touches_fixed: b.touches_fixed[k],
+                            };
+                            let (mut xi, mut dr) = (b.xi[k], b.dr[k]);
+                            let o = kernel.eval(&inp, &mut xi, &mut dr, dt, near);
+                            (b.xi[k], b.dr[k]) = (xi, dr);
+                            b.touching[k] = o.touching;
+                            b.fx[k] = o.fx;
+                            b.fy[k] = o.fy;
+                            b.torque_i[k] = o.torque_i;
+                            b.torque_j[k] = o.torque_j;
+                            b.overlap[k] = o.overlap;
+                            b.sliding[k] = o.sliding;
+                            b.rolling_at_cap[k] = o.rolling_at_cap;
+                        }
+                    }
+                }
                 for &avx2 in &instantiations {
                     let mut out = b.clone();
-                    laws.evaluate_block_on(&mut out, dt, near, avx2);
+                    if avx2 == Some(true) || avx2 == Some(false) {
+                        laws.evaluate_block_on(&mut out, dt, near, avx2 == Some(true));
+                    } else {
+                        laws.with_lane_kernel(Lanes(&mut out, dt, near));
+                    }
                     for (k, c) in cases.iter().enumerate() {
-                        let at = format!("{name}, round {round}, lane {k}, avx2 {avx2}");
+                        let at = format!("{name}, round {round}, lane {k}, kernel {avx2:?}");
                         let Some(g) = ContactGeometry::from_separation(c.dx, c.r[0], c.r[1]) else {
                             assert!(!out.touching[k], "{at}: touching");
                             continue;
@@ -753,7 +823,7 @@ mod tests {
                         if let Some(s) = layout.rolling {
                             assert_eq!(bits(out.dr[k]), bits(h[s]), "{at}: δ_r");
                         }
-                        if !avx2 {
+                        if avx2 == Some(false) {
                             touching += 1;
                             sliding += usize::from(slide);
                             rolling_at_cap += usize::from(roll);

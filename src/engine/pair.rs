@@ -1,16 +1,16 @@
 //! One pair, evaluated the same way in both engines: geometry at the current positions in f64, relative
 //! motion from the half-step and predicted velocities, the hooks kernel, force accumulation and statistics.
 //!
-//! The force loop evaluates the pairs in blocks ([`evaluate_pairs`], the hooks' branch-free block kernel);
-//! [`evaluate`] is the same pair on its own. The kernel reads the grains packed one cache line each
+//! The force loop evaluates the pairs with [`evaluate_pairs`] (the hooks' branch-free lane kernel,
+//! monomorphised per law combination); [`evaluate`] is the same pair through the generic kernel. The kernel reads the grains packed one cache line each
 //! ([`GrainHot`], refreshed before every force loop)
 //! and the pair's constants ([`PairConst`], computed when the pair list is rebuilt), and the results go
 //! through a [`ForceSink`]: the same arithmetic in the same order as reading the [`Grains`] columns directly,
 //! so the same bits.
 
 use granpile_hooks::{
-    Advance, ContactGeometry, ContactLaws, HistoryLayout, Kinematics, PairBlock, Real,
-    RelativeMotion, BLOCK,
+    Advance, ContactGeometry, ContactLaws, HistoryLayout, Kinematics, LaneIn, LaneKernel,
+    LaneVisitor, Real, RelativeMotion,
 };
 
 use super::{ContactStats, CAP_MARGIN};
@@ -163,14 +163,12 @@ pub fn evaluate<F: Real>(
 }
 
 /// The force loop's evaluation: pairs `(i[k], j[k])` with their constants, touching flags and histories
-/// (`layout.len` values per pair), through [`ContactLaws::evaluate_block`] (the branch-free, vectorised
-/// kernel; bit for bit what [`evaluate`] gives each pair). A scalar pass over the pairs forms each pair's
-/// separation from the packed grains (in f64, then rounded to `F`), stores whether it touches (the test of
-/// [`ContactGeometry::from_separation`], the same bits) and, without a branch, appends every touching pair
-/// to the block (lanes are written for every pair and kept only for touching ones); a pair that was not
-/// touching is fresh, with zero history. A full block goes through the kernel, then in pair order each of
-/// its pairs gets its history written back and `emit(k, result)`. Histories of pairs that do not touch are
-/// left alone (dead, never read).
+/// (`layout.len` values per pair), in pair order. Each pair's separation is formed from the packed grains
+/// (in f64, then rounded to `F`) and tested as [`ContactGeometry::from_separation`] does; a touching pair
+/// goes through the law set's [`LaneKernel`] (monomorphised per law combination, chosen once here by
+/// [`ContactLaws::with_lane_kernel`]; branch-free inside, bit for bit what [`evaluate`] gives), its history
+/// is written back and [`Emit::emit`]`(k, result)` is called. A pair that was not touching is fresh, with zero
+/// history; histories of pairs that do not touch are left alone (dead, never read).
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
 pub fn evaluate_pairs<F: Real>(
@@ -183,102 +181,120 @@ pub fn evaluate_pairs<F: Real>(
     touching: &mut [bool],
     history: &mut [F],
     dt: F,
-    mut emit: impl FnMut(usize, PairForce),
+    emit: impl Emit,
 ) {
-    let n = i.len();
-    let (j, touching, consts) = (&j[..n], &mut touching[..n], &consts[..n]);
-    let stride = layout.len;
-    let history = &mut history[..n * stride];
-    let near = F::of(1.0 - CAP_MARGIN);
-    let mut b = PairBlock::<F>::default();
-    // Pair index of each lane.
-    let mut index = [0usize; BLOCK];
-    let mut flush = |b: &mut PairBlock<F>, index: &[usize; BLOCK], m: usize, history: &mut [F]| {
-        b.pad(m);
-        laws.evaluate_block(b, dt, near);
-        for l in 0..m {
-            let k = index[l];
-            debug_assert!(b.touching[l]);
-            if let Some(s) = layout.tangential {
-                history[k * stride + s] = b.xi[l];
-            }
-            if let Some(s) = layout.rolling {
-                history[k * stride + s] = b.dr[l];
-            }
-            emit(
-                k,
-                PairForce {
-                    fx: b.fx[l].to_f64(),
-                    fy: b.fy[l].to_f64(),
-                    torque_i: b.torque_i[l].to_f64(),
-                    torque_j: b.torque_j[l].to_f64(),
-                    overlap: b.overlap[l].to_f64(),
-                    sliding: b.sliding[l],
-                    rolling_at_cap: b.rolling_at_cap[l],
-                },
-            );
-        }
-    };
-    // Which pairs touch, in chunks of BLOCK pairs: the cheap test for every pair (the touching flags and
-    // the compacted pair indices), then the block's lanes filled for the touching pairs only.
-    let mut m = 0;
-    let mut cand = [0usize; BLOCK];
-    let mut start = 0;
-    while start < n {
-        let end = (start + BLOCK).min(n);
-        let mut c_n = 0;
-        for k in start..end {
+    laws.with_lane_kernel(PairLoop {
+        hot,
+        consts,
+        layout,
+        i,
+        j,
+        touching,
+        history,
+        dt,
+        emit,
+    });
+}
+
+/// Where [`evaluate_pairs`] sends the result of each touching pair (a trait rather than a closure, so
+/// that it is inlined into every instantiation of the loop).
+pub trait Emit {
+    /// Pair `k` (index in the slices given) touches, with result `p`.
+    fn emit(&mut self, k: usize, p: PairForce);
+}
+
+/// The loop of [`evaluate_pairs`], run with the law set's kernel.
+struct PairLoop<'a, F, E> {
+    hot: &'a [GrainHot],
+    consts: &'a [PairConst<F>],
+    layout: HistoryLayout,
+    i: &'a [u32],
+    j: &'a [u32],
+    touching: &'a mut [bool],
+    history: &'a mut [F],
+    dt: F,
+    emit: E,
+}
+
+impl<F: Real, E: Emit> LaneVisitor<F> for PairLoop<'_, F, E> {
+    type Output = ();
+
+    #[inline(always)]
+    fn visit<K: LaneKernel<F>>(self, kernel: K) {
+        let PairLoop {
+            hot,
+            consts,
+            layout,
+            i,
+            j,
+            touching,
+            history,
+            dt,
+            mut emit,
+        } = self;
+        let n = i.len();
+        let (j, touching, consts) = (&j[..n], &mut touching[..n], &consts[..n]);
+        let stride = layout.len;
+        let history = &mut history[..n * stride];
+        let near = F::of(1.0 - CAP_MARGIN);
+        for k in 0..n {
             let (a, g) = (&hot[i[k] as usize], &hot[j[k] as usize]);
             let c = &consts[k];
             let (dx, dy) = (F::of(g.x - a.x), F::of(g.y - a.y));
             let reach = c.r_i + c.r_j;
             let d2 = dx * dx + dy * dy;
+            let live = touching[k];
             let touches = !((d2 >= reach * reach) | (d2 <= F::zero()));
-            // `fresh` is read from the flag before it is overwritten: keep the old flag in the index's
-            // top bit.
-            cand[c_n] = k | (usize::from(touching[k]) << (usize::BITS - 1));
             touching[k] = touches;
-            c_n += usize::from(touches);
-        }
-        for &packed in &cand[..c_n] {
-            let live = packed >> (usize::BITS - 1) == 1;
-            let k = packed & (usize::MAX >> 1);
-            let (a, g) = (&hot[i[k] as usize], &hot[j[k] as usize]);
-            let c = &consts[k];
-            b.dx[m] = F::of(g.x - a.x);
-            b.dy[m] = F::of(g.y - a.y);
-            b.r_i[m] = c.r_i;
-            b.r_j[m] = c.r_j;
-            b.gamma_n[m] = c.gamma_n;
-            b.half_dvx[m] = F::of(g.vx - a.vx);
-            b.half_dvy[m] = F::of(g.vy - a.vy);
-            b.half_wi[m] = F::of(a.omega);
-            b.half_wj[m] = F::of(g.omega);
-            b.now_dvx[m] = F::of(g.pvx - a.pvx);
-            b.now_dvy[m] = F::of(g.pvy - a.pvy);
-            b.now_wi[m] = F::of(a.pomega);
-            b.now_wj[m] = F::of(g.pomega);
-            b.fresh[m] = !live;
-            b.touches_fixed[m] = c.touches_fixed;
+            if !touches {
+                continue;
+            }
+            let inp = LaneIn {
+                dx,
+                dy,
+                r_i: c.r_i,
+                r_j: c.r_j,
+                gamma_n: c.gamma_n,
+                half_dvx: F::of(g.vx - a.vx),
+                half_dvy: F::of(g.vy - a.vy),
+                half_wi: F::of(a.omega),
+                half_wj: F::of(g.omega),
+                now_dvx: F::of(g.pvx - a.pvx),
+                now_dvy: F::of(g.pvy - a.pvy),
+                now_wi: F::of(a.pomega),
+                now_wj: F::of(g.pomega),
+                fresh: !live,
+                touches_fixed: c.touches_fixed,
+            };
+            let h = &mut history[k * stride..(k + 1) * stride];
+            let mut xi = match layout.tangential {
+                Some(s) if live => h[s],
+                _ => F::zero(),
+            };
+            let mut dr = match layout.rolling {
+                Some(s) if live => h[s],
+                _ => F::zero(),
+            };
+            let o = kernel.eval(&inp, &mut xi, &mut dr, dt, near);
             if let Some(s) = layout.tangential {
-                let h = history[k * stride + s];
-                b.xi[m] = if live { h } else { F::zero() };
+                h[s] = xi;
             }
             if let Some(s) = layout.rolling {
-                let h = history[k * stride + s];
-                b.dr[m] = if live { h } else { F::zero() };
+                h[s] = dr;
             }
-            index[m] = k;
-            m += 1;
-            if m == BLOCK {
-                flush(&mut b, &index, m, history);
-                m = 0;
-            }
+            emit.emit(
+                k,
+                PairForce {
+                    fx: o.fx.to_f64(),
+                    fy: o.fy.to_f64(),
+                    torque_i: o.torque_i.to_f64(),
+                    torque_j: o.torque_j.to_f64(),
+                    overlap: o.overlap.to_f64(),
+                    sliding: o.sliding,
+                    rolling_at_cap: o.rolling_at_cap,
+                },
+            );
         }
-        start = end;
-    }
-    if m > 0 {
-        flush(&mut b, &index, m, history);
     }
 }
 

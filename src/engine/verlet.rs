@@ -513,19 +513,39 @@ fn accumulate<F: Real>(
         history,
         ..
     } = list;
-    let mut sink = ForceSink::new(g);
-    let (ci, cj) = (&i[..], &j[..]);
+    /// Applies each touching pair at once, in pair order.
+    struct Apply<'a, 'b, F> {
+        sink: ForceSink<'a>,
+        i: &'b [u32],
+        j: &'b [u32],
+        consts: &'b [PairConst<F>],
+        stats: &'b mut ContactStats,
+    }
+    impl<F> pair::Emit for Apply<'_, '_, F> {
+        #[inline(always)]
+        fn emit(&mut self, k: usize, p: PairForce) {
+            let (a, b) = (self.i[k] as usize, self.j[k] as usize);
+            self.sink.apply(a, b, &p, self.consts[k].r_min, self.stats);
+        }
+    }
+    let emit = Apply {
+        sink: ForceSink::new(g),
+        i,
+        j,
+        consts,
+        stats,
+    };
     pair::evaluate_pairs(
         hot,
         consts,
         laws,
         laws.layout(),
-        ci,
-        cj,
+        i,
+        j,
         touching,
         history,
         dt,
-        |k, p| sink.apply(ci[k] as usize, cj[k] as usize, &p, consts[k].r_min, stats),
+        emit,
     );
 }
 
@@ -588,10 +608,16 @@ fn accumulate_par<F: Real>(
         .zip(touching.par_chunks_mut(chunk))
         .zip(i.par_chunks(chunk).zip(j.par_chunks(chunk)))
         .zip(consts.par_chunks(chunk));
+    /// Keeps each touching pair's result for the serial gather.
+    struct Keep<'a>(&'a mut [Option<PairForce>]);
+    impl pair::Emit for Keep<'_> {
+        #[inline(always)]
+        fn emit(&mut self, k: usize, p: PairForce) {
+            self.0[k] = Some(p);
+        }
+    }
     let run = |out: &mut [Option<PairForce>], t, ci, cj, cc, h| {
-        pair::evaluate_pairs(hot, cc, laws, layout, ci, cj, t, h, dt, |k, p| {
-            out[k] = Some(p)
-        })
+        pair::evaluate_pairs(hot, cc, laws, layout, ci, cj, t, h, dt, Keep(out))
     };
     if stride == 0 {
         work.for_each(|(((out, t), (ci, cj)), cc)| run(out, t, ci, cj, cc, &mut []));
