@@ -366,38 +366,6 @@ impl<F: Real> ContactLaws<F> {
         self.fixed_pairs.as_deref()
     }
 
-    /// k_n (for the block kernel, [`crate::batch`]).
-    #[inline(always)]
-    pub(crate) fn k_n(&self) -> F {
-        self.k_n
-    }
-
-    /// Whether the onset correction is on.
-    #[inline(always)]
-    pub(crate) fn onset_correction(&self) -> bool {
-        self.onset_correction
-    }
-
-    /// (μ, k_t, γ_t/γ_n) of the tangential law, if any.
-    #[inline(always)]
-    pub(crate) fn tangential_params(&self) -> Option<(F, F, F)> {
-        self.tangential.map(|t| (t.mu, t.k_t, t.gamma_ratio))
-    }
-
-    /// The rolling law, if any: its contact length and (k_n, μ, γ_r, 1/R_ref, displacement).
-    #[inline(always)]
-    #[allow(clippy::type_complexity)]
-    pub(crate) fn rolling_params(
-        &self,
-    ) -> Option<(ContactLength<F>, (F, F, F, F, RollingDisplacement))> {
-        self.rolling.map(|r| {
-            (
-                r.length,
-                (r.k_n, r.mu, r.gamma_r, r.inv_r_ref, r.displacement),
-            )
-        })
-    }
-
     /// Normal damping coefficient γ_n = 2 ζ sqrt(m_eff k_n) of a pair.
     #[inline(always)]
     pub fn gamma_n(&self, m_eff: F) -> F {

@@ -9,13 +9,11 @@
 //! - [`rolling`]: Jiang rolling resistance, fixed or contact-length dependent l_c (§3.3), configuration, and
 //!   the two options `displacement` (spin or rolling velocity) and `substrate`;
 //! - [`slider`]: the capped spring-dashpot kernel shared by the tangential and rolling laws;
-//! - [`batch`]: the same kernel over a block of pairs, branch-free (vectorised, bit-identical);
 //! - [`law`]: composition, per-contact history layout, and [`law::ContactLaws::evaluate`], the one kernel
 //!   both engines call;
 //! - [`history`]: how each history value transforms when a pair's i and j swap;
 //! - [`stability`]: stability bound of every active mode and the default time step (§4).
 
-pub mod batch;
 pub mod error;
 pub mod geometry;
 pub mod history;
@@ -27,7 +25,6 @@ pub mod slider;
 pub mod stability;
 pub mod tangential;
 
-pub use batch::{LaneIn, LaneKernel, LaneOut, LaneVisitor, PairBlock, BLOCK};
 pub use error::LawError;
 pub use geometry::ContactGeometry;
 pub use law::{

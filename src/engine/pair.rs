@@ -1,17 +1,12 @@
 //! One pair, evaluated the same way in both engines: geometry at the current positions in f64, relative
 //! motion from the half-step and predicted velocities, the hooks kernel, force accumulation and statistics.
 //!
-//! The force loop evaluates the pairs with [`evaluate_pairs`] (the hooks' branch-free lane kernel,
-//! monomorphised per law combination); [`evaluate`] is the same pair through the generic kernel. The kernel reads the grains packed one cache line each
-//! ([`GrainHot`], refreshed before every force loop)
+//! The kernel reads the grains packed one cache line each ([`GrainHot`], refreshed before every force loop)
 //! and the pair's constants ([`PairConst`], computed when the pair list is rebuilt), and the results go
 //! through a [`ForceSink`]: the same arithmetic in the same order as reading the [`Grains`] columns directly,
 //! so the same bits.
 
-use granpile_hooks::{
-    Advance, ContactGeometry, ContactLaws, HistoryLayout, Kinematics, LaneIn, LaneKernel,
-    LaneVisitor, Real, RelativeMotion,
-};
+use granpile_hooks::{Advance, ContactGeometry, ContactLaws, Kinematics, Real, RelativeMotion};
 
 use super::{ContactStats, CAP_MARGIN};
 use crate::engine::step::Predicted;
@@ -160,142 +155,6 @@ pub fn evaluate<F: Real>(
         sliding: near(r.f_t, r.friction_cap),
         rolling_at_cap: near(r.rolling_moment, r.rolling_cap),
     })
-}
-
-/// The force loop's evaluation: pairs `(i[k], j[k])` with their constants, touching flags and histories
-/// (`layout.len` values per pair), in pair order. Each pair's separation is formed from the packed grains
-/// (in f64, then rounded to `F`) and tested as [`ContactGeometry::from_separation`] does; a touching pair
-/// goes through the law set's [`LaneKernel`] (monomorphised per law combination, chosen once here by
-/// [`ContactLaws::with_lane_kernel`]; branch-free inside, bit for bit what [`evaluate`] gives), its history
-/// is written back and [`Emit::emit`]`(k, result)` is called. A pair that was not touching is fresh, with zero
-/// history; histories of pairs that do not touch are left alone (dead, never read).
-#[inline(always)]
-#[allow(clippy::too_many_arguments)]
-pub fn evaluate_pairs<F: Real>(
-    hot: &[GrainHot],
-    consts: &[PairConst<F>],
-    laws: &ContactLaws<F>,
-    layout: HistoryLayout,
-    i: &[u32],
-    j: &[u32],
-    touching: &mut [bool],
-    history: &mut [F],
-    dt: F,
-    emit: impl Emit,
-) {
-    laws.with_lane_kernel(PairLoop {
-        hot,
-        consts,
-        layout,
-        i,
-        j,
-        touching,
-        history,
-        dt,
-        emit,
-    });
-}
-
-/// Where [`evaluate_pairs`] sends the result of each touching pair (a trait rather than a closure, so
-/// that it is inlined into every instantiation of the loop).
-pub trait Emit {
-    /// Pair `k` (index in the slices given) touches, with result `p`.
-    fn emit(&mut self, k: usize, p: PairForce);
-}
-
-/// The loop of [`evaluate_pairs`], run with the law set's kernel.
-struct PairLoop<'a, F, E> {
-    hot: &'a [GrainHot],
-    consts: &'a [PairConst<F>],
-    layout: HistoryLayout,
-    i: &'a [u32],
-    j: &'a [u32],
-    touching: &'a mut [bool],
-    history: &'a mut [F],
-    dt: F,
-    emit: E,
-}
-
-impl<F: Real, E: Emit> LaneVisitor<F> for PairLoop<'_, F, E> {
-    type Output = ();
-
-    #[inline(always)]
-    fn visit<K: LaneKernel<F>>(self, kernel: K) {
-        let PairLoop {
-            hot,
-            consts,
-            layout,
-            i,
-            j,
-            touching,
-            history,
-            dt,
-            mut emit,
-        } = self;
-        let n = i.len();
-        let (j, touching, consts) = (&j[..n], &mut touching[..n], &consts[..n]);
-        let stride = layout.len;
-        let history = &mut history[..n * stride];
-        let near = F::of(1.0 - CAP_MARGIN);
-        for k in 0..n {
-            let (a, g) = (&hot[i[k] as usize], &hot[j[k] as usize]);
-            let c = &consts[k];
-            let (dx, dy) = (F::of(g.x - a.x), F::of(g.y - a.y));
-            let reach = c.r_i + c.r_j;
-            let d2 = dx * dx + dy * dy;
-            let live = touching[k];
-            let touches = !((d2 >= reach * reach) | (d2 <= F::zero()));
-            touching[k] = touches;
-            if !touches {
-                continue;
-            }
-            let inp = LaneIn {
-                dx,
-                dy,
-                r_i: c.r_i,
-                r_j: c.r_j,
-                gamma_n: c.gamma_n,
-                half_dvx: F::of(g.vx - a.vx),
-                half_dvy: F::of(g.vy - a.vy),
-                half_wi: F::of(a.omega),
-                half_wj: F::of(g.omega),
-                now_dvx: F::of(g.pvx - a.pvx),
-                now_dvy: F::of(g.pvy - a.pvy),
-                now_wi: F::of(a.pomega),
-                now_wj: F::of(g.pomega),
-                fresh: !live,
-                touches_fixed: c.touches_fixed,
-            };
-            let h = &mut history[k * stride..(k + 1) * stride];
-            let mut xi = match layout.tangential {
-                Some(s) if live => h[s],
-                _ => F::zero(),
-            };
-            let mut dr = match layout.rolling {
-                Some(s) if live => h[s],
-                _ => F::zero(),
-            };
-            let o = kernel.eval(&inp, &mut xi, &mut dr, dt, near);
-            if let Some(s) = layout.tangential {
-                h[s] = xi;
-            }
-            if let Some(s) = layout.rolling {
-                h[s] = dr;
-            }
-            emit.emit(
-                k,
-                PairForce {
-                    fx: o.fx.to_f64(),
-                    fy: o.fy.to_f64(),
-                    torque_i: o.torque_i.to_f64(),
-                    torque_j: o.torque_j.to_f64(),
-                    overlap: o.overlap.to_f64(),
-                    sliding: o.sliding,
-                    rolling_at_cap: o.rolling_at_cap,
-                },
-            );
-        }
-    }
 }
 
 /// Where the force loop adds pair results: the grains' force and torque columns (cleared first by the caller),

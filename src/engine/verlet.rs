@@ -371,7 +371,13 @@ impl<F: Real> VerletList<F> {
                 return;
             }
         }
-        accumulate(g, hot, consts, laws, list, dt, stats);
+        // Constant strides let the compiler drop the slice arithmetic of the common layouts.
+        match list.stride {
+            0 => accumulate(g, hot, consts, laws, list, dt, stats, 0),
+            1 => accumulate(g, hot, consts, laws, list, dt, stats, 1),
+            2 => accumulate(g, hot, consts, laws, list, dt, stats, 2),
+            s => accumulate(g, hot, consts, laws, list, dt, stats, s),
+        }
     }
 
     /// The touching contacts by grain id, sorted by `(i, j)`.
@@ -494,9 +500,11 @@ fn refresh_consts<F: Real>(
     );
 }
 
-/// The force loop: [`pair::evaluate_pairs`] over every listed pair, each touching pair [`ForceSink::apply`]ed
-/// as it comes, in pair order.
+/// The force loop: [`pair::evaluate`] then [`ForceSink::apply`] over every listed pair in order. A pair that
+/// starts touching is evaluated as fresh, from zero history (zeroing there rather than when a contact ends
+/// measured a few percent faster).
 #[inline(always)]
+#[allow(clippy::too_many_arguments)]
 fn accumulate<F: Real>(
     g: &mut Grains,
     hot: &[GrainHot],
@@ -505,6 +513,7 @@ fn accumulate<F: Real>(
     list: &mut PairList<F>,
     dt: F,
     stats: &mut ContactStats,
+    stride: usize,
 ) {
     let PairList {
         i,
@@ -513,40 +522,50 @@ fn accumulate<F: Real>(
         history,
         ..
     } = list;
-    /// Applies each touching pair at once, in pair order.
-    struct Apply<'a, 'b, F> {
-        sink: ForceSink<'a>,
-        i: &'b [u32],
-        j: &'b [u32],
-        consts: &'b [PairConst<F>],
-        stats: &'b mut ContactStats,
-    }
-    impl<F> pair::Emit for Apply<'_, '_, F> {
-        #[inline(always)]
-        fn emit(&mut self, k: usize, p: PairForce) {
-            let (a, b) = (self.i[k] as usize, self.j[k] as usize);
-            self.sink.apply(a, b, &p, self.consts[k].r_min, self.stats);
+    let mut sink = ForceSink::new(g);
+    let pairs = i
+        .iter()
+        .zip(j.iter())
+        .zip(touching.iter_mut())
+        .zip(consts.iter());
+    if stride == 0 {
+        for (((&i, &j), t), c) in pairs {
+            *t = serial_pair(&mut sink, hot, c, laws, i, j, !*t, &mut [], dt, stats);
+        }
+    } else {
+        for ((((&i, &j), t), c), h) in pairs.zip(history.chunks_exact_mut(stride)) {
+            let fresh = !*t;
+            if fresh {
+                h.fill(F::zero());
+            }
+            *t = serial_pair(&mut sink, hot, c, laws, i, j, fresh, h, dt, stats);
         }
     }
-    let emit = Apply {
-        sink: ForceSink::new(g),
-        i,
-        j,
-        consts,
-        stats,
-    };
-    pair::evaluate_pairs(
-        hot,
-        consts,
-        laws,
-        laws.layout(),
-        i,
-        j,
-        touching,
-        history,
-        dt,
-        emit,
-    );
+}
+
+/// One pair of the serial loop: evaluated and, if touching, applied. Returns whether it touches.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn serial_pair<F: Real>(
+    sink: &mut ForceSink<'_>,
+    hot: &[GrainHot],
+    c: &PairConst<F>,
+    laws: &ContactLaws<F>,
+    i: u32,
+    j: u32,
+    fresh: bool,
+    h: &mut [F],
+    dt: F,
+    stats: &mut ContactStats,
+) -> bool {
+    let (i, j) = (i as usize, j as usize);
+    match pair::evaluate(&hot[i], &hot[j], c, laws, h, fresh, dt) {
+        Some(p) => {
+            sink.apply(i, j, &p, c.r_min, stats);
+            true
+        }
+        None => false,
+    }
 }
 
 /// Fewer pairs than this are evaluated serially even with a pool (the split costs more than it saves).
@@ -602,28 +621,33 @@ fn accumulate_par<F: Real>(
         history,
         ..
     } = list;
-    let layout = laws.layout();
+    let one = |i: u32, j: u32, t: &mut bool, c: &PairConst<F>, h: &mut [F]| {
+        let p = pair::evaluate(&hot[i as usize], &hot[j as usize], c, laws, h, !*t, dt);
+        *t = p.is_some();
+        p
+    };
     let work = scratch
         .par_chunks_mut(chunk)
         .zip(touching.par_chunks_mut(chunk))
         .zip(i.par_chunks(chunk).zip(j.par_chunks(chunk)))
         .zip(consts.par_chunks(chunk));
-    /// Keeps each touching pair's result for the serial gather.
-    struct Keep<'a>(&'a mut [Option<PairForce>]);
-    impl pair::Emit for Keep<'_> {
-        #[inline(always)]
-        fn emit(&mut self, k: usize, p: PairForce) {
-            self.0[k] = Some(p);
-        }
-    }
-    let run = |out: &mut [Option<PairForce>], t, ci, cj, cc, h| {
-        pair::evaluate_pairs(hot, cc, laws, layout, ci, cj, t, h, dt, Keep(out))
-    };
     if stride == 0 {
-        work.for_each(|(((out, t), (ci, cj)), cc)| run(out, t, ci, cj, cc, &mut []));
+        work.for_each(|(((out, t), (ci, cj)), cc)| {
+            for k in 0..out.len() {
+                out[k] = one(ci[k], cj[k], &mut t[k], &cc[k], &mut []);
+            }
+        });
     } else {
-        work.zip(history.par_chunks_mut(chunk * stride))
-            .for_each(|((((out, t), (ci, cj)), cc), h)| run(out, t, ci, cj, cc, h));
+        work.zip(history.par_chunks_mut(chunk * stride)).for_each(
+            |((((out, t), (ci, cj)), cc), hs)| {
+                for (k, h) in hs.chunks_exact_mut(stride).enumerate() {
+                    if !t[k] {
+                        h.fill(F::zero());
+                    }
+                    out[k] = one(ci[k], cj[k], &mut t[k], &cc[k], h);
+                }
+            },
+        );
     }
     let mut sink = ForceSink::new(g);
     for (((p, &a), &b), c) in scratch.iter().zip(i.iter()).zip(j.iter()).zip(consts) {
