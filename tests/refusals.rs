@@ -154,7 +154,8 @@ fn infinite_number() {
     );
 }
 
-/// f32 was removed (docs/SPEED.md, "f32: removed"): the field is named, with why and the fix.
+/// f32 was removed (docs/SPEED.md, "f32: removed"): the field is named, with why and the fix. (In a
+/// deposition scenario the position is where the `deposition` object ends.)
 #[test]
 fn f32_in_the_scenario() {
     refuse(
@@ -188,7 +189,7 @@ fn deposition_f32_names_the_path() {
     refuse_deposition(
         &DEPOSITION.replace(r#""length": 12"#, r#""length": 12, "precision": "f32""#),
         "deposition.precision",
-        &["f32 was removed", "docs/SPEED.md", "(line 3, column"],
+        &["f32 was removed", "docs/SPEED.md", "(line 4, column 3)"],
     );
 }
 
