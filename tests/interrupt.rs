@@ -211,11 +211,9 @@ fn results(dir: &Path) -> Vec<Value> {
     let mut v: Vec<Value> = text
         .lines()
         .map(|l| {
-            let mut v: Value = serde_json::from_str(l).expect("every line is whole JSON");
-            let o = v.as_object_mut().unwrap();
-            o.remove("deposition_wall_s");
-            o.remove("discharge_wall_s");
-            v
+            let v: Value = serde_json::from_str(l).expect("every line is whole JSON");
+            // Wall and CPU times differ between runs; everything else must not.
+            granpile::study::sweep::strip_times(&v)
         })
         .collect();
     v.sort_by_key(|v| v.to_string());
