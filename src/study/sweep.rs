@@ -1596,18 +1596,13 @@ fn ensure_pile(
             return Ok(PileState::Unsettled);
         }
     }
-    let mut deposition = if partial.exists() {
+    // CPU time only for a pile deposited from scratch here (a resumed one's earlier part is not known).
+    let (mut deposition, cpu_start) = if partial.exists() {
         let cp = Checkpoint::load(&partial)?;
         same_scenario(&cp, &partial)?;
-        Deposition::from_checkpoint(&cp)?
+        (Deposition::from_checkpoint(&cp)?, None)
     } else {
-        Deposition::new(&plan.scenario)?
-    };
-    // CPU time only for a pile deposited from scratch here (a resumed one's earlier part is not known).
-    let cpu_start = if partial.exists() {
-        None
-    } else {
-        cpu::thread_cpu_s()
+        (Deposition::new(&plan.scenario)?, cpu::thread_cpu_s())
     };
     let opts = ProtocolOptions {
         checkpoint: Some(partial.clone()),
@@ -1714,36 +1709,23 @@ fn discharge_one(
     let o = match protocol::discharge(cp, width, &plan.discharge, &opts) {
         Ok(o) => o,
         Err(e) if is_run_failure(&e) => {
-            return Ok(DischargeRecord {
-                model: plan.key.model.clone(),
-                rule: plan.key.rule.clone(),
-                variant: plan.key.variant.clone(),
-                length: plan.key.length(),
-                seed: plan.key.seed,
-                width,
-                gap: orifice(&cp.grains, width).gap,
-                h0: Some(height_at_centre(&cp.grains)),
-                h: None,
-                outcome: Outcome::Failed,
-                grains_before: Some(cp.grains.n_free),
-                discharged: None,
-                fell_off_ends: None,
-                engine: plan.discharge.engine.map_or(cp.settings.engine, |o| o.kind),
-                version: VERSION.to_string(),
-                scenario_hash: plan.scenario_hash.clone(),
-                arch: None,
-                simulated_time: None,
-                deposition_wall_s,
-                discharge_wall_s: started.elapsed().as_secs_f64(),
-                deposition_cpu_s,
-                discharge_cpu_s: cpu::since(cpu_start),
-                failure: Some(Failure {
-                    stage: Stage::Discharge,
-                    error: e.to_string(),
-                    step: None,
-                    grains: Vec::new(),
-                }),
-            })
+            // The failed pile's record, with what is known of this pile and this run.
+            let failure = Failure {
+                stage: Stage::Discharge,
+                error: e.to_string(),
+                step: None,
+                grains: Vec::new(),
+            };
+            let mut record = failed_pile_record(plan, width, &failure);
+            record.gap = orifice(&cp.grains, width).gap;
+            record.h0 = Some(height_at_centre(&cp.grains));
+            record.grains_before = Some(cp.grains.n_free);
+            record.engine = plan.discharge.engine.map_or(cp.settings.engine, |o| o.kind);
+            record.deposition_wall_s = deposition_wall_s;
+            record.discharge_wall_s = started.elapsed().as_secs_f64();
+            record.deposition_cpu_s = deposition_cpu_s;
+            record.discharge_cpu_s = cpu::since(cpu_start);
+            return Ok(record);
         }
         Err(e) => return Err(e),
     };
