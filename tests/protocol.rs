@@ -12,7 +12,8 @@ use std::time::Instant;
 use granpile::app::run;
 use granpile::engine::{EngineKind, OverlapGuard};
 use granpile::error::Error;
-use granpile::hooks::ContactLaws;
+use granpile::hooks::rolling::{ContactLengthRule, RollingConfig};
+use granpile::hooks::{ContactLaws, LawConfig};
 use granpile::io::checkpoint::Checkpoint;
 use granpile::protocol::{
     self, DepositionConfig, DepositionEnd, DepositionOutcome, DepositionScenario, DischargeConfig,
@@ -120,27 +121,33 @@ fn both_engines_give_the_same_pile_bit_for_bit() {
     assert_eq!(native.result.discharged, rapier.result.discharged);
 }
 
-/// Rolling resistance lets a pile stand steeper (the paper's premise). Three seeds per model on L = 20
-/// (native engine): every pile with rolling resistance (fixed or contact-length l_c) stands steeper than
-/// every pile without.
+/// Rolling resistance lets a pile stand steeper (the paper's premise). Three seeds per law on L = 20 (native
+/// engine): every pile with a stiff rolling spring (fixed l_c = 0.05 d, or the chord reading of the
+/// contact-length law) stands steeper than every pile without. The default overlap reading is left out: its
+/// k_r = k_n δ² is too soft to hold a slope at this size (MODEL §3.3, docs/STUDY.md).
 #[test]
 fn rolling_resistance_steepens_the_pile() {
     let seeds = [11, 12, 13];
-    let angles = |model: Model| -> Vec<f64> {
+    let angles = |rolling: RollingConfig| -> Vec<f64> {
         seeds
             .iter()
             .map(|&seed| {
-                let out = run(&scene(model, 20.0, EngineKind::Native, seed));
+                let s = scene(Model::None, 20.0, EngineKind::Native, seed);
+                let s = s.edit(|s| s.laws.rolling = rolling.clone()).unwrap();
+                let out = run(&s);
                 assert_eq!(out.report.outcome, DepositionEnd::Equilibrium);
                 out.report.surface.expect("a fit").angle_deg
             })
             .collect()
     };
-    let none = angles(Model::None);
+    let none = angles(RollingConfig::None);
     let steepest_none = none.iter().cloned().fold(f64::MIN, f64::max);
-    for model in [Model::Fixed, Model::ContactLength] {
-        let with = angles(model);
-        eprintln!("angles: none {none:?}, {} {with:?}", model.name());
+    for rolling in [
+        Model::Fixed.laws().rolling,
+        RollingConfig::contact_length(ContactLengthRule::Chord, 0.0),
+    ] {
+        let with = angles(rolling.clone());
+        eprintln!("angles: none {none:?}, {rolling:?} {with:?}");
         let shallowest = with.iter().cloned().fold(f64::MAX, f64::min);
         assert!(shallowest > steepest_none, "{with:?} vs {none:?}");
     }
@@ -298,6 +305,23 @@ fn presets_load_and_match_the_models() {
         }
     }
     assert_eq!(found, 9);
+    // The default reading is the overlap (MODEL §3.3); the chord reading has its own presets.
+    assert_eq!(
+        Model::ContactLength.laws().rolling,
+        RollingConfig::contact_length(ContactLengthRule::Overlap, 0.0)
+    );
+    for length in [25, 50, 100] {
+        let p = dir.join(format!("deposit-contact_length-chord-L{length}.json"));
+        let s = DepositionScenario::load(&p).unwrap();
+        assert_eq!(s.deposition, DepositionConfig::new(length as f64), "{p:?}");
+        let chord = LawConfig {
+            rolling: RollingConfig::contact_length(ContactLengthRule::Chord, 0.0),
+            ..Model::ContactLength.laws()
+        };
+        let (a, b) = (ContactLaws::compile(&s.laws), ContactLaws::compile(&chord));
+        assert_eq!(a.unwrap().summary(), b.unwrap().summary(), "{p:?}");
+        assert_eq!(s.laws.rolling, chord.rolling, "{p:?}");
+    }
     assert_eq!(
         protocol::laws_for_model("contact-length").unwrap(),
         Model::ContactLength.laws()

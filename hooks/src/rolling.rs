@@ -59,7 +59,7 @@ pub enum RollingConfig {
     /// `contact_length`: l_c follows the contact geometry, read by `rule`.
     #[serde(alias = "contact-length")]
     ContactLength {
-        /// How l_c is read off the contact: `chord` or `overlap`. Default `chord`.
+        /// How l_c is read off the contact: `overlap` or `chord`. Default `overlap` (MODEL §3.3).
         #[serde(default)]
         rule: ContactLengthRule,
         /// Rolling damping γ_r: torque −γ_r (ω_i − ω_j), in m_max g d sqrt(d/g); finite, ≥ 0. Default 0 (off,
@@ -290,18 +290,23 @@ impl RollingDisplacement {
     }
 }
 
-/// How a contact-length dependent rolling law measures l_c: `chord` (default) or `overlap`.
+/// How a contact-length dependent rolling law measures l_c: `overlap` (default) or `chord`.
+///
+/// The default is the reading the medium study's evidence supports (MODEL §3.3, docs/STUDY.md): with l_c = δ
+/// the fixed model's l_c = 0.05 d is a deformation of 5% of d shared by every contact, the "extreme" regime the
+/// reference study says it is, and w_t(L) of every model follows w_c + a/L; with the chord, contact-length
+/// piles are steeper than fixed ones and their w_t(L) does not follow that form.
 #[derive(
     Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize, schemars::JsonSchema,
 )]
 #[serde(rename_all = "snake_case")]
 pub enum ContactLengthRule {
-    /// `chord`: the geometric chord of the two overlapping circles (the default: the paper's figure spreads
-    /// the force over the overlap segment).
+    /// `overlap`: the overlap depth, l_c = δ (the default: the reading the study's results support).
     #[default]
-    Chord,
-    /// `overlap`: the overlap depth, l_c = δ (the second reading, for comparison).
     Overlap,
+    /// `chord`: the geometric chord of the two overlapping circles, l_c ≈ 2 sqrt(2 R_eff δ) (the second
+    /// reading, for comparison).
+    Chord,
 }
 
 impl ContactLengthRule {

@@ -242,7 +242,7 @@ pub enum Model {
     None,
     /// `fixed`: l_c = 0.05 d for every contact.
     Fixed,
-    /// `contact_length`: l_c read off each contact (the rule: chord by default).
+    /// `contact_length`: l_c read off each contact (the rule: overlap, l_c = δ, by default; MODEL §3.3).
     #[serde(alias = "contact-length")]
     #[value(name = "contact_length", alias = "contact-length")]
     ContactLength,
@@ -268,7 +268,7 @@ impl Model {
                 Model::None => RollingConfig::None,
                 Model::Fixed => RollingConfig::fixed(0.05, 0.0),
                 Model::ContactLength => {
-                    RollingConfig::contact_length(ContactLengthRule::Chord, 0.0)
+                    RollingConfig::contact_length(ContactLengthRule::default(), 0.0)
                 }
             },
             ..LawConfig::default()

@@ -90,7 +90,7 @@ pub struct SweepConfig {
     /// (`contact-length` is accepted too). Required.
     pub models: Vec<Model>,
     /// Contact-length readings the `contact_length` model is run with, at least one: `chord`, `overlap`.
-    /// Default ["chord"].
+    /// Default ["overlap"] (MODEL §3.3).
     #[serde(default = "default_rules")]
     pub rules: Vec<ContactLengthRule>,
     /// Substrate lengths L, in d; at least one, each > 0 and a whole number of substrate diameters.
@@ -2104,7 +2104,7 @@ mod tests {
         );
         assert_eq!(
             rolling("sds", "contact_length"),
-            RollingConfig::contact_length(ContactLengthRule::Chord, 0.0)
+            RollingConfig::contact_length(ContactLengthRule::Overlap, 0.0)
                 .with_displacement(granpile_hooks::rolling::RollingDisplacement::RollingVelocity)
         );
         let text = serde_json::to_string(&rolling("", "fixed")).unwrap();

@@ -246,8 +246,8 @@ fn describe(s: &LoadedState) -> Described {
 }
 
 /// The rolling-resistance model of a law set: `none`, `fixed` (`fixed l_c = …` off the paper's 0.05),
-/// `contact-length` (`contact-length (overlap)` for the overlap reading), followed by the rolling options that
-/// differ from their defaults (`, rolling_velocity displacement`, `, none on fixed grains`).
+/// `contact-length (overlap)` or `contact-length (chord)` (the reading always named), followed by the rolling
+/// options that differ from their defaults (`, rolling_velocity displacement`, `, none on fixed grains`).
 pub fn model_name(laws: &LawConfig) -> String {
     let name: String = match laws.rolling {
         RollingConfig::None => "none".into(),
@@ -256,7 +256,7 @@ pub fn model_name(laws: &LawConfig) -> String {
         RollingConfig::ContactLength {
             rule: ContactLengthRule::Chord,
             ..
-        } => "contact-length".into(),
+        } => "contact-length (chord)".into(),
         RollingConfig::ContactLength {
             rule: ContactLengthRule::Overlap,
             ..
