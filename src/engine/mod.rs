@@ -10,6 +10,7 @@
 //! *forces* is [`pair::evaluate`] and [`pair::apply`] over the pairs in canonical order (ascending slot pairs), so that the two
 //! engines, and one engine before and after a checkpoint, add the same numbers in the same order.
 
+mod blocks;
 pub mod native;
 pub mod pair;
 pub mod rapier;

@@ -8,6 +8,8 @@
 
 use granpile_hooks::{Advance, ContactGeometry, ContactLaws, Kinematics, Real, RelativeMotion};
 
+use rayon::prelude::*;
+
 use super::{ContactStats, CAP_MARGIN};
 use crate::engine::step::Predicted;
 use crate::state::{GrainId, Grains};
@@ -73,6 +75,39 @@ impl GrainHot {
             pvy: pvy[s],
             pomega: pw[s],
         }));
+    }
+
+    /// [`GrainHot::pack`] over chunks of slots in `pool` (each slot is a copy: the split changes no bit).
+    pub fn pack_par(
+        g: &Grains,
+        pred: &Predicted,
+        out: &mut Vec<GrainHot>,
+        pool: &rayon::ThreadPool,
+    ) {
+        const CHUNK: usize = 4096;
+        out.resize(g.len(), GrainHot::default());
+        pool.install(|| {
+            out.par_chunks_mut(CHUNK).enumerate().for_each(|(c, hot)| {
+                for (k, h) in hot.iter_mut().enumerate() {
+                    *h = GrainHot::of(g, pred, c * CHUNK + k);
+                }
+            })
+        });
+    }
+
+    /// Slot `s` of `g` with its predicted velocities.
+    #[inline(always)]
+    fn of(g: &Grains, pred: &Predicted, s: usize) -> Self {
+        GrainHot {
+            x: g.x[s],
+            y: g.y[s],
+            vx: g.vx[s],
+            vy: g.vy[s],
+            omega: g.omega[s],
+            pvx: pred.vx[s],
+            pvy: pred.vy[s],
+            pomega: pred.omega[s],
+        }
     }
 }
 

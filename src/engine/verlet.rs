@@ -37,9 +37,9 @@ use std::collections::HashMap;
 use std::sync::{Arc, Mutex, OnceLock};
 
 use granpile_hooks::{ContactLaws, HistoryLayout, Real};
-use rayon::prelude::*;
 
-use super::pair::{self, ForceSink, GrainHot, PairConst, PairForce};
+use super::blocks::{accumulate_blocks, Blocks};
+use super::pair::{self, ForceSink, GrainHot, PairConst};
 use super::{ContactRecord, ContactStats};
 use crate::engine::step::{clear_forces, Predicted};
 use crate::state::Grains;
@@ -185,14 +185,14 @@ pub(crate) struct VerletList<F> {
     rebuilds: u64,
     /// The force loop's thread pool (`None`: serial).
     pool: Option<Arc<rayon::ThreadPool>>,
-    /// Scratch of the parallel force loop: the result of every pair, in pair order.
-    scratch: Vec<Option<PairForce>>,
     /// The grains as the kernel reads them, packed before every force loop.
     hot: Vec<GrainHot>,
     /// Per-pair constants of `pairs`, in pair order; recomputed by the first force loop after a rebuild.
     consts: Vec<PairConst<F>>,
     /// `consts` belong to an older list.
     consts_stale: bool,
+    /// The blocks of the parallel force loop ([`accumulate_blocks`]); refreshed when stale.
+    blocks: Blocks,
 }
 
 impl<F: Real> VerletList<F> {
@@ -218,10 +218,10 @@ impl<F: Real> VerletList<F> {
             near: Vec::new(),
             rebuilds: 0,
             pool: None,
-            scratch: Vec::new(),
             hot: Vec::new(),
             consts: Vec::new(),
             consts_stale: true,
+            blocks: Blocks::default(),
         }
         .with_threads(crate::engine::default_threads())
     }
@@ -235,6 +235,11 @@ impl<F: Real> VerletList<F> {
     /// Uses `n` threads in the force loop (0 or 1: serial). The results do not depend on `n`.
     pub(crate) fn set_threads(&mut self, n: usize) {
         self.pool = (n > 1).then(|| pool(n));
+    }
+
+    /// The force loop's pool, which the integration stages share (`None`: serial).
+    pub(crate) fn pool(&self) -> Option<&rayon::ThreadPool> {
+        self.pool.as_deref()
     }
 
     /// Threads of the force loop.
@@ -413,26 +418,29 @@ impl<F: Real> VerletList<F> {
         stats: &mut ContactStats,
     ) {
         debug_assert!(self.by_id.is_none(), "forces on a detached list");
-        clear_forces(g);
         *stats = ContactStats::default();
         if self.consts_stale {
             refresh_consts(g, laws, &self.pairs, &mut self.consts);
+            self.blocks.stale = true;
             self.consts_stale = false;
         }
-        GrainHot::pack(g, pred, &mut self.hot);
-        let (list, hot, consts) = (&mut self.pairs, &self.hot[..], &self.consts[..]);
         // In parallel only from outside any rayon pool (a sweep's tasks already fill the machine) and when
-        // there is enough work to split.
+        // there is enough work to split. The parallel gather writes every slot's sums, so it needs no clearing.
         if let Some(pool) = &self.pool {
-            if list.len() >= PAR_MIN_PAIRS && rayon::current_thread_index().is_none() {
+            if self.pairs.len() >= PAR_MIN_PAIRS && rayon::current_thread_index().is_none() {
+                GrainHot::pack_par(g, pred, &mut self.hot, pool);
+                let (list, hot, consts) = (&mut self.pairs, &self.hot[..], &self.consts[..]);
                 let threads = pool.current_num_threads();
-                let scratch = &mut self.scratch;
+                let blocks = &mut self.blocks;
                 pool.install(|| {
-                    accumulate_par(g, hot, consts, laws, list, dt, stats, threads, scratch)
+                    accumulate_blocks(g, hot, consts, laws, list, dt, stats, blocks, threads)
                 });
                 return;
             }
         }
+        clear_forces(g);
+        GrainHot::pack(g, pred, &mut self.hot);
+        let (list, hot, consts) = (&mut self.pairs, &self.hot[..], &self.consts[..]);
         // Constant strides let the compiler drop the slice arithmetic of the common layouts.
         match list.stride {
             0 => accumulate(g, hot, consts, laws, list, dt, stats, 0),
@@ -784,71 +792,6 @@ fn pool(n: usize) -> Arc<rayon::ThreadPool> {
             )
         })
         .clone()
-}
-
-/// The parallel force loop, bit-identical to [`accumulate`] whatever the thread count: every pair is
-/// evaluated ([`pair::evaluate`], which reads the packed grains only and writes the pair's own history) in
-/// parallel over chunks of the list, its result kept in `scratch`; then the results are added to the grains and
-/// the statistics serially in pair order ([`ForceSink::apply`]), the same additions in the same order as the
-/// serial loop.
-#[allow(clippy::too_many_arguments)]
-fn accumulate_par<F: Real>(
-    g: &mut Grains,
-    hot: &[GrainHot],
-    consts: &[PairConst<F>],
-    laws: &ContactLaws<F>,
-    list: &mut PairList<F>,
-    dt: F,
-    stats: &mut ContactStats,
-    threads: usize,
-    scratch: &mut Vec<Option<PairForce>>,
-) {
-    let n = list.len();
-    let stride = list.stride;
-    scratch.clear();
-    scratch.resize(n, None);
-    let chunk = n.div_ceil(4 * threads).max(256);
-    let PairList {
-        i,
-        j,
-        touching,
-        history,
-        ..
-    } = list;
-    let one = |i: u32, j: u32, t: &mut bool, c: &PairConst<F>, h: &mut [F]| {
-        let p = pair::evaluate(&hot[i as usize], &hot[j as usize], c, laws, h, !*t, dt);
-        *t = p.is_some();
-        p
-    };
-    let work = scratch
-        .par_chunks_mut(chunk)
-        .zip(touching.par_chunks_mut(chunk))
-        .zip(i.par_chunks(chunk).zip(j.par_chunks(chunk)))
-        .zip(consts.par_chunks(chunk));
-    if stride == 0 {
-        work.for_each(|(((out, t), (ci, cj)), cc)| {
-            for k in 0..out.len() {
-                out[k] = one(ci[k], cj[k], &mut t[k], &cc[k], &mut []);
-            }
-        });
-    } else {
-        work.zip(history.par_chunks_mut(chunk * stride)).for_each(
-            |((((out, t), (ci, cj)), cc), hs)| {
-                for (k, h) in hs.chunks_exact_mut(stride).enumerate() {
-                    if !t[k] {
-                        h.fill(F::zero());
-                    }
-                    out[k] = one(ci[k], cj[k], &mut t[k], &cc[k], h);
-                }
-            },
-        );
-    }
-    let mut sink = ForceSink::new(g);
-    for (((p, &a), &b), c) in scratch.iter().zip(i.iter()).zip(j.iter()).zip(consts) {
-        if let Some(p) = p {
-            sink.apply(a as usize, b as usize, p, c.r_min, stats);
-        }
-    }
 }
 
 #[cfg(test)]

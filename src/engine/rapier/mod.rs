@@ -152,8 +152,9 @@ impl RapierEngine {
 }
 
 impl Stages for RapierEngine {
-    fn parts(&mut self) -> (&mut Grains, &mut Predicted, &mut Clock) {
-        (&mut self.grains, &mut self.pred, &mut self.clock)
+    fn parts(&mut self) -> step::Parts<'_> {
+        let pool = self.verlet.pool();
+        (&mut self.grains, &mut self.pred, &mut self.clock, pool)
     }
 
     fn detect_stage(&mut self, max_drift2: f64) {
