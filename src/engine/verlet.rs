@@ -827,4 +827,48 @@ mod parallel_tests {
             );
         }
     }
+
+    /// The statistics too (the force on fixed grains to the bit, the deepest contacts, the counts) are those
+    /// of the serial loop, at every step, for thread counts up to more blocks than the pile has distinct lower
+    /// slots to cut at (empty blocks).
+    #[test]
+    fn thread_count_does_not_change_the_statistics() {
+        let s = bench_scenario(120).unwrap();
+        let mut engines: Vec<_> = [1, 2, 3, 7, 64]
+            .into_iter()
+            .map(|threads| {
+                let mut e = build(
+                    EngineKind::Native,
+                    Precision::F64,
+                    s.prepare().unwrap().setup,
+                );
+                e.set_threads(threads);
+                e
+            })
+            .collect();
+        let mut touching = 0;
+        for step in 0..1500 {
+            for e in &mut engines {
+                e.run(1);
+            }
+            let serial = engines[0].stats().clone();
+            touching = touching.max(serial.contacts);
+            for e in &engines[1..] {
+                let st = e.stats();
+                assert_eq!(st, &serial, "step {step}, {} threads", e.threads());
+                assert_eq!(
+                    st.force_on_fixed.map(f64::to_bits),
+                    serial.force_on_fixed.map(f64::to_bits)
+                );
+                assert_eq!(
+                    st.deepest_free.fraction.to_bits(),
+                    serial.deepest_free.fraction.to_bits()
+                );
+            }
+        }
+        assert!(
+            touching > 50,
+            "a pile, not a lattice in flight: {touching} contacts"
+        );
+    }
 }
