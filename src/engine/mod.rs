@@ -326,7 +326,8 @@ pub fn default_threads() -> usize {
 }
 
 /// Sets the force-loop threads of every engine built from now on (0: all cores; 1: serial, the library
-/// default). The force loop evaluates the pairs in parallel and adds their results in pair order, so the
+/// default). The force loop runs over blocks of slots, each summing its grains' forces in the serial loop's
+/// order, and the integration stages over chunks of grains (`engine/blocks.rs`, `engine/step.rs`), so the
 /// results are bit-identical whatever the count. An engine stepped inside a rayon task (the sweep's, which
 /// already runs one task per core) stays serial.
 pub fn set_default_threads(n: usize) {

@@ -425,7 +425,7 @@ impl<F: Real> VerletList<F> {
             self.consts_stale = false;
         }
         // In parallel only from outside any rayon pool (a sweep's tasks already fill the machine) and when
-        // there is enough work to split. The parallel gather writes every slot's sums, so it needs no clearing.
+        // there is enough work to split. The block loop writes every slot's sums, so it needs no clearing.
         if let Some(pool) = &self.pool {
             if self.pairs.len() >= PAR_MIN_PAIRS && rayon::current_thread_index().is_none() {
                 GrainHot::pack_par(g, pred, &mut self.hot, pool);
