@@ -17,7 +17,7 @@ use std::time::Instant;
 use rayon::prelude::*;
 
 use crate::engine::StageTimes;
-use crate::state::Grains;
+use crate::state::{Grains, Loads};
 
 /// Time step, gravity, simulated time, steps taken and wall time per stage.
 #[derive(Clone, Debug, Default)]
@@ -134,18 +134,29 @@ struct Accel<'a> {
 }
 
 impl<'a> Accel<'a> {
-    /// The columns of the first `n` grains.
+    /// The columns of the first `n` grains of `g`.
     fn of(g: &'a Grains, n: usize) -> Self {
+        let Grains {
+            fx,
+            fy,
+            torque,
+            inv_mass,
+            inv_inertia,
+            loads,
+            ..
+        } = g;
+        Self::columns([fx, fy, torque, inv_mass, inv_inertia], loads.as_ref(), n)
+    }
+
+    /// The first `n` entries of the force, torque and inverse-inertia columns (in that order) and the loads.
+    fn columns(c: [&'a [f64]; 5], loads: Option<&'a Loads>, n: usize) -> Self {
         Self {
-            fx: &g.fx[..n],
-            fy: &g.fy[..n],
-            torque: &g.torque[..n],
-            inv_m: &g.inv_mass[..n],
-            inv_i: &g.inv_inertia[..n],
-            loads: g
-                .loads
-                .as_ref()
-                .map(|l| [&l.fx[..n], &l.fy[..n], &l.torque[..n]]),
+            fx: &c[0][..n],
+            fy: &c[1][..n],
+            torque: &c[2][..n],
+            inv_m: &c[3][..n],
+            inv_i: &c[4][..n],
+            loads: loads.map(|l| [&l.fx[..n], &l.fy[..n], &l.torque[..n]]),
         }
     }
 
@@ -162,8 +173,9 @@ impl<'a> Accel<'a> {
         }
     }
 
-    /// out = base + h (F/m + g), out_ω = base_ω + h τ/I over these grains (`out` may alias `base` through
-    /// `kick`); the same expression, hence the same bits, in the serial and the parallel loops.
+    /// Calls `each(i, h (F/m + g)_x, h (F/m + g)_y, h τ/I)` for every grain `i` of the range (F, τ with the
+    /// loads): one expression for the kick and the prediction, hence the same bits in the serial and the
+    /// parallel loops.
     #[inline(always)]
     fn apply(self, h: f64, gravity: [f64; 2], mut each: impl FnMut(usize, f64, f64, f64)) {
         let n = self.fx.len();
@@ -211,18 +223,21 @@ pub fn half_kick_on(
 ) -> bool {
     let (h, n) = (0.5 * dt, g.n_free);
     let pool = usable(pool, n);
-    let acc = Accel {
-        fx: &g.fx[..n],
-        fy: &g.fy[..n],
-        torque: &g.torque[..n],
-        inv_m: &g.inv_mass[..n],
-        inv_i: &g.inv_inertia[..n],
-        loads: g
-            .loads
-            .as_ref()
-            .map(|l| [&l.fx[..n], &l.fy[..n], &l.torque[..n]]),
-    };
-    let (vx, vy, omega) = (&mut g.vx[..n], &mut g.vy[..n], &mut g.omega[..n]);
+    // Split borrows: the velocities are written, the forces and inverse inertias read.
+    let Grains {
+        vx,
+        vy,
+        omega,
+        fx,
+        fy,
+        torque,
+        inv_mass,
+        inv_inertia,
+        loads,
+        ..
+    } = g;
+    let acc = Accel::columns([fx, fy, torque, inv_mass, inv_inertia], loads.as_ref(), n);
+    let (vx, vy, omega) = (&mut vx[..n], &mut vy[..n], &mut omega[..n]);
     // v_x + v_y + ω is finite iff all three are (short of an overflow near 1e308); reading only.
     let kick = |acc: Accel, vx: &mut [f64], vy: &mut [f64], omega: &mut [f64]| {
         let mut moved = true;
