@@ -12,9 +12,11 @@
 //! 3. **discharges**: ⟨h/h0⟩(w) over the common widths and w_t with its bootstrap error (`study::analyze`).
 //!
 //! A difference is *resolved* when it exceeds twice its standard error (the row's and the reference's
-//! combined); otherwise the table says it is within the sampling spread. Cost is the wall time of a pile and
+//! combined); otherwise the table says it is within the sampling spread. Cost is the time of a pile and
 //! of a discharge (medians over the row's tasks, each task single-threaded) and the speed-up of the row's
-//! whole work (every pile and its coarse-width discharges) over the reference's.
+//! whole work (every pile and its coarse-width discharges) over the reference's. Times are the CPU time of each
+//! task on its sweep thread (the sweep records it), so the costs do not depend on what else the machine runs;
+//! wall time stands in only for a task without a recorded CPU time (a pile resumed from a partial checkpoint).
 
 use std::collections::BTreeMap;
 use std::fmt;
@@ -337,13 +339,15 @@ pub struct PileStats {
     pub angle: Option<Estimate>,
     /// Mean contacts per free grain of the pile (substrate contacts included).
     pub coordination: Estimate,
-    /// Median wall time of a deposition, s.
+    /// Median CPU time of a deposition, s (module docs).
     pub deposition_s: f64,
-    /// Median wall time of a discharge, s.
+    /// Median CPU time of a discharge, s.
     pub discharge_s: f64,
-    /// Wall time of every pile and its coarse-width discharges, s.
+    /// CPU time of every pile and its coarse-width discharges, s.
     pub work_s: f64,
-    /// Deposition steps per wall second (median).
+    /// CPU time of every pile and all its discharges (refined widths included), s.
+    pub total_s: f64,
+    /// Deposition steps per CPU second (median).
     pub steps_per_s: f64,
     /// Steps of a deposition (median): the cost free of the machine's load.
     pub steps: f64,
@@ -403,8 +407,10 @@ pub struct TradeoffReport {
     pub seeds: usize,
     /// Rows, the reference first.
     pub rows: Vec<RowResult>,
-    /// Wall time of the whole command, s.
+    /// Wall time of this invocation, s (of a rerun that only regenerates the report: seconds).
     pub wall_s: f64,
+    /// CPU time of all the measurement's piles and discharges, s, whichever invocation ran them.
+    pub cpu_s: f64,
     /// Worker threads.
     pub jobs: usize,
 }
@@ -440,6 +446,7 @@ pub fn tradeoff(opts: &TradeoffOptions) -> Result<TradeoffReport> {
     let results = dir.join(sweep::RESULTS_FILE);
     let data = study::results::load(std::slice::from_ref(&results))?;
     let analysis = study::analyze(&data, &AnalysisOptions::default());
+    let pile_records = sweep::pile_records(&dir)?;
 
     let mut two_grain_cache: BTreeMap<String, TwoGrain> = BTreeMap::new();
     let mut out = Vec::new();
@@ -457,7 +464,15 @@ pub fn tradeoff(opts: &TradeoffOptions) -> Result<TradeoffReport> {
             }
             None => None,
         };
-        let piles = pile_stats(&dir, &data.records, row.name, length, &seeds, &coarse)?;
+        let piles = pile_stats(
+            &dir,
+            &data.records,
+            &pile_records,
+            row.name,
+            length,
+            &seeds,
+            &coarse,
+        )?;
         let model = analysis.models.iter().find(|m| m.variant == row.name);
         let la = model.and_then(|m| m.lengths.iter().find(|l| l.length == length));
         let w_t = la
@@ -499,8 +514,9 @@ pub fn tradeoff(opts: &TradeoffOptions) -> Result<TradeoffReport> {
         ),
         length,
         seeds: seeds.len(),
-        rows: out,
         wall_s: t0.elapsed().as_secs_f64(),
+        cpu_s: out.iter().map(|r| r.piles.total_s).sum(),
+        rows: out,
         jobs: opts.jobs,
     };
     write_json(&opts.out.join("tradeoff.json"), &report)?;
@@ -554,10 +570,11 @@ fn deltas(r: &RowResult, reference: &RowResult) -> Deltas {
 }
 
 /// The pile level of one row: records of `depositions.jsonl` and `piles/*.json`, coordination from the
-/// checkpoints, costs from both.
+/// checkpoints, costs from both (CPU times, module docs).
 fn pile_stats(
     dir: &Path,
     records: &[study::Record],
+    piles: &[sweep::PileRecord],
     variant: &str,
     length: f64,
     seeds: &[u64],
@@ -586,11 +603,15 @@ fn pile_stats(
         {
             angle.push(a);
         }
-        if let (Some(w), Some(s)) = (num("wall_time_s"), num("steps")) {
-            dep_s.push(w);
+        let cpu = piles
+            .iter()
+            .find(|p| p.variant == variant && p.seed == seed && p.length == length)
+            .and_then(|p| p.cpu_s);
+        if let (Some(t), Some(s)) = (cpu.or(num("wall_time_s")), num("steps")) {
+            dep_s.push(t);
             steps.push(s);
-            if w > 0.0 {
-                steps_per_s.push(s / w);
+            if t > 0.0 {
+                steps_per_s.push(s / t);
             }
         }
         if rep.get("outcome").and_then(Value::as_str) != Some("equilibrium") {
@@ -601,11 +622,12 @@ fn pile_stats(
         z.push(coordination(&cp.grains));
     }
     let mine: Vec<&study::Record> = records.iter().filter(|r| r.variant == variant).collect();
-    let dis_s: Vec<f64> = mine.iter().filter_map(|r| r.discharge_wall_s).collect();
+    let cost = |r: &&study::Record| r.discharge_cpu_s.or(r.discharge_wall_s);
+    let dis_s: Vec<f64> = mine.iter().filter_map(cost).collect();
     let coarse_dis: f64 = mine
         .iter()
         .filter(|r| coarse.iter().any(|c| (c - r.width).abs() < 1e-9))
-        .filter_map(|r| r.discharge_wall_s)
+        .filter_map(cost)
         .sum();
     let missing = |what: &str| {
         Error::input(
@@ -628,6 +650,7 @@ fn pile_stats(
         deposition_s: median(&dep_s),
         discharge_s: median(&dis_s),
         work_s: dep_s.iter().sum::<f64>() + coarse_dis,
+        total_s: dep_s.iter().sum::<f64>() + dis_s.iter().sum::<f64>(),
         steps_per_s: median(&steps_per_s),
         steps: median(&steps),
         unsettled,
@@ -867,7 +890,7 @@ mod plot {
                     .map_err(e)?;
                 chart
                     .configure_mesh()
-                    .x_desc("speed-up over the reference (accurate)")
+                    .x_desc("speed-up in CPU time over the reference (accurate)")
                     .y_desc(label)
                     .label_style(("sans-serif", 13))
                     .draw()
@@ -922,20 +945,27 @@ impl fmt::Display for TradeoffReport {
         writeln!(f, "# Speed against accuracy (`{}`)\n", self.command)?;
         writeln!(
             f,
-            "Generated by `{}` ({} worker threads, {:.0} s wall). Every row changes one knob from the MODEL \
+            "Generated by `{}` ({} worker thread{}; the piles and discharges took {:.1} CPU-hours; this \
+             invocation {:.0} s wall). Every row changes one knob from the MODEL \
              defaults (or applies a fidelity preset, MODEL §4.8) and is compared with the reference row, \
              `{REFERENCE}`. Piles: the fixed model at L = {} d, seeds 1–{}, the same seeds in every row. A \
              difference is shown as Δ ± its standard error and marked *(within spread)* unless it exceeds \
-             twice that error: the seed-to-seed spread is the yardstick. Steps are free of the machine's \
-             load; wall times are not (each task runs on one thread, beside whatever else the machine \
-             runs), so read the speed-up with the steps beside it.\n",
-            self.command, self.jobs, self.wall_s, self.length, self.seeds
+             twice that error: the seed-to-seed spread is the yardstick. Costs are CPU seconds of each task \
+             on its (single) sweep thread, so they do not depend on what else the machine runs; the steps \
+             beside them are the cost in simulation work.\n",
+            self.command,
+            self.jobs,
+            if self.jobs == 1 { "" } else { "s" },
+            self.cpu_s / 3600.0,
+            self.wall_s,
+            self.length,
+            self.seeds
         )?;
         writeln!(f, "## Cost\n")?;
         writeln!(
             f,
-            "| row | knob | setting | deposition steps (median) | deposition (s, median) | discharge (s, median) | \
-             steps/s | speed-up (wall) |"
+            "| row | knob | setting | deposition steps (median) | deposition (CPU s, median) | discharge (CPU s, median) | \
+             steps per CPU s | speed-up (CPU) |"
         )?;
         writeln!(f, "|---|---|---|---|---|---|---|---|")?;
         for r in &self.rows {

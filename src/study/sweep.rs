@@ -936,35 +936,40 @@ pub fn result_files(dir: &Path) -> Result<Vec<PathBuf>> {
     Ok(files)
 }
 
-/// Piles recorded in any `depositions*.jsonl` of `dir` whose deposition did not reach equilibrium.
-fn unsettled_piles(dir: &Path) -> Result<BTreeSet<PileKey>> {
-    let mut out = BTreeSet::new();
+/// Every pile line of the `depositions*.jsonl` files in `dir` (none for a missing folder; lines that do not
+/// parse, such as a torn last line, are skipped).
+pub fn pile_records(dir: &Path) -> Result<Vec<PileRecord>> {
+    let mut out = Vec::new();
     let Ok(entries) = fs::read_dir(dir) else {
         return Ok(out);
     };
+    let mut files = Vec::new();
     for e in entries {
         let p = e.map_err(|e| Error::io(dir, e))?.path();
         let name = p.file_name().and_then(|n| n.to_str()).unwrap_or("");
-        if !(name.starts_with("depositions") && name.ends_with(".jsonl")) {
-            continue;
-        }
-        let text = fs::read_to_string(&p).map_err(|e| Error::io(&p, e))?;
-        for line in text.lines() {
-            if let Ok(r) = serde_json::from_str::<PileRecord>(line) {
-                // A failed pile has its lines (outcome failed) at every width: it is not waited for.
-                if r.outcome == PileEnd::TimeLimit {
-                    out.insert(pile_key(
-                        &r.model,
-                        r.rule.as_deref(),
-                        &r.variant,
-                        r.length,
-                        r.seed,
-                    ));
-                }
-            }
+        if name.starts_with("depositions") && name.ends_with(".jsonl") {
+            files.push(p);
         }
     }
+    files.sort();
+    for p in files {
+        let text = fs::read_to_string(&p).map_err(|e| Error::io(&p, e))?;
+        out.extend(
+            text.lines()
+                .filter_map(|line| serde_json::from_str::<PileRecord>(line).ok()),
+        );
+    }
     Ok(out)
+}
+
+/// Piles recorded in any `depositions*.jsonl` of `dir` whose deposition did not reach equilibrium.
+fn unsettled_piles(dir: &Path) -> Result<BTreeSet<PileKey>> {
+    // A failed pile has its lines (outcome failed) at every width: it is not waited for.
+    Ok(pile_records(dir)?
+        .into_iter()
+        .filter(|r| r.outcome == PileEnd::TimeLimit)
+        .map(|r| pile_key(&r.model, r.rule.as_deref(), &r.variant, r.length, r.seed))
+        .collect())
 }
 
 /// Complete lines of the result files (a torn last line is ignored), with their keys.
