@@ -77,6 +77,9 @@ pub struct EngineBench {
     pub stages_s: StageSeconds,
     /// Contacts at the end.
     pub contacts: usize,
+    /// [`Grains::state_hash`](crate::state::Grains::state_hash) at the end: the same for every thread count
+    /// (the determinism check of a parallel run).
+    pub state_hash: String,
 }
 
 /// `bench --json` output.
@@ -236,6 +239,7 @@ pub fn bench_engine(
         samples,
         stages_s: stages[at],
         contacts: e.stats().contacts,
+        state_hash: g.state_hash_hex(),
     })
 }
 

@@ -115,9 +115,12 @@ const PAR_MIN_GRAINS: usize = if cfg!(test) { 64 } else { 16_384 };
 /// Grains per parallel chunk of the integration loops.
 const CHUNK: usize = if cfg!(test) { 16 } else { 4096 };
 
-/// The pool the integration loops may use: `pool` when there are enough free grains and the caller is not
-/// already inside a rayon task (a sweep's tasks fill the machine).
-fn usable(pool: Option<&rayon::ThreadPool>, n_free: usize) -> Option<&rayon::ThreadPool> {
+/// The pool the integration loops (and the native pair search) may use: `pool` when there are enough free
+/// grains and the caller is not already inside a rayon task (a sweep's tasks fill the machine).
+pub(crate) fn usable(
+    pool: Option<&rayon::ThreadPool>,
+    n_free: usize,
+) -> Option<&rayon::ThreadPool> {
     pool.filter(|_| n_free >= PAR_MIN_GRAINS && rayon::current_thread_index().is_none())
 }
 

@@ -242,6 +242,11 @@ impl<F: Real> VerletList<F> {
         self.pool.as_deref()
     }
 
+    /// The pool itself, for a stage that runs while the list is borrowed (the native pair search).
+    pub(crate) fn shared_pool(&self) -> Option<Arc<rayon::ThreadPool>> {
+        self.pool.clone()
+    }
+
     /// Threads of the force loop.
     pub(crate) fn threads(&self) -> usize {
         self.pool.as_ref().map_or(1, |p| p.current_num_threads())

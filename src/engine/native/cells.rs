@@ -9,6 +9,9 @@
 //! count is therefore capped relative to the number of grains, growing the cell size instead (the search stays
 //! correct, only the candidates per cell grow).
 
+use rayon::prelude::*;
+
+use crate::engine::step;
 use crate::engine::verlet::Budgets;
 use crate::state::Grains;
 
@@ -36,8 +39,10 @@ pub(super) struct CellList {
     x0: f64,
     y0: f64,
     inv_cell: f64,
-    /// Candidates of one grain, before sorting.
+    /// Candidates of one grain, before sorting (serial scan).
     row: Vec<u32>,
+    /// Reported (unlisted, within the search gap) pairs of a scan, with their squared centre distance.
+    near: Vec<(u32, u32, f64)>,
 }
 
 impl CellList {
@@ -125,7 +130,12 @@ impl CellList {
     /// Writes the Verlet list of the binned grains into `pi`, `pj` (cleared first): every slot pair `i < j`
     /// with `i` free (so never fixed–fixed, since fixed slots follow the free ones) and centre distance
     /// `< r_i + r_j + skin`, in ascending `(i, j)` order; reports the other such pairs closer than
-    /// `r_i + r_j + search` (`search ≥ skin`, within the binning's cell size) to `budgets`.
+    /// `r_i + r_j + search` (`search ≥ skin`, within the binning's cell size) to `budgets`, in ascending `i`.
+    ///
+    /// With a `pool` (and enough free grains, as for the integration loops), the free slots are scanned in
+    /// chunks in parallel, and the chunks' pairs and reports joined in chunk order: the same list and the
+    /// same sequence of [`Budgets::note`] calls as the serial scan, so the same bits.
+    #[allow(clippy::too_many_arguments)]
     pub(super) fn pairs(
         &mut self,
         g: &Grains,
@@ -134,12 +144,71 @@ impl CellList {
         pi: &mut Vec<u32>,
         pj: &mut Vec<u32>,
         budgets: &mut Budgets,
+        pool: Option<&rayon::ThreadPool>,
     ) {
         pi.clear();
         pj.clear();
+        let mut near = std::mem::take(&mut self.near);
+        near.clear();
+        match step::usable(pool, g.n_free) {
+            None => {
+                let mut row = std::mem::take(&mut self.row);
+                self.scan(g, 0..g.n_free, skin, search, pi, pj, &mut near, &mut row);
+                self.row = row;
+            }
+            Some(pool) => {
+                let this = &*self;
+                let chunks: Vec<Scan> = pool.install(|| {
+                    (0..g.n_free.div_ceil(SCAN_CHUNK))
+                        .into_par_iter()
+                        .map(|c| {
+                            let range = c * SCAN_CHUNK..((c + 1) * SCAN_CHUNK).min(g.n_free);
+                            let mut out = Scan::default();
+                            let mut row = Vec::new();
+                            this.scan(
+                                g,
+                                range,
+                                skin,
+                                search,
+                                &mut out.i,
+                                &mut out.j,
+                                &mut out.near,
+                                &mut row,
+                            );
+                            out
+                        })
+                        .collect()
+                });
+                for c in &chunks {
+                    pi.extend_from_slice(&c.i);
+                    pj.extend_from_slice(&c.j);
+                    near.extend_from_slice(&c.near);
+                }
+            }
+        }
+        for &(i, j, d2) in &near {
+            budgets.note(g, i as usize, j as usize, d2.sqrt());
+        }
+        self.near = near;
+    }
+
+    /// The scan of [`Self::pairs`] over the free slots `range`: appends their listed pairs to `pi`, `pj` and
+    /// their reported pairs (with the squared centre distance) to `near`: pairs in ascending `(i, j)`, reports
+    /// in ascending `i`.
+    #[allow(clippy::too_many_arguments)]
+    fn scan(
+        &self,
+        g: &Grains,
+        range: std::ops::Range<usize>,
+        skin: f64,
+        search: f64,
+        pi: &mut Vec<u32>,
+        pj: &mut Vec<u32>,
+        near: &mut Vec<(u32, u32, f64)>,
+        row: &mut Vec<u32>,
+    ) {
         let nx = self.nx;
-        let mut row = std::mem::take(&mut self.row);
-        for i in 0..g.n_free {
+        for i in range {
             let c = self.cell[i] as usize;
             let (cx, cy) = (c % nx, c / nx);
             let (xa, xb) = (cx.saturating_sub(1), (cx + 1).min(nx - 1));
@@ -161,14 +230,24 @@ impl CellList {
                     if d2 < reach * reach {
                         row.push(j);
                     } else if d2 < far * far {
-                        budgets.note(g, i, js, d2.sqrt());
+                        near.push((i as u32, j, d2));
                     }
                 }
             }
             row.sort_unstable();
             pi.extend(std::iter::repeat_n(i as u32, row.len()));
-            pj.extend_from_slice(&row);
+            pj.extend_from_slice(row);
         }
-        self.row = row;
     }
+}
+
+/// Free slots per chunk of the parallel scan.
+const SCAN_CHUNK: usize = if cfg!(test) { 16 } else { 4096 };
+
+/// One chunk's part of the parallel scan.
+#[derive(Default)]
+struct Scan {
+    i: Vec<u32>,
+    j: Vec<u32>,
+    near: Vec<(u32, u32, f64)>,
 }

@@ -63,12 +63,13 @@ impl NativeEngine {
     fn detect(&mut self) {
         let (g, cells, skin) = (&self.grains, &mut self.cells, self.verlet.skin());
         let search = self.verlet.search(g);
+        let pool = self.verlet.shared_pool();
         self.verlet.rebuild_sorted(g, |i, j, budgets| {
             let r_free = g.radius[..g.n_free].iter().copied().fold(0.0, f64::max);
             let r_all = g.radius.iter().copied().fold(r_free, f64::max);
             // Every pair has a free member, so no searched reach exceeds r_free + r_all + search.
             cells.bin(g, r_free + r_all + search);
-            cells.pairs(g, skin, search, i, j, budgets);
+            cells.pairs(g, skin, search, i, j, budgets, pool.as_deref());
         });
     }
 }

@@ -72,3 +72,26 @@ fn the_list_follows_slot_changes_at_once() {
     at_once(&e, "restore grains");
     assert_eq!(e.contacts(), records);
 }
+
+/// The pair search in parallel chunks gives the serial search's list and displacement budgets, bit for bit:
+/// the same pairs in the same order, the same budget for every grain, the same watched pairs.
+#[test]
+fn the_parallel_pair_search_is_the_serial_one() {
+    let mut e = NativeEngine::new(setup(scene(6, 400, 24.0, 0.0), laws(true), 2e-3, 1.0, 0.2));
+    e.set_threads(1);
+    e.run(400);
+    let searched = |threads: usize| {
+        let mut f = NativeEngine::new(setup(e.grains().clone(), laws(true), 2e-3, 1.0, 0.2));
+        f.set_threads(threads);
+        f.redetect();
+        let (l, b) = (f.verlet.pairs(), f.verlet.budgets());
+        let bits: Vec<u64> = b.per_grain().iter().map(|x| x.to_bits()).collect();
+        (l.i.clone(), l.j.clone(), bits, b.watched())
+    };
+    let serial = searched(1);
+    assert!(serial.0.len() > 400, "{} pairs", serial.0.len());
+    assert!(serial.2.iter().any(|&b| f64::from_bits(b) < 0.1), "no budget was lowered");
+    for threads in [2, 3, 7] {
+        assert!(searched(threads) == serial, "{threads} threads");
+    }
+}
