@@ -51,6 +51,21 @@ pub(crate) struct Blocks {
     pub(crate) stale: bool,
 }
 
+/// The relative cost of evaluating a pair for the cut: 1 for a pair that did not touch at the last
+/// evaluation (the distance test), [`TOUCHING_WORK`] for one that did (the whole kernel).
+fn pair_work(touching: bool) -> usize {
+    if touching {
+        TOUCHING_WORK
+    } else {
+        1
+    }
+}
+
+/// The cost of a touching pair in distance tests, chosen by the blocks' measured times: bench heap, 10⁵ grains,
+/// 2 threads, step 2's two blocks over 3300 steps took 11.50 s and 9.28 s with equal pair counts (weight 1),
+/// 10.15 s and 10.18 s with weight 3, and 9.95 s and 11.37 s with weight 8 (docs/SPEED.md).
+const TOUCHING_WORK: usize = 3;
+
 /// Statistics of one block, combined in block order by [`Blocks::combine`].
 #[derive(Clone, Debug, Default)]
 struct BlockStats {
@@ -69,19 +84,26 @@ struct BlockStats {
 
 impl Blocks {
     /// Cuts `list` over `slots` slots into `threads` blocks at changes of `i`, so that every block has about
-    /// as many local pairs (the work of step 2; step 1 shares the cross pairs out evenly on its own): a
-    /// first cut at equal pair counts says which pairs straddle a boundary, the final cut leaves those out of
-    /// the count.
+    /// as much local work (step 2; step 1 shares the cross pairs out evenly on its own): a first cut at equal
+    /// shares of the work says which pairs straddle a boundary, the final cut leaves those out of the count.
+    /// The work of a pair is [`pair_work`]: a pair that touched at the last evaluation runs the whole
+    /// kernel, the others stop at the distance test; the heap's old grains (low slots, at the bottom) touch
+    /// far more often than the falling new ones, so equal pair counts leave the first block the longest.
     fn refresh<F>(&mut self, list: &PairList<F>, slots: usize, threads: usize) {
         if !self.stale && self.slot_start.len() == threads + 1 && self.slot_start[threads] == slots
         {
             return;
         }
-        self.cut(list, slots, threads, |_| true);
+        let work = |k: usize| pair_work(list.touching[k]);
+        self.cut(list, slots, threads, work);
         let first = (self.slot_start.clone(), self.pair_start.clone());
         let local = |k: usize| {
             let b = first.1.partition_point(|&p| p <= k) - 1;
-            (list.j[k] as usize) < first.0[b + 1]
+            if (list.j[k] as usize) < first.0[b + 1] {
+                work(k)
+            } else {
+                0
+            }
         };
         self.cut(list, slots, threads, local);
         self.cross.clear();
@@ -99,16 +121,16 @@ impl Blocks {
         self.stale = false;
     }
 
-    /// Boundaries at equal shares of the pairs for which `counts` holds, moved to the next change of `i`.
+    /// Boundaries at equal shares of the total `work` of the pairs, moved to the next change of `i`.
     fn cut<F>(
         &mut self,
         list: &PairList<F>,
         slots: usize,
         threads: usize,
-        counts: impl Fn(usize) -> bool,
+        work: impl Fn(usize) -> usize,
     ) {
         let n = list.i.len();
-        let total = (0..n).filter(|&k| counts(k)).count();
+        let total: usize = (0..n).map(&work).sum();
         self.slot_start.clear();
         self.pair_start.clear();
         self.slot_start.push(0);
@@ -118,7 +140,7 @@ impl Blocks {
         for b in 1..threads {
             let target = b * total / threads;
             while k < n && seen < target {
-                seen += usize::from(counts(k));
+                seen += work(k);
                 k += 1;
             }
             // The slot of that pair, never below the previous boundary; the block starts at its first pair.

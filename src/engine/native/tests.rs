@@ -90,7 +90,10 @@ fn the_parallel_pair_search_is_the_serial_one() {
     };
     let serial = searched(1);
     assert!(serial.0.len() > 400, "{} pairs", serial.0.len());
-    assert!(serial.2.iter().any(|&b| f64::from_bits(b) < 0.1), "no budget was lowered");
+    assert!(
+        serial.2.iter().any(|&b| f64::from_bits(b) < 0.1),
+        "no budget was lowered"
+    );
     for threads in [2, 3, 7] {
         assert!(searched(threads) == serial, "{threads} threads");
     }
