@@ -354,6 +354,17 @@ pub struct PileStats {
     /// Piles that did not reach equilibrium within the relaxation's time limit (no discharges; their grains,
     /// h0 and angle are of the state at the limit, their coordination is not counted).
     pub unsettled: usize,
+    /// Piles whose deposition failed (the overlap guard, a non-finite value: no pile, no discharges).
+    pub failed: usize,
+    /// The first failed pile's error, which names the step, the grains and the fix.
+    pub failure: Option<String>,
+}
+
+impl PileStats {
+    /// Whether no pile of the row stands (every deposition failed): the row has no cost and no errors.
+    pub fn none_stand(&self) -> bool {
+        self.grains.n == 0
+    }
 }
 
 /// One measured row.
@@ -504,7 +515,7 @@ pub fn tradeoff(opts: &TradeoffOptions) -> Result<TradeoffReport> {
     }
     let reference = out[0].clone();
     for r in out.iter_mut().skip(1) {
-        r.speedup = reference.piles.work_s / r.piles.work_s.max(1e-12);
+        r.speedup = reference.piles.work_s / r.piles.work_s; // NaN for a row whose piles all failed
         r.vs_reference = Some(deltas(r, &reference));
     }
     let report = TradeoffReport {
@@ -614,12 +625,49 @@ fn pile_stats(
                 steps_per_s.push(s / t);
             }
         }
-        if rep.get("outcome").and_then(Value::as_str) != Some("equilibrium") {
-            unsettled += 1;
-            continue;
+        match rep.get("outcome").and_then(Value::as_str) {
+            Some("equilibrium") => {}
+            // A failed pile (counted from `depositions.jsonl` below) is not an unsettled one.
+            Some("failed") => continue,
+            _ => {
+                unsettled += 1;
+                continue;
+            }
         }
         let cp = Checkpoint::load(&ckpt)?;
         z.push(coordination(&cp.grains));
+    }
+    let failures: Vec<&sweep::PileRecord> = piles
+        .iter()
+        .filter(|p| p.variant == variant && p.length == length && seeds.contains(&p.seed))
+        .filter(|p| p.failure.is_some())
+        .collect();
+    let failure = failures
+        .first()
+        .and_then(|p| p.failure.as_ref())
+        .map(|f| f.error.clone());
+    if grains.is_empty() && !failures.is_empty() {
+        // Every pile failed: the row is reported as refused, with nothing to compare.
+        let none = Estimate {
+            mean: f64::NAN,
+            se: f64::NAN,
+            n: 0,
+        };
+        return Ok(PileStats {
+            grains: none,
+            h0: none,
+            angle: None,
+            coordination: none,
+            deposition_s: f64::NAN,
+            discharge_s: f64::NAN,
+            work_s: f64::NAN,
+            total_s: dep_s.iter().sum(),
+            steps_per_s: f64::NAN,
+            steps: f64::NAN,
+            unsettled,
+            failed: failures.len(),
+            failure,
+        });
     }
     let mine: Vec<&study::Record> = records.iter().filter(|r| r.variant == variant).collect();
     let cost = |r: &&study::Record| r.discharge_cpu_s.or(r.discharge_wall_s);
@@ -654,6 +702,8 @@ fn pile_stats(
         steps_per_s: median(&steps_per_s),
         steps: median(&steps),
         unsettled,
+        failed: failures.len(),
+        failure,
     })
 }
 
@@ -873,9 +923,9 @@ mod plot {
                     .iter()
                     .skip(1)
                     .filter_map(|r| {
-                        let y = metric(r)?;
+                        let y = metric(r).filter(|y| y.is_finite())?;
                         let k = knobs.iter().position(|k| *k == r.knob)?;
-                        Some((r.speedup, y, k))
+                        Some((r.speedup, y, k)).filter(|p| p.0.is_finite() && p.0 > 0.0)
                     })
                     .collect();
                 let x1 = pts.iter().map(|p| p.0).fold(2.0, f64::max) * 1.2;
@@ -971,15 +1021,25 @@ impl fmt::Display for TradeoffReport {
         for r in &self.rows {
             writeln!(
                 f,
-                "| `{}` | {} | {} | {:.0} | {:.2} | {:.3} | {:.0} | {:.2}× |",
+                "| `{}` | {} | {} | {} |",
                 r.name,
                 r.knob,
                 r.setting,
-                r.piles.steps,
-                r.piles.deposition_s,
-                r.piles.discharge_s,
-                r.piles.steps_per_s,
-                r.speedup
+                if r.piles.none_stand() {
+                    format!(
+                        "{} of {} piles failed | – | – | – | –",
+                        r.piles.failed, r.piles.failed
+                    )
+                } else {
+                    format!(
+                        "{:.0} | {:.2} | {:.3} | {:.0} | {:.2}×",
+                        r.piles.steps,
+                        r.piles.deposition_s,
+                        r.piles.discharge_s,
+                        r.piles.steps_per_s,
+                        r.speedup
+                    )
+                }
             )?;
         }
         writeln!(f, "\n## Two grains (against 1000 steps per half period)\n")?;
@@ -1028,10 +1088,13 @@ impl fmt::Display for TradeoffReport {
             let d = r.vs_reference.as_ref();
             writeln!(
                 f,
-                "| `{}` | {} of {} | {} | {} | {} | {} | {} | {} | {} | {} |",
+                "| `{}` | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
                 r.name,
-                p.unsettled,
-                p.grains.n,
+                if p.failed > 0 {
+                    format!("{} of {} ({} failed)", p.unsettled, p.grains.n, p.failed)
+                } else {
+                    format!("{} of {}", p.unsettled, p.grains.n)
+                },
                 est(&p.grains),
                 est(&p.h0),
                 p.angle.as_ref().map_or("–".into(), est),
@@ -1040,6 +1103,16 @@ impl fmt::Display for TradeoffReport {
                 fmt_opt(d.map(|d| d.h0)),
                 fmt_opt(d.and_then(|d| d.angle)),
                 fmt_opt(d.map(|d| d.coordination)),
+            )?;
+        }
+        for r in self.rows.iter().filter(|r| r.piles.failed > 0) {
+            writeln!(
+                f,
+                "\n**`{}`: {} of {} piles failed**, the first with: {}",
+                r.name,
+                r.piles.failed,
+                r.piles.failed + r.piles.grains.n,
+                r.piles.failure.as_deref().unwrap_or("(no message)")
             )?;
         }
         writeln!(f, "\n## Discharges\n")?;
