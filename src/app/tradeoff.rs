@@ -1196,4 +1196,51 @@ mod tests {
         assert!(fine.err_duration < coarse.err_duration);
         assert!(fine.err_restitution < 5e-3 && fine.err_duration < 5e-3);
     }
+
+    /// A row whose every pile failed (here: the overlap guard in the rain) is reported with its count and the
+    /// first error, with no cost and no differences; a row with no pile recorded at all is an unfinished sweep.
+    #[test]
+    fn a_row_whose_piles_all_failed_is_reported_not_an_error() {
+        use crate::study::results::{Failure, Stage};
+        let dir = tempfile::tempdir().unwrap();
+        let ckpt = pile_checkpoint(dir.path(), MODEL, None, "soft", 50.0, 1);
+        std::fs::create_dir_all(ckpt.parent().unwrap()).unwrap();
+        std::fs::write(
+            ckpt.with_extension("json"),
+            r#"{"outcome": "failed", "grains_in_pile": null, "h0": null}"#,
+        )
+        .unwrap();
+        let failed = sweep::PileRecord {
+            model: MODEL.into(),
+            rule: None,
+            variant: "soft".into(),
+            length: 50.0,
+            seed: 1,
+            outcome: sweep::PileEnd::Failed,
+            grains_in_pile: None,
+            h0: None,
+            angle_deg: None,
+            rows: 7,
+            scenario_hash: String::new(),
+            wall_s: 0.02,
+            cpu_s: Some(0.01),
+            failure: Some(Failure {
+                stage: Stage::Deposition,
+                error: "deposition.overlap_guard.fixed: too deep".into(),
+                step: Some(3040),
+                grains: vec![],
+            }),
+        };
+        let stats = pile_stats(dir.path(), &[], &[failed], "soft", 50.0, &[1], &[1.0]).unwrap();
+        assert!(stats.none_stand());
+        assert_eq!((stats.failed, stats.unsettled), (1, 0));
+        assert_eq!(
+            stats.failure.as_deref(),
+            Some("deposition.overlap_guard.fixed: too deep")
+        );
+        assert!(stats.work_s.is_nan(), "no cost for a row without piles");
+        // Nothing recorded for a row: the sweep is unfinished.
+        let err = pile_stats(dir.path(), &[], &[], "other", 50.0, &[1], &[1.0]).unwrap_err();
+        assert!(err.to_string().contains("rerun to finish"), "{err}");
+    }
 }
