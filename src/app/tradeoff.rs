@@ -255,6 +255,13 @@ pub struct Estimate {
 }
 
 impl Estimate {
+    /// No values: NaN, shown as "–".
+    pub const NONE: Self = Self {
+        mean: f64::NAN,
+        se: f64::NAN,
+        n: 0,
+    };
+
     /// Of a sample; `None` when empty.
     pub fn of(v: &[f64]) -> Option<Self> {
         let mean = stats::mean(v)?;
@@ -648,16 +655,11 @@ fn pile_stats(
         .map(|f| f.error.clone());
     if grains.is_empty() && !failures.is_empty() {
         // Every pile failed: the row is reported as refused, with nothing to compare.
-        let none = Estimate {
-            mean: f64::NAN,
-            se: f64::NAN,
-            n: 0,
-        };
         return Ok(PileStats {
-            grains: none,
-            h0: none,
+            grains: Estimate::NONE,
+            h0: Estimate::NONE,
             angle: None,
-            coordination: none,
+            coordination: Estimate::NONE,
             deposition_s: f64::NAN,
             discharge_s: f64::NAN,
             work_s: f64::NAN,
@@ -690,11 +692,7 @@ fn pile_stats(
         grains: Estimate::of(&grains).ok_or_else(|| missing("pile"))?,
         h0: Estimate::of(&h0).ok_or_else(|| missing("pile"))?,
         angle: Estimate::of(&angle),
-        coordination: Estimate::of(&z).unwrap_or(Estimate {
-            mean: f64::NAN,
-            se: f64::NAN,
-            n: 0,
-        }),
+        coordination: Estimate::of(&z).unwrap_or(Estimate::NONE),
         deposition_s: median(&dep_s),
         discharge_s: median(&dis_s),
         work_s: dep_s.iter().sum::<f64>() + coarse_dis,
