@@ -219,6 +219,141 @@ impl BlockStats {
     }
 }
 
+/// One pair as the serial loop treats it: a fresh history (the pair did not touch, `t` false) is zeroed, the
+/// kernel runs, the flag follows.
+#[inline(always)]
+fn evaluate_pair<F: Real>(
+    a: &GrainHot,
+    b: &GrainHot,
+    c: &PairConst<F>,
+    laws: &ContactLaws<F>,
+    t: &mut bool,
+    h: &mut [F],
+    dt: F,
+) -> Option<PairForce> {
+    let fresh = !*t;
+    if fresh {
+        h.fill(F::zero());
+    }
+    let p = pair::evaluate(a, b, c, laws, h, fresh, dt);
+    *t = p.is_some();
+    p
+}
+
+/// One thread's share of the cross pairs in step 1: their list indices (ascending, from `p0` on) and the
+/// flags and histories of the list range `p0..` that holds them.
+struct CrossShare<'a, F> {
+    p0: usize,
+    pairs: &'a [u32],
+    touching: &'a mut [bool],
+    history: &'a mut [F],
+}
+
+/// Step 1 for one share: every cross pair evaluated as the serial loop would, its result kept in `out`. A
+/// function of its own for the reason given at [`run_block`].
+#[inline(never)]
+fn run_cross<F: Real, const S: usize>(
+    out: &mut [Option<PairForce>],
+    share: CrossShare<'_, F>,
+    (i, j, consts): (&[u32], &[u32], &[PairConst<F>]),
+    hot: &[GrainHot],
+    laws: &ContactLaws<F>,
+    dt: F,
+    stride: usize,
+) {
+    let CrossShare {
+        p0,
+        pairs,
+        touching,
+        history,
+    } = share;
+    let stride = stride_of::<S>(stride);
+    for (o, &k) in out.iter_mut().zip(pairs) {
+        let (k, l) = (k as usize, k as usize - p0);
+        let (a, b) = (&hot[i[k] as usize], &hot[j[k] as usize]);
+        let h = &mut history[l * stride..(l + 1) * stride];
+        *o = evaluate_pair(a, b, &consts[k], laws, &mut touching[l], h, dt);
+    }
+}
+
+/// The forces and torques of the slots `s0..s0 + fx.len()` that one block owns.
+struct BlockSums<'a> {
+    s0: usize,
+    fx: &'a mut [f64],
+    fy: &'a mut [f64],
+    torque: &'a mut [f64],
+}
+
+/// One block's pairs: their members, constants, flags and histories, and the kept results of its cross pairs
+/// in list order.
+struct BlockPairs<'a, F> {
+    i: &'a [u32],
+    j: &'a [u32],
+    consts: &'a [PairConst<F>],
+    touching: &'a mut [bool],
+    history: &'a mut [F],
+    cross: &'a [Option<PairForce>],
+}
+
+/// Step 2 of one block, after the earlier blocks' cross results: its pairs in list order exactly as the serial
+/// loop runs them (a local pair evaluated and added to both grains, a cross pair's kept result added to `i`).
+/// A function of its own, with the slices passed in, on purpose: written inside the parallel closure, with
+/// the slices captured, the same loop over one block took 1.77 s where this one takes 1.48 s (10⁴ grains,
+/// one thread, 6000 steps; the serial loop 0.98 s; docs/SPEED.md).
+#[inline(never)]
+#[allow(clippy::too_many_arguments)]
+fn run_block<F: Real, const S: usize>(
+    sums: BlockSums<'_>,
+    pairs: BlockPairs<'_, F>,
+    hot: &[GrainHot],
+    laws: &ContactLaws<F>,
+    dt: F,
+    stride: usize,
+    part: &mut BlockStats,
+    n_free: usize,
+) {
+    let BlockSums { s0, fx, fy, torque } = sums;
+    let BlockPairs {
+        i,
+        j,
+        consts,
+        touching,
+        history,
+        cross,
+    } = pairs;
+    let s1 = s0 + fx.len();
+    let stride = stride_of::<S>(stride);
+    let mut next_cross = cross.iter();
+    let members = i.iter().zip(j).zip(consts).zip(touching.iter_mut());
+    for (l, (((&pi, &pj), c), t)) in members.enumerate() {
+        let (a, b) = (pi as usize, pj as usize);
+        let r = if b < s1 {
+            let h = &mut history[l * stride..(l + 1) * stride];
+            let r = evaluate_pair(&hot[a], &hot[b], c, laws, t, h, dt);
+            if let Some(p) = &r {
+                fx[a - s0] -= p.fx;
+                fy[a - s0] -= p.fy;
+                fx[b - s0] += p.fx;
+                fy[b - s0] += p.fy;
+                torque[a - s0] += p.torque_i;
+                torque[b - s0] += p.torque_j;
+            }
+            r
+        } else {
+            let r = *next_cross.next().expect("one kept result per cross pair");
+            if let Some(p) = &r {
+                fx[a - s0] -= p.fx;
+                fy[a - s0] -= p.fy;
+                torque[a - s0] += p.torque_i;
+            }
+            r
+        };
+        if let Some(p) = &r {
+            part.count(a, b, p, c.r_min, n_free);
+        }
+    }
+}
+
 /// Splits `v` into the consecutive pieces `bounds[b]..bounds[b + 1]` (times `scale`).
 fn pieces<'a, T>(mut v: &'a mut [T], bounds: &[usize], scale: usize) -> Vec<&'a mut [T]> {
     let mut out = Vec::with_capacity(bounds.len() - 1);
@@ -231,7 +366,9 @@ fn pieces<'a, T>(mut v: &'a mut [T], bounds: &[usize], scale: usize) -> Vec<&'a 
 }
 
 /// The parallel force loop (module docs): the grains' forces and torques (every slot written, no clearing
-/// needed) and `stats` (reset by the caller), bit for bit those of the serial loop.
+/// needed) and `stats` (reset by the caller), bit for bit those of the serial loop. Never inlined: the serial
+/// loop lives in the same caller, and its code should not depend on this one's.
+#[inline(never)]
 #[allow(clippy::too_many_arguments)]
 pub(crate) fn accumulate_blocks<F: Real>(
     g: &mut Grains,
@@ -244,9 +381,48 @@ pub(crate) fn accumulate_blocks<F: Real>(
     blocks: &mut Blocks,
     threads: usize,
 ) {
+    // The common history strides as constants, as in the serial loop: with the stride known, zeroing a
+    // fresh history is a store or two instead of a call to memset, and the slicing folds away. With a
+    // stride read at run time the one-block loop measured 1.6–1.9× slower than the serial loop on the same
+    // pairs (docs/SPEED.md).
+    match list.stride {
+        0 => blocks_with::<F, 0>(g, hot, consts, laws, list, dt, stats, blocks, threads),
+        1 => blocks_with::<F, 1>(g, hot, consts, laws, list, dt, stats, blocks, threads),
+        2 => blocks_with::<F, 2>(g, hot, consts, laws, list, dt, stats, blocks, threads),
+        _ => blocks_with::<F, ANY_STRIDE>(g, hot, consts, laws, list, dt, stats, blocks, threads),
+    }
+}
+
+/// The `S` of [`blocks_with`] for a history stride that is only known at run time.
+const ANY_STRIDE: usize = usize::MAX;
+
+/// The history stride: `S`, or the list's own when `S` is [`ANY_STRIDE`]. Called inside the parallel
+/// closures, where a captured stride would be a load from the closure's environment, not a constant.
+#[inline(always)]
+fn stride_of<const S: usize>(dynamic: usize) -> usize {
+    if S == ANY_STRIDE {
+        dynamic
+    } else {
+        S
+    }
+}
+
+/// [`accumulate_blocks`] for the history stride `S` ([`stride_of`]).
+#[allow(clippy::too_many_arguments)]
+fn blocks_with<F: Real, const S: usize>(
+    g: &mut Grains,
+    hot: &[GrainHot],
+    consts: &[PairConst<F>],
+    laws: &ContactLaws<F>,
+    list: &mut PairList<F>,
+    dt: F,
+    stats: &mut ContactStats,
+    blocks: &mut Blocks,
+    threads: usize,
+) {
     let slots = g.len();
     blocks.refresh(list, slots, threads);
-    let (stride, n_free) = (list.stride, g.n_free);
+    let (stride, n_free) = (stride_of::<S>(list.stride), g.n_free);
     let PairList {
         i,
         j,
@@ -270,18 +446,6 @@ pub(crate) fn accumulate_blocks<F: Real>(
         &cross[..],
         &cross_start[..],
     );
-    // The serial loop's treatment of one pair: a fresh history is zeroed, the kernel runs, the flag follows.
-    let evaluate = |k: usize, t: &mut bool, h: &mut [F]| {
-        let fresh = !*t;
-        if fresh {
-            h.fill(F::zero());
-        }
-        let (a, b) = (&hot[i[k] as usize], &hot[j[k] as usize]);
-        let p = pair::evaluate(a, b, &consts[k], laws, h, fresh, dt);
-        *t = p.is_some();
-        p
-    };
-
     // 1. The cross pairs, in equal shares over the threads (each share's pairs lie in one range of the list).
     let share = cross.len().div_ceil(threads).max(1);
     let mut bounds: Vec<usize> = vec![0];
@@ -295,15 +459,13 @@ pub(crate) fn accumulate_blocks<F: Real>(
         .zip(pieces(&mut history[..], &bounds, stride))
         .enumerate()
         .for_each(|(c, (((out, ks), touching), history))| {
-            let p0 = bounds[c];
-            for (o, &k) in out.iter_mut().zip(ks) {
-                let l = k as usize - p0;
-                *o = evaluate(
-                    k as usize,
-                    &mut touching[l],
-                    &mut history[l * stride..(l + 1) * stride],
-                );
-            }
+            let share = CrossShare {
+                p0: bounds[c],
+                pairs: ks,
+                touching,
+                history,
+            };
+            run_cross::<F, S>(out, share, (i, j, consts), hot, laws, dt, stride)
         });
 
     // 2. Every block over its own slots.
@@ -333,38 +495,24 @@ pub(crate) fn accumulate_blocks<F: Real>(
                     torque[s - s0] += p.torque_j;
                 }
             }
-            let mut next_cross = kept[cross_start[b]..cross_start[b + 1]].iter();
-            for k in p0..p1 {
-                let (a, c) = (i[k] as usize - s0, j[k] as usize);
-                let l = k - p0;
-                let r = if c < s1 {
-                    let r = evaluate(
-                        k,
-                        &mut touching[l],
-                        &mut history[l * stride..(l + 1) * stride],
-                    );
-                    if let Some(p) = &r {
-                        fx[a] -= p.fx;
-                        fy[a] -= p.fy;
-                        fx[c - s0] += p.fx;
-                        fy[c - s0] += p.fy;
-                        torque[a] += p.torque_i;
-                        torque[c - s0] += p.torque_j;
-                    }
-                    r
-                } else {
-                    let r = *next_cross.next().expect("one kept result per cross pair");
-                    if let Some(p) = &r {
-                        fx[a] -= p.fx;
-                        fy[a] -= p.fy;
-                        torque[a] += p.torque_i;
-                    }
-                    r
-                };
-                if let Some(p) = &r {
-                    part.count(i[k] as usize, c, p, consts[k].r_min, n_free);
-                }
-            }
+            let own = BlockPairs {
+                i: &i[p0..p1],
+                j: &j[p0..p1],
+                consts: &consts[p0..p1],
+                touching,
+                history,
+                cross: &kept[cross_start[b]..cross_start[b + 1]],
+            };
+            run_block::<F, S>(
+                BlockSums { s0, fx, fy, torque },
+                own,
+                hot,
+                laws,
+                dt,
+                stride,
+                part,
+                n_free,
+            );
         });
 
     // 3. The statistics, in block order.

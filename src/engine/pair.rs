@@ -87,26 +87,41 @@ impl GrainHot {
         const CHUNK: usize = 4096;
         out.resize(g.len(), GrainHot::default());
         pool.install(|| {
-            out.par_chunks_mut(CHUNK).enumerate().for_each(|(c, hot)| {
-                for (k, h) in hot.iter_mut().enumerate() {
-                    *h = GrainHot::of(g, pred, c * CHUNK + k);
-                }
-            })
+            out.par_chunks_mut(CHUNK)
+                .enumerate()
+                .for_each(|(c, hot)| Self::pack_range(g, pred, c * CHUNK, hot))
         });
     }
 
-    /// Slot `s` of `g` with its predicted velocities.
+    /// Packs the slots `start..start + out.len()` into `out` (a chunk of [`GrainHot::pack_par`]). The columns
+    /// are sliced once, into locals: read through `g` inside the loop, their pointers were reloaded after
+    /// every store to `out`, which the compiler cannot prove apart from them.
     #[inline(always)]
-    fn of(g: &Grains, pred: &Predicted, s: usize) -> Self {
-        GrainHot {
-            x: g.x[s],
-            y: g.y[s],
-            vx: g.vx[s],
-            vy: g.vy[s],
-            omega: g.omega[s],
-            pvx: pred.vx[s],
-            pvy: pred.vy[s],
-            pomega: pred.omega[s],
+    fn pack_range(g: &Grains, pred: &Predicted, start: usize, out: &mut [GrainHot]) {
+        let n = out.len();
+        let (x, y, vx, vy, w) = (
+            &g.x[start..][..n],
+            &g.y[start..][..n],
+            &g.vx[start..][..n],
+            &g.vy[start..][..n],
+            &g.omega[start..][..n],
+        );
+        let (pvx, pvy, pw) = (
+            &pred.vx[start..][..n],
+            &pred.vy[start..][..n],
+            &pred.omega[start..][..n],
+        );
+        for (s, h) in out.iter_mut().enumerate() {
+            *h = GrainHot {
+                x: x[s],
+                y: y[s],
+                vx: vx[s],
+                vy: vy[s],
+                omega: w[s],
+                pvx: pvx[s],
+                pvy: pvy[s],
+                pomega: pw[s],
+            };
         }
     }
 }

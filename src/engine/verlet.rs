@@ -431,16 +431,9 @@ impl<F: Real> VerletList<F> {
         }
         // In parallel only from outside any rayon pool (a sweep's tasks already fill the machine) and when
         // there is enough work to split. The block loop writes every slot's sums, so it needs no clearing.
-        if let Some(pool) = &self.pool {
+        if let Some(pool) = self.pool.clone() {
             if self.pairs.len() >= PAR_MIN_PAIRS && rayon::current_thread_index().is_none() {
-                GrainHot::pack_par(g, pred, &mut self.hot, pool);
-                let (list, hot, consts) = (&mut self.pairs, &self.hot[..], &self.consts[..]);
-                let threads = pool.current_num_threads();
-                let blocks = &mut self.blocks;
-                pool.install(|| {
-                    accumulate_blocks(g, hot, consts, laws, list, dt, stats, blocks, threads)
-                });
-                return;
+                return self.forces_in_parallel(&pool, g, pred, laws, dt, stats);
             }
         }
         clear_forces(g);
@@ -453,6 +446,30 @@ impl<F: Real> VerletList<F> {
             2 => accumulate(g, hot, consts, laws, list, dt, stats, 2),
             s => accumulate(g, hot, consts, laws, list, dt, stats, s),
         }
+    }
+
+    /// The parallel branch of [`Self::forces`]: the packing and the block loop ([`accumulate_blocks`]) in the
+    /// pool. Not inlined: the serial loop is inlined into each engine's force stage, and this branch need not
+    /// be there with it.
+    #[inline(never)]
+    fn forces_in_parallel(
+        &mut self,
+        pool: &rayon::ThreadPool,
+        g: &mut Grains,
+        pred: &Predicted,
+        laws: &ContactLaws<F>,
+        dt: F,
+        stats: &mut ContactStats,
+    ) {
+        let (list, hot, consts) = (&mut self.pairs, &mut self.hot, &self.consts[..]);
+        let threads = pool.current_num_threads();
+        let blocks = &mut self.blocks;
+        // One hand-over to the pool for both: each `install` from outside wakes the workers and puts this
+        // thread to sleep until they are done.
+        pool.install(|| {
+            GrainHot::pack_par(g, pred, hot, pool);
+            accumulate_blocks(g, hot, consts, laws, list, dt, stats, blocks, threads)
+        });
     }
 
     /// The touching contacts by grain id, sorted by `(i, j)`.
