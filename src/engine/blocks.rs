@@ -366,9 +366,7 @@ fn pieces<'a, T>(mut v: &'a mut [T], bounds: &[usize], scale: usize) -> Vec<&'a 
 }
 
 /// The parallel force loop (module docs): the grains' forces and torques (every slot written, no clearing
-/// needed) and `stats` (reset by the caller), bit for bit those of the serial loop. Never inlined: the serial
-/// loop lives in the same caller, and its code should not depend on this one's.
-#[inline(never)]
+/// needed) and `stats` (reset by the caller), bit for bit those of the serial loop.
 #[allow(clippy::too_many_arguments)]
 pub(crate) fn accumulate_blocks<F: Real>(
     g: &mut Grains,
@@ -396,8 +394,8 @@ pub(crate) fn accumulate_blocks<F: Real>(
 /// The `S` of [`blocks_with`] for a history stride that is only known at run time.
 const ANY_STRIDE: usize = usize::MAX;
 
-/// The history stride: `S`, or the list's own when `S` is [`ANY_STRIDE`]. Called inside the parallel
-/// closures, where a captured stride would be a load from the closure's environment, not a constant.
+/// The history stride: `S`, or the run-time `dynamic` one when `S` is [`ANY_STRIDE`]. Called where the
+/// stride arrives as a value (a capture, a parameter), so that the compiler still sees the constant.
 #[inline(always)]
 fn stride_of<const S: usize>(dynamic: usize) -> usize {
     if S == ANY_STRIDE {

@@ -61,20 +61,8 @@ pub struct GrainHot {
 impl GrainHot {
     /// Packs every slot of `g` with its predicted velocities into `out` (resized to the slot count).
     pub fn pack(g: &Grains, pred: &Predicted, out: &mut Vec<GrainHot>) {
-        let n = g.len();
-        out.clear();
-        let (x, y, vx, vy, w) = (&g.x[..n], &g.y[..n], &g.vx[..n], &g.vy[..n], &g.omega[..n]);
-        let (pvx, pvy, pw) = (&pred.vx[..n], &pred.vy[..n], &pred.omega[..n]);
-        out.extend((0..n).map(|s| GrainHot {
-            x: x[s],
-            y: y[s],
-            vx: vx[s],
-            vy: vy[s],
-            omega: w[s],
-            pvx: pvx[s],
-            pvy: pvy[s],
-            pomega: pw[s],
-        }));
+        out.resize(g.len(), GrainHot::default());
+        Self::pack_range(g, pred, 0, out);
     }
 
     /// [`GrainHot::pack`] over chunks of slots in `pool` (each slot is a copy: the split changes no bit).
@@ -93,9 +81,10 @@ impl GrainHot {
         });
     }
 
-    /// Packs the slots `start..start + out.len()` into `out` (a chunk of [`GrainHot::pack_par`]). The columns
-    /// are sliced once, into locals: read through `g` inside the loop, their pointers were reloaded after
-    /// every store to `out`, which the compiler cannot prove apart from them.
+    /// Packs the slots `start..start + out.len()` into `out` (all of them for [`GrainHot::pack`], a chunk for
+    /// [`GrainHot::pack_par`]). The columns are sliced once, into locals: read through `g` inside the loop,
+    /// their pointers were reloaded after every store to `out`, which the compiler cannot prove apart from
+    /// them.
     #[inline(always)]
     fn pack_range(g: &Grains, pred: &Predicted, start: usize, out: &mut [GrainHot]) {
         let n = out.len();
