@@ -3,26 +3,31 @@
 //!
 //! The canonical list is sorted by `(i, j)` with `i < j`, and the serial loop ([`super::verlet`]) adds every
 //! touching pair's results to both grains in list order, from zero. So grain `s` receives, in order: the pairs
-//! where it is `j` (ascending `i < s`), then the pairs where it is `i`. Cut the slots into ranges
-//! `S_0 = 0 ≤ S_1 ≤ … ≤ S_T = slots`, and the list with them (block `b`: the pairs with `i` in `[S_b, S_{b+1})`,
-//! consecutive in the list). A pair of block `b` is *local* if its `j` lies in the block's range too, *cross*
-//! if beyond it (`j ≥ S_{b+1}`: `j > i` always).
+//! where it is `j` (ascending `i < s`), then the pairs where it is `i`. The list holds no fixed–fixed pair and
+//! the fixed slots follow the free ones, so `i` is always free and a fixed slot is only ever a `j`. Cut the
+//! free slots into ranges `S_0 = 0 ≤ S_1 ≤ … ≤ S_T = n_free`, and the list with them (block `b`: the pairs with
+//! `i` in `[S_b, S_{b+1})`, consecutive in the list). A pair of block `b` is *local* if its `j` lies in the
+//! block's range too, *fixed* if `j` is a fixed slot, *cross* if `j` is a free slot beyond the range
+//! (`S_{b+1} ≤ j < n_free`: `j > i` always).
 //!
 //! 1. **Cross pairs** are evaluated first, every block's in parallel, their results kept.
 //! 2. **Blocks**, in parallel, each over its own slots: clear them, add the cross results of the earlier blocks
 //!    whose `j` falls in the range (in list order: these have the lowest `i`, so the serial loop adds them
 //!    first), then run the block's pairs in list order exactly as the serial loop does (a local pair evaluated
-//!    and added to both grains, a cross pair's kept result added to `i` only).
-//! 3. **Statistics** are combined in block order: counts and the largest overlap exactly; the force on fixed
-//!    grains as the serial sum, from each block's list of fixed-pair forces in list order; the deepest
-//!    contacts by replaying each block's successive record holders (a pair that is the deepest so far in the
-//!    whole list is the deepest so far in its block, up to a last-bit tie of δ / R_min, which could only change
-//!    which of two equally deep contacts the overlap guard names).
+//!    and added to both grains, a fixed pair evaluated, added to `i` and recorded with what its fixed grain
+//!    receives, a cross pair's kept result added to `i` only).
+//! 3. **Fixed slots**: cleared, then every block's records added in block order, which is list order, as the
+//!    serial loop adds them ([`gather_fixed`]).
+//! 4. **Statistics** are combined in block order: counts and the largest overlap exactly; the force on fixed
+//!    grains as the serial sum, from the same records; the deepest contacts by replaying each block's
+//!    successive record holders (a pair that is the deepest so far in the whole list is the deepest so far in
+//!    its block, up to a last-bit tie of δ / R_min, which could only change which of two equally deep contacts
+//!    the overlap guard names).
 //!
 //! The grain state is therefore the serial one bit for bit (tests: `thread_count_does_not_change_the_pile`,
-//! the bench heap's hash with 1, 2 and 3 threads). Only the cross pairs (those straddling a slot boundary: a
-//! thin layer, since slots follow the order of the rain) are kept in memory, unlike a per-pair scratch of the
-//! whole list, which measured no faster than one thread (docs/SPEED.md).
+//! the bench heap's hash with 1, 2 and 3 threads). Only the cross pairs (those straddling a boundary between
+//! free slots: a thin layer, since slots follow the order of the rain) are kept in memory, unlike a per-pair
+//! scratch of the whole list, which measured no faster than one thread (docs/SPEED.md).
 
 use rayon::prelude::*;
 
@@ -38,7 +43,8 @@ use crate::state::{GrainId, Grains};
 pub(crate) struct Blocks {
     /// `pair_start[b]..pair_start[b + 1]`: the pairs of block `b`.
     pair_start: Vec<usize>,
-    /// `slot_start[b]..slot_start[b + 1]`: the slots block `b` owns (their forces, and the `i` of its pairs).
+    /// `slot_start[b]..slot_start[b + 1]`: the free slots block `b` owns (their forces, and the `i` of its
+    /// pairs); the last ends at `n_free`.
     slot_start: Vec<usize>,
     /// Every cross pair (list indices, ascending); block `b`'s are `cross[cross_start[b]..cross_start[b + 1]]`.
     cross: Vec<u32>,
@@ -73,8 +79,10 @@ struct BlockStats {
     sliding: usize,
     rolling_at_cap: usize,
     max_overlap: f64,
-    /// The signed forces on fixed grains, in list order.
-    on_fixed: Vec<[f64; 2]>,
+    /// The block's pairs with a fixed grain that touch, in list order: the fixed slot `j` and what it
+    /// receives (`fx`, `fy`, `torque_j`), added to the fixed slots after the loop ([`gather_fixed`]) and
+    /// summed into the force on fixed grains ([`Blocks::combine`]).
+    on_fixed: Vec<(u32, [f64; 3])>,
     /// The successive deepest contacts of the block: (δ, R_min, i, j, with a fixed grain).
     deepest: Vec<(f64, f64, u32, u32, bool)>,
     /// The block's running deepest (for the record chain).
@@ -83,37 +91,39 @@ struct BlockStats {
 }
 
 impl Blocks {
-    /// Cuts `list` over `slots` slots into `threads` blocks at changes of `i`, so that every block has about
+    /// Cuts `list` over the `n_free` free slots into `threads` blocks at changes of `i`, so that every block has about
     /// as much local work (step 2; step 1 shares the cross pairs out evenly on its own): a first cut at equal
     /// shares of the work says which pairs straddle a boundary, the final cut leaves those out of the count.
     /// The work of a pair is [`pair_work`]: a pair that touched at the last evaluation runs the whole
     /// kernel, the others stop at the distance test; the heap's old grains (low slots, at the bottom) touch
     /// far more often than the falling new ones, so equal pair counts leave the first block the longest.
-    fn refresh<F>(&mut self, list: &PairList<F>, slots: usize, threads: usize) {
-        if !self.stale && self.slot_start.len() == threads + 1 && self.slot_start[threads] == slots
+    fn refresh<F>(&mut self, list: &PairList<F>, n_free: usize, threads: usize) {
+        if !self.stale && self.slot_start.len() == threads + 1 && self.slot_start[threads] == n_free
         {
             return;
         }
         let work = |k: usize| pair_work(list.touching[k]);
-        self.cut(list, slots, threads, work);
+        self.cut(list, n_free, threads, work);
         let first = (self.slot_start.clone(), self.pair_start.clone());
         let local = |k: usize| {
             let b = first.1.partition_point(|&p| p <= k) - 1;
-            if (list.j[k] as usize) < first.0[b + 1] {
+            let j = list.j[k] as usize;
+            if j < first.0[b + 1] || j >= n_free {
                 work(k)
             } else {
                 0
             }
         };
-        self.cut(list, slots, threads, local);
+        self.cut(list, n_free, threads, local);
         self.cross.clear();
         self.cross_start.clear();
         for b in 0..threads {
             self.cross_start.push(self.cross.len());
             let end = self.slot_start[b + 1] as u32;
             let (p0, p1) = (self.pair_start[b], self.pair_start[b + 1]);
+            let is_cross = |k: &usize| (end..n_free as u32).contains(&list.j[*k]);
             self.cross
-                .extend((p0..p1).filter(|&k| list.j[k] >= end).map(|k| k as u32));
+                .extend((p0..p1).filter(is_cross).map(|k| k as u32));
         }
         self.cross_start.push(self.cross.len());
         self.partial.resize_with(threads, BlockStats::default);
@@ -121,11 +131,12 @@ impl Blocks {
         self.stale = false;
     }
 
-    /// Boundaries at equal shares of the total `work` of the pairs, moved to the next change of `i`.
+    /// Boundaries over the free slots `0..n_free` at equal shares of the total `work` of the pairs, moved to
+    /// the next change of `i`.
     fn cut<F>(
         &mut self,
         list: &PairList<F>,
-        slots: usize,
+        n_free: usize,
         threads: usize,
         work: impl Fn(usize) -> usize,
     ) {
@@ -144,13 +155,13 @@ impl Blocks {
                 k += 1;
             }
             // The slot of that pair, never below the previous boundary; the block starts at its first pair.
-            let s = list.i.get(k).map_or(slots, |&i| i as usize);
+            let s = list.i.get(k).map_or(n_free, |&i| i as usize);
             let s = s.max(self.slot_start[b - 1]);
             self.slot_start.push(s);
             self.pair_start
                 .push(list.i.partition_point(|&i| (i as usize) < s));
         }
-        self.slot_start.push(slots);
+        self.slot_start.push(n_free);
         self.pair_start.push(n);
     }
 
@@ -161,7 +172,7 @@ impl Blocks {
             stats.sliding += p.sliding;
             stats.rolling_at_cap += p.rolling_at_cap;
             stats.max_overlap = stats.max_overlap.max(p.max_overlap);
-            for f in &p.on_fixed {
+            for (_, f) in &p.on_fixed {
                 stats.force_on_fixed[0] += f[0];
                 stats.force_on_fixed[1] += f[1];
             }
@@ -192,20 +203,16 @@ impl BlockStats {
         self.running_fixed = DeepestContact::default();
     }
 
-    /// [`super::pair::ForceSink::count`] for one block: the same statistics, kept for [`Blocks::combine`].
+    /// [`super::pair::ForceSink::count`] for one block: the same statistics, kept for [`Blocks::combine`]
+    /// (`fixed`: `j` is a fixed slot; the block has recorded its force in `on_fixed`). `i` is always free:
+    /// the list holds no fixed–fixed pair and fixed slots follow the free ones.
     #[inline(always)]
-    fn count(&mut self, i: usize, j: usize, p: &PairForce, r_min: f64, n_free: usize) {
+    fn count(&mut self, i: usize, j: usize, p: &PairForce, r_min: f64, fixed: bool) {
         self.contacts += 1;
         let overlap = p.overlap;
         self.max_overlap = self.max_overlap.max(overlap);
         self.sliding += usize::from(p.sliding);
         self.rolling_at_cap += usize::from(p.rolling_at_cap);
-        let fixed = j >= n_free || i >= n_free;
-        if j >= n_free {
-            self.on_fixed.push([p.fx, p.fy]);
-        } else if i >= n_free {
-            self.on_fixed.push([-p.fx, -p.fy]);
-        }
         let running = if fixed {
             &mut self.running_fixed
         } else {
@@ -296,7 +303,8 @@ struct BlockPairs<'a, F> {
 }
 
 /// Step 2 of one block, after the earlier blocks' cross results: its pairs in list order exactly as the serial
-/// loop runs them (a local pair evaluated and added to both grains, a cross pair's kept result added to `i`).
+/// loop runs them (a local pair evaluated and added to both grains, a pair with a fixed grain evaluated, added
+/// to `i` and recorded for the fixed slot, a cross pair's kept result added to `i`).
 /// A function of its own, with the slices passed in, on purpose: written inside the parallel closure, with
 /// the slices captured, the same loop over one block took 1.77 s where this one takes 1.48 s (10⁴ grains,
 /// one thread, 6000 steps; the serial loop 0.98 s; docs/SPEED.md).
@@ -325,7 +333,8 @@ fn run_block<F: Real, const S: usize>(
     let stride = stride_of::<S>(stride);
     let mut next_cross = cross.iter();
     let members = i.iter().zip(j).zip(consts).zip(touching.iter_mut());
-    for (l, (((&pi, &pj), c), t)) in members.enumerate() {
+    for (l, ((((&pi, &pj), c), t), next)) in members.zip(pair::ahead(j)).enumerate() {
+        pair::prefetch(hot, next);
         let (a, b) = (pi as usize, pj as usize);
         let r = if b < s1 {
             let h = &mut history[l * stride..(l + 1) * stride];
@@ -339,6 +348,16 @@ fn run_block<F: Real, const S: usize>(
                 torque[b - s0] += p.torque_j;
             }
             r
+        } else if b >= n_free {
+            let h = &mut history[l * stride..(l + 1) * stride];
+            let r = evaluate_pair(&hot[a], &hot[b], c, laws, t, h, dt);
+            if let Some(p) = &r {
+                fx[a - s0] -= p.fx;
+                fy[a - s0] -= p.fy;
+                torque[a - s0] += p.torque_i;
+                part.on_fixed.push((pj, [p.fx, p.fy, p.torque_j]));
+            }
+            r
         } else {
             let r = *next_cross.next().expect("one kept result per cross pair");
             if let Some(p) = &r {
@@ -349,7 +368,7 @@ fn run_block<F: Real, const S: usize>(
             r
         };
         if let Some(p) = &r {
-            part.count(a, b, p, c.r_min, n_free);
+            part.count(a, b, p, c.r_min, b >= n_free);
         }
     }
 }
@@ -418,9 +437,9 @@ fn blocks_with<F: Real, const S: usize>(
     blocks: &mut Blocks,
     threads: usize,
 ) {
-    let slots = g.len();
-    blocks.refresh(list, slots, threads);
-    let (stride, n_free) = (stride_of::<S>(list.stride), g.n_free);
+    let (slots, n_free) = (g.len(), g.n_free);
+    blocks.refresh(list, n_free, threads);
+    let stride = stride_of::<S>(list.stride);
     let PairList {
         i,
         j,
@@ -466,12 +485,12 @@ fn blocks_with<F: Real, const S: usize>(
             run_cross::<F, S>(out, share, (i, j, consts), hot, laws, dt, stride)
         });
 
-    // 2. Every block over its own slots.
+    // 2. Every block over its own free slots.
     let kept = &kept[..];
-    pieces(&mut g.fx[..slots], slot_start, 1)
+    pieces(&mut g.fx[..n_free], slot_start, 1)
         .into_par_iter()
-        .zip(pieces(&mut g.fy[..slots], slot_start, 1))
-        .zip(pieces(&mut g.torque[..slots], slot_start, 1))
+        .zip(pieces(&mut g.fy[..n_free], slot_start, 1))
+        .zip(pieces(&mut g.torque[..n_free], slot_start, 1))
         .zip(pieces(&mut touching[..], pair_start, 1))
         .zip(pieces(&mut history[..], pair_start, stride))
         .zip(partial.par_iter_mut())
@@ -513,6 +532,25 @@ fn blocks_with<F: Real, const S: usize>(
             );
         });
 
-    // 3. The statistics, in block order.
+    // 3. The fixed slots' sums and the statistics, in block order.
+    gather_fixed(g, partial);
     blocks.combine(&g.id[..slots], stats);
+}
+
+/// The forces and torques of the fixed slots: every block's touching pairs with a fixed grain, in block order
+/// and so in list order, added from zero, as the serial loop adds them (a fixed slot is only ever the `j` of
+/// a pair). The blocks own the free slots only, so that these pairs, the substrate's, are no cross pairs:
+/// with fixed slots in the last block they were most of the cross pairs (33 562 of 279 417 listed pairs on
+/// the bench heap of 10⁵ grains, 2 threads; docs/SPEED.md).
+fn gather_fixed(g: &mut Grains, partial: &[BlockStats]) {
+    let (slots, n_free) = (g.len(), g.n_free);
+    g.fx[n_free..slots].fill(0.0);
+    g.fy[n_free..slots].fill(0.0);
+    g.torque[n_free..slots].fill(0.0);
+    for &(s, [fx, fy, torque]) in partial.iter().flat_map(|p| &p.on_fixed) {
+        let s = s as usize;
+        g.fx[s] += fx;
+        g.fy[s] += fy;
+        g.torque[s] += torque;
+    }
 }

@@ -115,6 +115,37 @@ impl GrainHot {
     }
 }
 
+/// How many pairs ahead the force loops ask for the packed grain `j` ([`prefetch`]). The list runs in `i`
+/// order, so `hot[i]` streams, but `hot[j]` jumps to wherever the neighbour's slot lies; beyond the caches
+/// (10⁵ grains: 8.3 MB of packed grains) each such jump waited on memory. Force stage, one thread, blocks of
+/// 100 steps alternating with and without the prefetch in one run (paired medians, docs/SPEED.md): 10⁵
+/// grains −12 % at 16 ahead (−5 % at 4, −12 % to −15 % from 8 to 48; asking for `hot[i]` too adds
+/// nothing), 10⁴ grains −1 %, the bench heap (2698 grains, in cache) +2 %, within the noise.
+pub(crate) const PREFETCH_AHEAD: usize = 16;
+
+/// The `j` of the pair [`PREFETCH_AHEAD`] places after each pair of `j` (slot 0 past the end), to zip with
+/// the pairs for [`prefetch`].
+#[inline(always)]
+pub(crate) fn ahead(j: &[u32]) -> impl Iterator<Item = u32> + '_ {
+    let later = j.get(PREFETCH_AHEAD..).unwrap_or(&[]);
+    later.iter().copied().chain(std::iter::repeat(0))
+}
+
+/// Asks the cache for the packed grain `slot` ahead of its use: a hint, which changes no result (a no-op
+/// off x86-64).
+#[inline(always)]
+pub(crate) fn prefetch(hot: &[GrainHot], slot: u32) {
+    #[cfg(target_arch = "x86_64")]
+    {
+        use std::arch::x86_64::{_mm_prefetch, _MM_HINT_T0};
+        let at = hot.as_ptr().wrapping_add(slot as usize).cast::<i8>();
+        // SAFETY: a prefetch only hints the cache; it reads nothing and never faults, whatever the address.
+        unsafe { _mm_prefetch::<_MM_HINT_T0>(at) };
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    let _ = (hot, slot);
+}
+
 /// The constants of a listed pair, computed once per rebuild of the pair list instead of at every step: both
 /// radii in the kernel's float type, the normal damping γ_n = [`ContactLaws::gamma_n`] of the pair's m_eff, and
 /// the smaller radius for the overlap guard's statistic. The kernel gets exactly the values it computed per

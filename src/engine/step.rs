@@ -112,8 +112,8 @@ pub struct Predicted {
 /// Free grains from which the integration loops run in parallel (below, the split costs more than it saves).
 const PAR_MIN_GRAINS: usize = if cfg!(test) { 64 } else { 16_384 };
 
-/// Grains per parallel chunk of the integration loops.
-const CHUNK: usize = if cfg!(test) { 16 } else { 4096 };
+/// Grains per parallel chunk of the integration loops (and of the budget check, `VerletList::measure`).
+pub(crate) const CHUNK: usize = if cfg!(test) { 16 } else { 4096 };
 
 /// The pool the integration loops (and the native pair search) may use: `pool` when there are enough free
 /// grains and the caller is not already inside a rayon task (a sweep's tasks fill the machine).

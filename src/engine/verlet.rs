@@ -36,12 +36,14 @@
 use std::collections::HashMap;
 use std::sync::{Arc, Mutex, OnceLock};
 
+use rayon::prelude::*;
+
 use granpile_hooks::{ContactLaws, HistoryLayout, Real};
 
 use super::blocks::{accumulate_blocks, Blocks};
 use super::pair::{self, ForceSink, GrainHot, PairConst};
 use super::{ContactRecord, ContactStats};
-use crate::engine::step::{clear_forces, Predicted};
+use crate::engine::step::{self, clear_forces, Predicted};
 use crate::state::Grains;
 
 /// Pairs with their touching flag and history (`stride` values per pair, live only while touching), as
@@ -305,11 +307,26 @@ impl<F: Real> VerletList<F> {
         let (x, y) = (&g.x[..n], &g.y[..n]);
         let (ax, ay) = (&self.anchor_x[..n], &self.anchor_y[..n]);
         let b = &self.budgets.b[..n];
-        let mut room = f64::INFINITY;
-        for s in 0..n {
-            let (dx, dy) = (x[s] - ax[s], y[s] - ay[s]);
-            room = room.min(b[s] - (dx * dx + dy * dy).sqrt());
-        }
+        // The least room of the grains `s0..s0 + b.len()`.
+        let least = |s0: usize, b: &[f64]| {
+            let (x, y, ax, ay) = (&x[s0..], &y[s0..], &ax[s0..], &ay[s0..]);
+            let mut room = f64::INFINITY;
+            for (s, &b) in b.iter().enumerate() {
+                let (dx, dy) = (x[s] - ax[s], y[s] - ay[s]);
+                room = room.min(b - (dx * dx + dy * dy).sqrt());
+            }
+            room
+        };
+        // A minimum is the same whatever the order its terms are taken in, so the chunks change no bit.
+        let mut room = match step::usable(self.pool(), n) {
+            None => least(0, b),
+            Some(pool) => pool.install(|| {
+                b.par_chunks(step::CHUNK)
+                    .enumerate()
+                    .map(|(c, b)| least(c * step::CHUNK, b))
+                    .reduce(|| f64::INFINITY, f64::min)
+            }),
+        };
         let w = &self.budgets;
         for k in 0..w.wi.len() {
             let (i, j) = (w.wi[k] as usize, w.wj[k] as usize);
@@ -656,9 +673,14 @@ impl Budgets {
         }
         let (ui, uj) = ([g.vx[i], g.vy[i]], [g.vx[j], g.vy[j]]);
         let (dx, dy) = (uj[0] - ui[0], uj[1] - ui[1]);
-        let (si, sj) = (ui[0].hypot(ui[1]), uj[0].hypot(uj[1]));
+        // Plain square roots, not `hypot` (2 % of a rebuild-heavy run at 10⁵ grains, docs/SPEED.md): the speeds
+        // only choose between the two rules and weigh the shares, and both rules are safe for any speeds (a
+        // watched pair is measured directly; the shares lie in [0, 1] and sum to one), so their rounding
+        // moves no pair into or out of reach.
+        let speed = |u: [f64; 2]| (u[0] * u[0] + u[1] * u[1]).sqrt();
+        let (si, sj) = (speed(ui), speed(uj));
         let fast = si.max(sj);
-        if 2.0 * dx.hypot(dy) <= fast && fast > 0.0 {
+        if 2.0 * speed([dx, dy]) <= fast && fast > 0.0 {
             self.wi.push(i as u32);
             self.wj.push(j as u32);
             self.wgap.push(allowed);
@@ -753,11 +775,15 @@ fn accumulate<F: Real>(
         .zip(touching.iter_mut())
         .zip(consts.iter());
     if stride == 0 {
-        for (((&i, &j), t), c) in pairs {
+        for ((((&i, &j), t), c), next) in pairs.zip(pair::ahead(j)) {
+            pair::prefetch(hot, next);
             *t = serial_pair(&mut sink, hot, c, laws, i, j, !*t, &mut [], dt, stats);
         }
     } else {
-        for ((((&i, &j), t), c), h) in pairs.zip(history.chunks_exact_mut(stride)) {
+        let next = pair::ahead(j);
+        for (((((&i, &j), t), c), h), next) in pairs.zip(history.chunks_exact_mut(stride)).zip(next)
+        {
+            pair::prefetch(hot, next);
             let fresh = !*t;
             if fresh {
                 h.fill(F::zero());
@@ -821,7 +847,8 @@ mod parallel_tests {
     use crate::app::bench::bench_scenario;
     use crate::engine::{build, EngineKind, Precision};
 
-    /// 1, 2 and 3 force-loop threads give the same state, bit for bit, on both engines.
+    /// 1, 2 and 3 force-loop threads give the same state, bit for bit, on both engines, and rebuild the list
+    /// at the same steps (the budget check, `VerletList::measure`, runs in chunks with a pool).
     #[test]
     fn thread_count_does_not_change_the_pile() {
         let s = bench_scenario(120).unwrap();
@@ -829,14 +856,14 @@ mod parallel_tests {
             (EngineKind::Native, Precision::F64),
             (EngineKind::Rapier, Precision::F64),
         ] {
-            let hashes: Vec<(u64, usize)> = [1, 2, 3]
+            let hashes: Vec<(u64, usize, u64)> = [1, 2, 3]
                 .into_iter()
                 .map(|threads| {
                     let mut e = build(kind, precision, s.prepare().unwrap().setup);
                     e.set_threads(threads);
                     assert_eq!(e.threads(), threads);
                     e.run(1500);
-                    (e.grains().state_hash(), e.stats().contacts)
+                    (e.grains().state_hash(), e.stats().contacts, e.detections())
                 })
                 .collect();
             assert!(
