@@ -442,7 +442,7 @@ impl<F: Real> VerletList<F> {
         debug_assert!(self.by_id.is_none(), "forces on a detached list");
         *stats = ContactStats::default();
         if self.consts_stale {
-            refresh_consts(g, laws, &self.pairs, &mut self.consts);
+            refresh_consts(g, laws, &self.pairs, &mut self.consts, self.pool.as_deref());
             self.blocks.stale = true;
             self.consts_stale = false;
         }
@@ -736,14 +736,26 @@ fn refresh_consts<F: Real>(
     laws: &ContactLaws<F>,
     list: &PairList<F>,
     out: &mut Vec<PairConst<F>>,
+    pool: Option<&rayon::ThreadPool>,
 ) {
-    out.clear();
-    out.extend(
-        list.i
-            .iter()
-            .zip(&list.j)
-            .map(|(&i, &j)| PairConst::new(g, laws, i as usize, j as usize)),
-    );
+    let one = |(&i, &j): (&u32, &u32)| PairConst::new(g, laws, i as usize, j as usize);
+    // Each pair's constants are its own: computed in chunks on the pool (as the force loop would run), they
+    // are the same values in the same order.
+    let pool =
+        pool.filter(|_| list.len() >= PAR_MIN_PAIRS && rayon::current_thread_index().is_none());
+    match pool {
+        None => {
+            out.clear();
+            out.extend(list.i.iter().zip(&list.j).map(one));
+        }
+        Some(pool) => pool.install(|| {
+            list.i
+                .par_iter()
+                .zip(&list.j[..])
+                .map(one)
+                .collect_into_vec(out)
+        }),
+    }
 }
 
 /// The force loop: [`pair::evaluate`] then [`ForceSink::apply`] over every listed pair in order. A pair that
