@@ -91,9 +91,10 @@ struct BlockStats {
 }
 
 impl Blocks {
-    /// Cuts `list` over the `n_free` free slots into `threads` blocks at changes of `i`, so that every block has about
-    /// as much local work (step 2; step 1 shares the cross pairs out evenly on its own): a first cut at equal
-    /// shares of the work says which pairs straddle a boundary, the final cut leaves those out of the count.
+    /// Cuts `list` over the `n_free` free slots into `threads` blocks at changes of `i`, so that every block
+    /// has about as much local work (step 2; step 1 shares the cross pairs out evenly on its own): a first
+    /// cut at equal shares of the work says which pairs straddle a boundary, the final cut leaves those out
+    /// of the count (a pair with a fixed grain is local to its block).
     /// The work of a pair is [`pair_work`]: a pair that touched at the last evaluation runs the whole
     /// kernel, the others stop at the distance test; the heap's old grains (low slots, at the bottom) touch
     /// far more often than the falling new ones, so equal pair counts leave the first block the longest.
