@@ -337,39 +337,26 @@ fn run_block<F: Real, const S: usize>(
     for (l, ((((&pi, &pj), c), t), next)) in members.zip(pair::ahead(j)).enumerate() {
         pair::prefetch(hot, next);
         let (a, b) = (pi as usize, pj as usize);
-        let r = if b < s1 {
+        let (local, fixed) = (b < s1, b >= n_free);
+        let r = if local || fixed {
             let h = &mut history[l * stride..(l + 1) * stride];
-            let r = evaluate_pair(&hot[a], &hot[b], c, laws, t, h, dt);
-            if let Some(p) = &r {
-                fx[a - s0] -= p.fx;
-                fy[a - s0] -= p.fy;
+            evaluate_pair(&hot[a], &hot[b], c, laws, t, h, dt)
+        } else {
+            *next_cross.next().expect("one kept result per cross pair")
+        };
+        // `a` and `b` are different grains, so the order of their updates changes no bit.
+        if let Some(p) = &r {
+            fx[a - s0] -= p.fx;
+            fy[a - s0] -= p.fy;
+            torque[a - s0] += p.torque_i;
+            if local {
                 fx[b - s0] += p.fx;
                 fy[b - s0] += p.fy;
-                torque[a - s0] += p.torque_i;
                 torque[b - s0] += p.torque_j;
-            }
-            r
-        } else if b >= n_free {
-            let h = &mut history[l * stride..(l + 1) * stride];
-            let r = evaluate_pair(&hot[a], &hot[b], c, laws, t, h, dt);
-            if let Some(p) = &r {
-                fx[a - s0] -= p.fx;
-                fy[a - s0] -= p.fy;
-                torque[a - s0] += p.torque_i;
+            } else if fixed {
                 part.on_fixed.push((pj, [p.fx, p.fy, p.torque_j]));
             }
-            r
-        } else {
-            let r = *next_cross.next().expect("one kept result per cross pair");
-            if let Some(p) = &r {
-                fx[a - s0] -= p.fx;
-                fy[a - s0] -= p.fy;
-                torque[a - s0] += p.torque_i;
-            }
-            r
-        };
-        if let Some(p) = &r {
-            part.count(a, b, p, c.r_min, b >= n_free);
+            part.count(a, b, p, c.r_min, fixed);
         }
     }
 }
@@ -541,8 +528,8 @@ fn blocks_with<F: Real, const S: usize>(
 /// The forces and torques of the fixed slots: every block's touching pairs with a fixed grain, in block order
 /// and so in list order, added from zero, as the serial loop adds them (a fixed slot is only ever the `j` of
 /// a pair). The blocks own the free slots only, so that these pairs, the substrate's, are no cross pairs:
-/// with fixed slots in the last block they were most of the cross pairs (33 562 of 279 417 listed pairs on
-/// the bench heap of 10⁵ grains, 2 threads; docs/SPEED.md).
+/// with fixed slots in the last block they were most of the cross pairs (on the bench heap of 10⁵ grains, 2
+/// threads, 33 562 cross pairs before, 5 589 after; docs/SPEED.md).
 fn gather_fixed(g: &mut Grains, partial: &[BlockStats]) {
     let (slots, n_free) = (g.len(), g.n_free);
     g.fx[n_free..slots].fill(0.0);

@@ -441,17 +441,19 @@ impl<F: Real> VerletList<F> {
     ) {
         debug_assert!(self.by_id.is_none(), "forces on a detached list");
         *stats = ContactStats::default();
+        // In parallel only from outside any rayon pool (a sweep's tasks already fill the machine) and when
+        // there is enough work to split.
+        let parallel = self.pool.clone().filter(|_| {
+            self.pairs.len() >= PAR_MIN_PAIRS && rayon::current_thread_index().is_none()
+        });
         if self.consts_stale {
-            refresh_consts(g, laws, &self.pairs, &mut self.consts, self.pool.as_deref());
+            refresh_consts(g, laws, &self.pairs, &mut self.consts, parallel.as_deref());
             self.blocks.stale = true;
             self.consts_stale = false;
         }
-        // In parallel only from outside any rayon pool (a sweep's tasks already fill the machine) and when
-        // there is enough work to split. The block loop writes every slot's sums, so it needs no clearing.
-        if let Some(pool) = self.pool.clone() {
-            if self.pairs.len() >= PAR_MIN_PAIRS && rayon::current_thread_index().is_none() {
-                return self.forces_in_parallel(&pool, g, pred, laws, dt, stats);
-            }
+        // The block loop writes every slot's sums, so it needs no clearing.
+        if let Some(pool) = parallel {
+            return self.forces_in_parallel(&pool, g, pred, laws, dt, stats);
         }
         clear_forces(g);
         GrainHot::pack(g, pred, &mut self.hot);
@@ -729,7 +731,7 @@ fn pairable(g: &Grains, a: u32, b: u32) -> bool {
     }
 }
 
-/// The constants of every pair of `list`, in pair order.
+/// The constants of every pair of `list`, in pair order (on `pool` when the force loop runs there).
 #[cold]
 fn refresh_consts<F: Real>(
     g: &Grains,
@@ -739,10 +741,8 @@ fn refresh_consts<F: Real>(
     pool: Option<&rayon::ThreadPool>,
 ) {
     let one = |(&i, &j): (&u32, &u32)| PairConst::new(g, laws, i as usize, j as usize);
-    // Each pair's constants are its own: computed in chunks on the pool (as the force loop would run), they
-    // are the same values in the same order.
-    let pool =
-        pool.filter(|_| list.len() >= PAR_MIN_PAIRS && rayon::current_thread_index().is_none());
+    // Each pair's constants are its own: computed in chunks on the pool, they are the same values in the
+    // same order.
     match pool {
         None => {
             out.clear();
