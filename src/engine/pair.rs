@@ -1,17 +1,14 @@
 //! One pair, evaluated the same way in both engines: geometry at the current positions in f64, relative
 //! motion from the half-step and predicted velocities, the hooks kernel, force accumulation and statistics.
 //!
-//! The kernel reads the grains packed one cache line each ([`GrainHot`], refreshed before every force loop)
+//! The kernel reads the grains packed one cache line each ([`GrainHot`], written by the step's first half)
 //! and the pair's constants ([`PairConst`], computed when the pair list is rebuilt), and the results go
 //! through a [`ForceSink`]: the same arithmetic in the same order as reading the [`Grains`] columns directly,
 //! so the same bits.
 
 use granpile_hooks::{Advance, ContactGeometry, ContactLaws, Kinematics, Real, RelativeMotion};
 
-use rayon::prelude::*;
-
 use super::{ContactStats, CAP_MARGIN};
-use crate::engine::step::Predicted;
 use crate::state::{GrainId, Grains};
 
 /// What one touching pair contributes: the force on `j` (minus that on `i`), both torques, and what the
@@ -36,7 +33,8 @@ pub struct PairForce {
 }
 
 /// What the kernel reads of one grain, packed into one cache line (hot/cold split): position, half-step and
-/// predicted velocities. Filled from [`Grains`] and [`Predicted`] before each force loop ([`GrainHot::pack`]).
+/// predicted velocities. Written for every slot by the first half of each step
+/// ([`advance_on`](crate::engine::step::advance_on)), in the same pass that computes them.
 #[derive(Clone, Copy, Debug, Default)]
 #[repr(C, align(64))]
 pub struct GrainHot {
@@ -56,63 +54,6 @@ pub struct GrainHot {
     pub pvy: f64,
     /// Predicted ω(t).
     pub pomega: f64,
-}
-
-impl GrainHot {
-    /// Packs every slot of `g` with its predicted velocities into `out` (resized to the slot count).
-    pub fn pack(g: &Grains, pred: &Predicted, out: &mut Vec<GrainHot>) {
-        out.resize(g.len(), GrainHot::default());
-        Self::pack_range(g, pred, 0, out);
-    }
-
-    /// [`GrainHot::pack`] over chunks of slots in `pool` (each slot is a copy: the split changes no bit).
-    pub fn pack_par(
-        g: &Grains,
-        pred: &Predicted,
-        out: &mut Vec<GrainHot>,
-        pool: &rayon::ThreadPool,
-    ) {
-        const CHUNK: usize = 4096;
-        out.resize(g.len(), GrainHot::default());
-        pool.install(|| {
-            out.par_chunks_mut(CHUNK)
-                .enumerate()
-                .for_each(|(c, hot)| Self::pack_range(g, pred, c * CHUNK, hot))
-        });
-    }
-
-    /// Packs the slots `start..start + out.len()` into `out` (all of them for [`GrainHot::pack`], a chunk for
-    /// [`GrainHot::pack_par`]). The columns are sliced once, into locals: read through `g` inside the loop,
-    /// their pointers were reloaded after every store to `out`, which the compiler cannot prove apart from
-    /// them.
-    #[inline(always)]
-    fn pack_range(g: &Grains, pred: &Predicted, start: usize, out: &mut [GrainHot]) {
-        let n = out.len();
-        let (x, y, vx, vy, w) = (
-            &g.x[start..][..n],
-            &g.y[start..][..n],
-            &g.vx[start..][..n],
-            &g.vy[start..][..n],
-            &g.omega[start..][..n],
-        );
-        let (pvx, pvy, pw) = (
-            &pred.vx[start..][..n],
-            &pred.vy[start..][..n],
-            &pred.omega[start..][..n],
-        );
-        for (s, h) in out.iter_mut().enumerate() {
-            *h = GrainHot {
-                x: x[s],
-                y: y[s],
-                vx: vx[s],
-                vy: vy[s],
-                omega: w[s],
-                pvx: pvx[s],
-                pvy: pvy[s],
-                pomega: pw[s],
-            };
-        }
-    }
 }
 
 /// How many pairs ahead the force loops ask for the packed grain `j` ([`prefetch`]). The list runs in `i`

@@ -8,6 +8,8 @@
 //! half_kick   v(t + dt)   = v(t + dt/2) + (dt/2) a(t + dt)
 //! ```
 //! a = F/m + g for free grains; fixed grains are never touched (they occupy the slots after `n_free`).
+//! The first three stages run as one pass over the grains ([`advance_on`]), which also packs them for the force
+//! loop; the last is [`half_kick_on`].
 //!
 //! [`velocity_verlet`] strings the stages together for any engine that provides the two engine-specific ones through
 //! [`Stages`], and keeps the clock and the stage timers in one place.
@@ -16,6 +18,7 @@ use std::time::Instant;
 
 use rayon::prelude::*;
 
+use crate::engine::pair::GrainHot;
 use crate::engine::StageTimes;
 use crate::state::{Grains, Loads};
 
@@ -49,17 +52,18 @@ impl Clock {
     }
 }
 
-/// What [`Stages::parts`] lends the integration stages.
+/// What [`Stages::parts`] lends the integration stages: the grains, the force loop's packed view of them
+/// (written by [`advance_on`]), the clock and the pool.
 pub type Parts<'a> = (
     &'a mut Grains,
-    &'a mut Predicted,
+    &'a mut Vec<GrainHot>,
     &'a mut Clock,
     Option<&'a rayon::ThreadPool>,
 );
 
 /// The engine-specific stages of a step; everything else is [`velocity_verlet`].
 pub trait Stages {
-    /// The grain state, the predicted velocities, the clock and the thread pool the integration loops may use
+    /// The grain state, the packed view of the force loop, the clock and the thread pool the integration loops may use
     /// (`None`: serial; the engine's force-loop pool otherwise).
     fn parts(&mut self) -> Parts<'_>;
     /// Refreshes the pair list if the grains moved far enough; `max_drift2` is the largest squared
@@ -69,14 +73,13 @@ pub trait Stages {
     fn force_stage(&mut self, dt: f64);
 }
 
-/// One velocity-Verlet step: `half_kick → drift → predict → detect → forces → half_kick`.
+/// One velocity-Verlet step: `half_kick → drift → predict` (one pass, [`advance_on`]) `→ detect → forces →
+/// half_kick`.
 pub fn velocity_verlet<S: Stages>(engine: &mut S) {
     let t0 = Instant::now();
-    let (g, pred, clock, pool) = engine.parts();
+    let (g, hot, clock, pool) = engine.parts();
     let (dt, gravity) = (clock.dt, clock.gravity);
-    half_kick_on(g, dt, gravity, pool);
-    let (max_drift2, placed) = drift_on(g, dt, pool);
-    predict_on(g, dt, gravity, pred, pool);
+    let (max_drift2, placed) = advance_on(g, dt, gravity, hot, pool);
     let t1 = Instant::now();
     // Non-finite positions would reach the pair search (cell indices); the run stops on the flag anyway.
     if placed {
@@ -96,17 +99,6 @@ pub fn velocity_verlet<S: Stages>(engine: &mut S) {
     clock.times.integration += (t1 - t0) + (t4 - t3);
     clock.times.detection += t2 - t1;
     clock.times.forces += t3 - t2;
-}
-
-/// Predicted full-step velocities of the free grains (v*, ω*), refreshed each step before the forces.
-#[derive(Clone, Debug, Default)]
-pub struct Predicted {
-    /// v*_x.
-    pub vx: Vec<f64>,
-    /// v*_y.
-    pub vy: Vec<f64>,
-    /// ω*.
-    pub omega: Vec<f64>,
 }
 
 /// Free grains from which the integration loops run in parallel (below, the split costs more than it saves).
@@ -139,16 +131,8 @@ struct Accel<'a> {
 impl<'a> Accel<'a> {
     /// The columns of the first `n` grains of `g`.
     fn of(g: &'a Grains, n: usize) -> Self {
-        let Grains {
-            fx,
-            fy,
-            torque,
-            inv_mass,
-            inv_inertia,
-            loads,
-            ..
-        } = g;
-        Self::columns([fx, fy, torque, inv_mass, inv_inertia], loads.as_ref(), n)
+        let columns = [&g.fx, &g.fy, &g.torque, &g.inv_mass, &g.inv_inertia];
+        Self::columns(columns.map(|c| &c[..]), g.loads.as_ref(), n)
     }
 
     /// The first `n` entries of the force, torque and inverse-inertia columns (in that order) and the loads.
@@ -210,14 +194,10 @@ impl<'a> Accel<'a> {
     }
 }
 
-/// v += (dt/2) (F/m + g), ω += (dt/2) τ/I for the free grains (F, τ: contact sums plus external loads).
-/// Returns whether every new v and ω is finite (a non-finite force or torque makes them so).
-pub fn half_kick(g: &mut Grains, dt: f64, gravity: [f64; 2]) -> bool {
-    half_kick_on(g, dt, gravity, None)
-}
-
-/// [`half_kick`], over chunks of grains in `pool` when it is worth it: every grain's update is independent,
-/// so the bits do not depend on the split.
+/// The last stage of a step: v += (dt/2) (F/m + g), ω += (dt/2) τ/I for the free grains (F, τ: contact sums
+/// plus external loads), over chunks of grains in `pool` when it is worth it (every grain's update is
+/// independent, so the bits do not depend on the split). Returns whether every new v and ω is finite (a
+/// non-finite force or torque makes them so).
 pub fn half_kick_on(
     g: &mut Grains,
     dt: f64,
@@ -226,21 +206,7 @@ pub fn half_kick_on(
 ) -> bool {
     let (h, n) = (0.5 * dt, g.n_free);
     let pool = usable(pool, n);
-    // Split borrows: the velocities are written, the forces and inverse inertias read.
-    let Grains {
-        vx,
-        vy,
-        omega,
-        fx,
-        fy,
-        torque,
-        inv_mass,
-        inv_inertia,
-        loads,
-        ..
-    } = g;
-    let acc = Accel::columns([fx, fy, torque, inv_mass, inv_inertia], loads.as_ref(), n);
-    let (vx, vy, omega) = (&mut vx[..n], &mut vy[..n], &mut omega[..n]);
+    let (acc, [_, _, _, vx, vy, omega]) = split(g);
     // v_x + v_y + ω is finite iff all three are (short of an overflow near 1e308); reading only.
     let kick = |acc: Accel, vx: &mut [f64], vy: &mut [f64], omega: &mut [f64]| {
         let mut moved = true;
@@ -265,94 +231,193 @@ pub fn half_kick_on(
     }
 }
 
-/// x += dt v, θ += dt ω for the free grains. Returns the largest squared displacement (for skin checks) and
-/// whether every new x, y is finite.
-pub fn drift(g: &mut Grains, dt: f64) -> (f64, bool) {
-    drift_on(g, dt, None)
-}
-
-/// [`drift`], over chunks of grains in `pool` when it is worth it (the maximum and the finiteness flag do not
-/// depend on the order in which the chunks are combined).
-pub fn drift_on(g: &mut Grains, dt: f64, pool: Option<&rayon::ThreadPool>) -> (f64, bool) {
-    let n = g.n_free;
+/// The first half of a step for the free grains — `half_kick`, `drift`, `predict` of the module docs — and
+/// the packing of every slot for the force loop ([`GrainHot`]: x, v(t + dt/2), v*(t + dt)), in one pass per
+/// grain instead of four: each grain's (dt/2) a(t) is computed once ([`Accel::apply`]) and used by the kick and
+/// the prediction, which formed it from the same expression, so the bits are those of the separate stages.
+/// Fixed slots are packed as they are, with zero predicted velocities. Over chunks of grains in `pool` when it
+/// is worth it (each grain is independent; the maximum and the flag do not depend on the order in which the
+/// chunks are combined). Returns the largest squared displacement (for the skin check) and whether every new
+/// x, y is finite.
+pub fn advance_on(
+    g: &mut Grains,
+    dt: f64,
+    gravity: [f64; 2],
+    hot: &mut Vec<GrainHot>,
+    pool: Option<&rayon::ThreadPool>,
+) -> (f64, bool) {
+    let (h, n) = (0.5 * dt, g.n_free);
     let pool = usable(pool, n);
-    let (x, y, angle) = (&mut g.x[..n], &mut g.y[..n], &mut g.angle[..n]);
-    let (vx, vy, omega) = (&g.vx[..n], &g.vy[..n], &g.omega[..n]);
-    let advance = |x: &mut [f64], y: &mut [f64], angle: &mut [f64], s: usize| {
-        let m = x.len();
-        let (y, angle) = (&mut y[..m], &mut angle[..m]);
-        let (vx, vy, omega) = (&vx[s..s + m], &vy[s..s + m], &omega[s..s + m]);
-        let mut max2: f64 = 0.0;
-        let mut placed = true;
-        for i in 0..m {
-            let dx = dt * vx[i];
-            let dy = dt * vy[i];
-            x[i] += dx;
-            y[i] += dy;
-            angle[i] += dt * omega[i];
-            max2 = max2.max(dx * dx + dy * dy);
-            placed &= (x[i] + y[i]).is_finite();
-        }
-        (max2, placed)
+    hot.resize(g.len(), GrainHot::default());
+    let (free, fixed) = hot.split_at_mut(n);
+    pack_fixed(g, fixed);
+    let (acc, [x, y, angle, vx, vy, omega]) = split(g);
+    let cols = Free {
+        x,
+        y,
+        angle,
+        vx,
+        vy,
+        omega,
+        hot: free,
     };
     match pool {
-        None => advance(x, y, angle, 0),
+        None => cols.advance(acc, h, dt, gravity),
         Some(pool) => pool.install(|| {
-            x.par_chunks_mut(CHUNK)
-                .zip(y.par_chunks_mut(CHUNK))
-                .zip(angle.par_chunks_mut(CHUNK))
+            let Free {
+                x,
+                y,
+                angle,
+                vx,
+                vy,
+                omega,
+                hot,
+            } = cols;
+            (
+                x.par_chunks_mut(CHUNK),
+                y.par_chunks_mut(CHUNK),
+                angle.par_chunks_mut(CHUNK),
+                vx.par_chunks_mut(CHUNK),
+                vy.par_chunks_mut(CHUNK),
+                omega.par_chunks_mut(CHUNK),
+                hot.par_chunks_mut(CHUNK),
+            )
+                .into_par_iter()
                 .enumerate()
-                .map(|(c, ((x, y), angle))| advance(x, y, angle, c * CHUNK))
+                .map(|(c, (x, y, angle, vx, vy, omega, hot))| {
+                    let acc = acc.range(c * CHUNK, x.len());
+                    let cols = Free {
+                        x,
+                        y,
+                        angle,
+                        vx,
+                        vy,
+                        omega,
+                        hot,
+                    };
+                    cols.advance(acc, h, dt, gravity)
+                })
                 .reduce(|| (0.0, true), |a, b| (a.0.max(b.0), a.1 && b.1))
         }),
     }
 }
 
-/// v* = v + (dt/2)(F/m + g) with the forces of the previous step, for every slot (zero for fixed grains).
-pub fn predict(g: &Grains, dt: f64, gravity: [f64; 2], out: &mut Predicted) {
-    predict_on(g, dt, gravity, out, None)
+/// The force loop's view at t = 0, before any step: every slot packed ([`GrainHot`]) with the prediction over
+/// dt = 0, v* = v(0) + 0 · a(0) (MODEL §4.1: the dashpots see v(0) itself), positions and velocities untouched.
+pub fn pack_initial(g: &Grains, gravity: [f64; 2], hot: &mut Vec<GrainHot>) {
+    let n = g.n_free;
+    hot.resize(g.len(), GrainHot::default());
+    let (free, fixed) = hot.split_at_mut(n);
+    pack_fixed(g, fixed);
+    let (x, y) = (&g.x[..n], &g.y[..n]);
+    let (vx, vy, omega) = (&g.vx[..n], &g.vy[..n], &g.omega[..n]);
+    Accel::of(g, n).apply(0.0, gravity, |i, ax, ay, aw| {
+        free[i] = GrainHot {
+            x: x[i],
+            y: y[i],
+            vx: vx[i],
+            vy: vy[i],
+            omega: omega[i],
+            pvx: vx[i] + ax,
+            pvy: vy[i] + ay,
+            pomega: omega[i] + aw,
+        };
+    });
 }
 
-/// [`predict`], over chunks of grains in `pool` when it is worth it.
-pub fn predict_on(
-    g: &Grains,
-    dt: f64,
-    gravity: [f64; 2],
-    out: &mut Predicted,
-    pool: Option<&rayon::ThreadPool>,
-) {
-    let (h, n, m) = (0.5 * dt, g.len(), g.n_free);
-    let pool = usable(pool, m);
-    out.vx.resize(n, 0.0);
-    out.vy.resize(n, 0.0);
-    out.omega.resize(n, 0.0);
-    let acc = Accel::of(g, m);
-    let (vx, vy, omega) = (&g.vx[..m], &g.vy[..m], &g.omega[..m]);
-    let (ovx, ovy, ow) = (&mut out.vx[..m], &mut out.vy[..m], &mut out.omega[..m]);
-    let fill = |acc: Accel, ovx: &mut [f64], ovy: &mut [f64], ow: &mut [f64], s: usize| {
-        acc.apply(h, gravity, |i, ax, ay, aw| {
-            ovx[i] = vx[s + i] + ax;
-            ovy[i] = vy[s + i] + ay;
-            ow[i] = omega[s + i] + aw;
-        });
-    };
-    match pool {
-        None => fill(acc, ovx, ovy, ow, 0),
-        Some(pool) => pool.install(|| {
-            ovx.par_chunks_mut(CHUNK)
-                .zip(ovy.par_chunks_mut(CHUNK))
-                .zip(ow.par_chunks_mut(CHUNK))
-                .enumerate()
-                .for_each(|(c, ((ovx, ovy), ow))| {
-                    let s = c * CHUNK;
-                    fill(acc.range(s, ovx.len()), ovx, ovy, ow, s)
-                })
-        }),
+/// Packs the fixed slots (those after `n_free`) into `fixed`: position and velocity as stored, zero predicted
+/// velocity (a fixed grain is never kicked).
+fn pack_fixed(g: &Grains, fixed: &mut [GrainHot]) {
+    let s = g.n_free;
+    let (x, y) = (&g.x[s..], &g.y[s..]);
+    let (vx, vy, omega) = (&g.vx[s..], &g.vy[s..], &g.omega[s..]);
+    for (k, h) in fixed.iter_mut().enumerate() {
+        *h = GrainHot {
+            x: x[k],
+            y: y[k],
+            vx: vx[k],
+            vy: vy[k],
+            omega: omega[k],
+            ..GrainHot::default()
+        };
     }
-    for i in m..n {
-        out.vx[i] = 0.0;
-        out.vy[i] = 0.0;
-        out.omega[i] = 0.0;
+}
+
+/// Split borrows of the free grains of `g`: what the kicks and the prediction read ([`Accel`]) and what the
+/// kicks and the drift write, `[x, y, θ, v_x, v_y, ω]`.
+fn split(g: &mut Grains) -> (Accel<'_>, [&mut [f64]; 6]) {
+    let n = g.n_free;
+    let Grains {
+        x,
+        y,
+        angle,
+        vx,
+        vy,
+        omega,
+        fx,
+        fy,
+        torque,
+        inv_mass,
+        inv_inertia,
+        loads,
+        ..
+    } = g;
+    let acc = Accel::columns([fx, fy, torque, inv_mass, inv_inertia], loads.as_ref(), n);
+    let moving = [x, y, angle, vx, vy, omega].map(|c| &mut c[..n]);
+    (acc, moving)
+}
+
+/// The columns [`advance_on`] writes, over one range of free grains.
+struct Free<'a> {
+    x: &'a mut [f64],
+    y: &'a mut [f64],
+    angle: &'a mut [f64],
+    vx: &'a mut [f64],
+    vy: &'a mut [f64],
+    omega: &'a mut [f64],
+    hot: &'a mut [GrainHot],
+}
+
+impl Free<'_> {
+    /// Kick, drift, predict and pack every grain of the range (`acc`: the same range), in that order per
+    /// grain; returns the largest squared displacement and whether every new x, y is finite.
+    #[inline(always)]
+    fn advance(self, acc: Accel, h: f64, dt: f64, gravity: [f64; 2]) -> (f64, bool) {
+        let m = self.x.len();
+        let (x, y, angle) = (self.x, &mut self.y[..m], &mut self.angle[..m]);
+        let (vx, vy, omega) = (&mut self.vx[..m], &mut self.vy[..m], &mut self.omega[..m]);
+        let hot = &mut self.hot[..m];
+        let mut max2: f64 = 0.0;
+        let mut placed = true;
+        acc.apply(
+            h,
+            gravity,
+            #[inline(always)]
+            |i, ax, ay, aw| {
+                // half_kick: v(t + dt/2) = v(t) + (dt/2) a(t)
+                let (u, v, w) = (vx[i] + ax, vy[i] + ay, omega[i] + aw);
+                (vx[i], vy[i], omega[i]) = (u, v, w);
+                // drift: x(t + dt) = x(t) + dt v(t + dt/2), θ += dt ω
+                let (dx, dy) = (dt * u, dt * v);
+                let (px, py) = (x[i] + dx, y[i] + dy);
+                (x[i], y[i]) = (px, py);
+                angle[i] += dt * w;
+                max2 = max2.max(dx * dx + dy * dy);
+                placed &= (px + py).is_finite();
+                // predict: v*(t + dt) = v(t + dt/2) + (dt/2) a(t), packed with the new position
+                hot[i] = GrainHot {
+                    x: px,
+                    y: py,
+                    vx: u,
+                    vy: v,
+                    omega: w,
+                    pvx: u + ax,
+                    pvy: v + ay,
+                    pomega: w + aw,
+                };
+            },
+        );
+        (max2, placed)
     }
 }
 
@@ -390,40 +455,90 @@ mod tests {
         g
     }
 
-    /// The integration stages give the same bits over any split into chunks (here 16 grains, 2 and 3 threads)
-    /// as the serial loops, with and without loads; the maximum drift and the flags too.
+    /// The stages of the module docs as plain loops, one after the other, and the packing: the reference that
+    /// the one pass of [`advance_on`] must match bit for bit. Returns the largest squared displacement, the
+    /// finiteness of the positions and the packed slots.
+    fn stages_one_by_one(g: &mut Grains, dt: f64, gravity: [f64; 2]) -> (f64, bool, Vec<GrainHot>) {
+        let (h, n) = (0.5 * dt, g.n_free);
+        let accel = |g: &Grains, i: usize| {
+            let l = g.loads.as_ref();
+            let l = l.map_or([0.0; 3], |l| [l.fx[i], l.fy[i], l.torque[i]]);
+            [
+                h * ((g.fx[i] + l[0]) * g.inv_mass[i] + gravity[0]),
+                h * ((g.fy[i] + l[1]) * g.inv_mass[i] + gravity[1]),
+                h * (g.torque[i] + l[2]) * g.inv_inertia[i],
+            ]
+        };
+        for i in 0..n {
+            let a = accel(g, i);
+            g.vx[i] += a[0];
+            g.vy[i] += a[1];
+            g.omega[i] += a[2];
+        }
+        let (mut max2, mut placed) = (0.0_f64, true);
+        for i in 0..n {
+            let (dx, dy) = (dt * g.vx[i], dt * g.vy[i]);
+            g.x[i] += dx;
+            g.y[i] += dy;
+            g.angle[i] += dt * g.omega[i];
+            max2 = max2.max(dx * dx + dy * dy);
+            placed &= (g.x[i] + g.y[i]).is_finite();
+        }
+        let hot = (0..g.len())
+            .map(|i| {
+                let pred = |v: f64, a: f64| if i < n { v + a } else { 0.0 };
+                let a = if i < n { accel(g, i) } else { [0.0; 3] };
+                GrainHot {
+                    x: g.x[i],
+                    y: g.y[i],
+                    vx: g.vx[i],
+                    vy: g.vy[i],
+                    omega: g.omega[i],
+                    pvx: pred(g.vx[i], a[0]),
+                    pvy: pred(g.vy[i], a[1]),
+                    pomega: pred(g.omega[i], a[2]),
+                }
+            })
+            .collect();
+        (max2, placed, hot)
+    }
+
+    /// Every field of every packed slot, bit for bit.
+    fn same_bits(a: &[GrainHot], b: &[GrainHot]) -> bool {
+        let bits = |h: &GrainHot| {
+            [h.x, h.y, h.vx, h.vy, h.omega, h.pvx, h.pvy, h.pomega].map(f64::to_bits)
+        };
+        a.len() == b.len() && a.iter().zip(b).all(|(a, b)| bits(a) == bits(b))
+    }
+
+    /// The one pass of [`advance_on`] gives the bits of the stages one by one, serially and over any split into
+    /// chunks (here 16 grains, 2 and 3 threads), with and without loads: state, packed slots, the maximum drift
+    /// and the flag. [`pack_initial`] is the packing of a step over dt = 0.
     #[test]
-    fn integration_in_parallel_is_the_serial_bits() {
+    fn one_pass_is_the_stages_one_by_one_in_any_split() {
         for loads in [false, true] {
             let (dt, gravity) = (1e-3, [0.0, -1.0]);
-            let mut serial = grains(loads);
-            let mut pred_s = Predicted::default();
-            let k_s = half_kick(&mut serial, dt, gravity);
-            let d_s = drift(&mut serial, dt);
-            predict(&serial, dt, gravity, &mut pred_s);
-            for threads in [2, 3] {
-                let pool = rayon::ThreadPoolBuilder::new()
+            let mut reference = grains(loads);
+            let (max2, placed, hot) = stages_one_by_one(&mut reference, dt, gravity);
+            let pools = [2, 3].map(|threads| {
+                rayon::ThreadPoolBuilder::new()
                     .num_threads(threads)
                     .build()
-                    .unwrap();
-                let mut par = grains(loads);
-                let mut pred_p = Predicted::default();
-                let k_p = half_kick_on(&mut par, dt, gravity, Some(&pool));
-                let d_p = drift_on(&mut par, dt, Some(&pool));
-                predict_on(&par, dt, gravity, &mut pred_p, Some(&pool));
-                assert_eq!(k_s, k_p);
-                assert_eq!(d_s.0.to_bits(), d_p.0.to_bits());
-                assert_eq!(d_s.1, d_p.1);
-                assert_eq!(serial.state_hash(), par.state_hash(), "{threads} threads");
-                for (a, b) in [
-                    (&pred_s.vx, &pred_p.vx),
-                    (&pred_s.vy, &pred_p.vy),
-                    (&pred_s.omega, &pred_p.omega),
-                ] {
-                    assert!(a.iter().zip(b).all(|(a, b)| a.to_bits() == b.to_bits()));
-                    assert_eq!(a.len(), b.len());
-                }
+                    .unwrap()
+            });
+            for pool in [None, Some(&pools[0]), Some(&pools[1])] {
+                let mut g = grains(loads);
+                let mut packed = Vec::new();
+                let (m, p) = advance_on(&mut g, dt, gravity, &mut packed, pool);
+                assert_eq!((m.to_bits(), p), (max2.to_bits(), placed));
+                assert_eq!(g.state_hash(), reference.state_hash(), "{pool:?}");
+                assert!(same_bits(&packed, &hot), "{pool:?}");
             }
+            let mut at_rest = grains(loads);
+            let (_, _, hot0) = stages_one_by_one(&mut at_rest, 0.0, gravity);
+            let mut packed = Vec::new();
+            pack_initial(&grains(loads), gravity, &mut packed);
+            assert!(same_bits(&packed, &hot0));
         }
     }
 
@@ -439,6 +554,6 @@ mod tests {
         assert!(!half_kick_on(&mut g, 1e-3, [0.0, -1.0], Some(&pool)));
         let mut g = grains(false);
         g.vx[733] = f64::NAN;
-        assert!(!drift_on(&mut g, 1e-3, Some(&pool)).1);
+        assert!(!advance_on(&mut g, 1e-3, [0.0, -1.0], &mut Vec::new(), Some(&pool)).1);
     }
 }

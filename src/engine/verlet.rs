@@ -43,7 +43,7 @@ use granpile_hooks::{ContactLaws, HistoryLayout, Real};
 use super::blocks::{accumulate_blocks, Blocks};
 use super::pair::{self, ForceSink, GrainHot, PairConst};
 use super::{ContactRecord, ContactStats};
-use crate::engine::step::{self, clear_forces, Predicted};
+use crate::engine::step::{self, clear_forces};
 use crate::state::Grains;
 
 /// Pairs with their touching flag and history (`stride` values per pair, live only while touching), as
@@ -187,8 +187,6 @@ pub(crate) struct VerletList<F> {
     rebuilds: u64,
     /// The force loop's thread pool (`None`: serial).
     pool: Option<Arc<rayon::ThreadPool>>,
-    /// The grains as the kernel reads them, packed before every force loop.
-    hot: Vec<GrainHot>,
     /// Per-pair constants of `pairs`, in pair order; recomputed by the first force loop after a rebuild.
     consts: Vec<PairConst<F>>,
     /// `consts` belong to an older list.
@@ -220,7 +218,6 @@ impl<F: Real> VerletList<F> {
             near: Vec::new(),
             rebuilds: 0,
             pool: None,
-            hot: Vec::new(),
             consts: Vec::new(),
             consts_stale: true,
             blocks: Blocks::default(),
@@ -424,8 +421,8 @@ impl<F: Real> VerletList<F> {
         self.near = near;
     }
 
-    /// Contact forces at the current positions: clears the forces, packs the grains ([`GrainHot`]), refreshes
-    /// the pair constants after a rebuild ([`PairConst`]), then [`pair::evaluate`] and [`ForceSink::apply`]
+    /// Contact forces at the current positions, read from the packed grains `hot` (one per slot, [`GrainHot`]):
+    /// clears the forces, refreshes the pair constants after a rebuild ([`PairConst`]), then [`pair::evaluate`] and [`ForceSink::apply`]
     /// over every listed pair in order, advancing histories over `dt` (0: initial forces, no advance), counting
     /// into `stats` (reset first). The list must not be detached. Inlined into each engine's force stage, where
     /// grains, laws, list and statistics are fields of one struct: as a call of its own the loop measured 2–3%
@@ -434,7 +431,7 @@ impl<F: Real> VerletList<F> {
     pub(crate) fn forces(
         &mut self,
         g: &mut Grains,
-        pred: &Predicted,
+        hot: &[GrainHot],
         laws: &ContactLaws<F>,
         dt: F,
         stats: &mut ContactStats,
@@ -453,11 +450,10 @@ impl<F: Real> VerletList<F> {
         }
         // The block loop writes every slot's sums, so it needs no clearing.
         if let Some(pool) = parallel {
-            return self.forces_in_parallel(&pool, g, pred, laws, dt, stats);
+            return self.forces_in_parallel(&pool, g, hot, laws, dt, stats);
         }
         clear_forces(g);
-        GrainHot::pack(g, pred, &mut self.hot);
-        let (list, hot, consts) = (&mut self.pairs, &self.hot[..], &self.consts[..]);
+        let (list, consts) = (&mut self.pairs, &self.consts[..]);
         // Constant strides let the compiler drop the slice arithmetic of the common layouts.
         match list.stride {
             0 => accumulate(g, hot, consts, laws, list, dt, stats, 0),
@@ -467,28 +463,22 @@ impl<F: Real> VerletList<F> {
         }
     }
 
-    /// The parallel branch of [`Self::forces`]: the packing and the block loop ([`accumulate_blocks`]) in the
-    /// pool. Not inlined: the serial loop is inlined into each engine's force stage, and this branch need not
+    /// The parallel branch of [`Self::forces`]: the block loop ([`accumulate_blocks`]) in the pool. Not inlined: the serial loop is inlined into each engine's force stage, and this branch need not
     /// be there with it.
     #[inline(never)]
     fn forces_in_parallel(
         &mut self,
         pool: &rayon::ThreadPool,
         g: &mut Grains,
-        pred: &Predicted,
+        hot: &[GrainHot],
         laws: &ContactLaws<F>,
         dt: F,
         stats: &mut ContactStats,
     ) {
-        let (list, hot, consts) = (&mut self.pairs, &mut self.hot, &self.consts[..]);
+        let (list, consts) = (&mut self.pairs, &self.consts[..]);
         let threads = pool.current_num_threads();
         let blocks = &mut self.blocks;
-        // One hand-over to the pool for both: each `install` from outside wakes the workers and puts this
-        // thread to sleep until they are done.
-        pool.install(|| {
-            GrainHot::pack_par(g, pred, hot, pool);
-            accumulate_blocks(g, hot, consts, laws, list, dt, stats, blocks, threads)
-        });
+        pool.install(|| accumulate_blocks(g, hot, consts, laws, list, dt, stats, blocks, threads));
     }
 
     /// The touching contacts by grain id, sorted by `(i, j)`.

@@ -13,14 +13,16 @@ mod cells;
 use granpile_hooks::ContactLaws;
 
 use super::{ContactRecord, ContactStats, Engine, EngineKind, GrainId, GrainSpec, Grains, Setup};
-use crate::engine::step::{self, predict, Clock, Predicted, Stages};
+use crate::engine::pair::GrainHot;
+use crate::engine::step::{self, Clock, Stages};
 use crate::engine::verlet::VerletList;
 use cells::CellList;
 
 /// The hand-rolled engine (f64 state, kernel and history).
 pub struct NativeEngine {
     grains: Grains,
-    pred: Predicted,
+    /// The grains packed for the force loop ([`step::advance_on`]).
+    hot: Vec<GrainHot>,
     laws: ContactLaws<f64>,
     clock: Clock,
     stats: ContactStats,
@@ -36,7 +38,7 @@ impl NativeEngine {
         let laws = setup.laws;
         let mut e = Self {
             grains: setup.grains,
-            pred: Predicted::default(),
+            hot: Vec::new(),
             verlet: VerletList::new(laws.layout(), setup.skin),
             laws,
             clock: Clock::new(setup.dt, setup.gravity),
@@ -44,7 +46,7 @@ impl NativeEngine {
             cells: CellList::default(),
         };
         e.detect();
-        predict(&e.grains, 0.0, e.clock.gravity, &mut e.pred);
+        step::pack_initial(&e.grains, e.clock.gravity, &mut e.hot);
         e.force_stage(0.0);
         e
     }
@@ -77,7 +79,7 @@ impl NativeEngine {
 impl Stages for NativeEngine {
     fn parts(&mut self) -> step::Parts<'_> {
         let pool = self.verlet.pool();
-        (&mut self.grains, &mut self.pred, &mut self.clock, pool)
+        (&mut self.grains, &mut self.hot, &mut self.clock, pool)
     }
 
     fn detect_stage(&mut self, max_drift2: f64) {
@@ -87,13 +89,7 @@ impl Stages for NativeEngine {
     }
 
     fn force_stage(&mut self, dt: f64) {
-        (self.verlet).forces(
-            &mut self.grains,
-            &self.pred,
-            &self.laws,
-            dt,
-            &mut self.stats,
-        );
+        (self.verlet).forces(&mut self.grains, &self.hot, &self.laws, dt, &mut self.stats);
     }
 }
 
