@@ -56,7 +56,7 @@ impl Clock {
 /// (written by [`advance_on`]), the clock and the pool.
 pub type Parts<'a> = (
     &'a mut Grains,
-    &'a mut Vec<GrainHot>,
+    &'a mut Packed,
     &'a mut Clock,
     Option<&'a rayon::ThreadPool>,
 );
@@ -235,7 +235,8 @@ pub fn half_kick_on(
 /// the packing of every slot for the force loop ([`GrainHot`]: x, v(t + dt/2), v*(t + dt)), in one pass per
 /// grain instead of four: each grain's (dt/2) a(t) is computed once ([`Accel::apply`]) and used by the kick and
 /// the prediction, which formed it from the same expression, so the bits are those of the separate stages.
-/// Fixed slots are packed as they are, with zero predicted velocities. Over chunks of grains in `pool` when it
+/// The fixed slots are packed as they are, with zero predicted velocities, when they changed ([`Packed`]).
+/// Over chunks of grains in `pool` when it
 /// is worth it (each grain is independent; the maximum and the flag do not depend on the order in which the
 /// chunks are combined). Returns the largest squared displacement (for the skin check) and whether every new
 /// x, y is finite.
@@ -243,14 +244,12 @@ pub fn advance_on(
     g: &mut Grains,
     dt: f64,
     gravity: [f64; 2],
-    hot: &mut Vec<GrainHot>,
+    packed: &mut Packed,
     pool: Option<&rayon::ThreadPool>,
 ) -> (f64, bool) {
     let (h, n) = (0.5 * dt, g.n_free);
     let pool = usable(pool, n);
-    hot.resize(g.len(), GrainHot::default());
-    let (free, fixed) = hot.split_at_mut(n);
-    pack_fixed(g, fixed);
+    let free = packed.free_slots(g);
     let (acc, [x, y, angle, vx, vy, omega]) = split(g);
     let cols = Free {
         x,
@@ -304,11 +303,9 @@ pub fn advance_on(
 
 /// The force loop's view at t = 0, before any step: every slot packed ([`GrainHot`]) with the prediction over
 /// dt = 0, v* = v(0) + 0 · a(0) (MODEL §4.1: the dashpots see v(0) itself), positions and velocities untouched.
-pub fn pack_initial(g: &Grains, gravity: [f64; 2], hot: &mut Vec<GrainHot>) {
+pub fn pack_initial(g: &Grains, gravity: [f64; 2], packed: &mut Packed) {
     let n = g.n_free;
-    hot.resize(g.len(), GrainHot::default());
-    let (free, fixed) = hot.split_at_mut(n);
-    pack_fixed(g, fixed);
+    let free = packed.free_slots(g);
     let (x, y) = (&g.x[..n], &g.y[..n]);
     let (vx, vy, omega) = (&g.vx[..n], &g.vy[..n], &g.omega[..n]);
     Accel::of(g, n).apply(0.0, gravity, |i, ax, ay, aw| {
@@ -323,6 +320,56 @@ pub fn pack_initial(g: &Grains, gravity: [f64; 2], hot: &mut Vec<GrainHot>) {
             pomega: omega[i] + aw,
         };
     });
+}
+
+/// The grains as the force loop reads them: every slot packed into one cache line ([`GrainHot`]). The free
+/// slots are written at every step by [`advance_on`]. The fixed ones never move, so they are packed only when
+/// the slots have changed: every change of slots goes through the pair list's `detach` (the list is by
+/// slot), which calls [`Packed::slots_changed`].
+#[derive(Clone, Debug, Default)]
+pub struct Packed {
+    slots: Vec<GrainHot>,
+    /// The fixed slots hold the fixed grains of the current slots.
+    fixed_current: bool,
+}
+
+impl Packed {
+    /// Every slot, packed.
+    pub fn slots(&self) -> &[GrainHot] {
+        &self.slots
+    }
+
+    /// The slots are about to change: the fixed ones are packed again at the next step.
+    pub fn slots_changed(&mut self) {
+        self.fixed_current = false;
+    }
+
+    /// One packed slot per slot of `g`, the fixed ones packed if they changed; returns the free slots for
+    /// the caller to write.
+    fn free_slots(&mut self, g: &Grains) -> &mut [GrainHot] {
+        let n = g.n_free;
+        self.fixed_current &= self.slots.len() == g.len();
+        self.slots.resize(g.len(), GrainHot::default());
+        let (free, fixed) = self.slots.split_at_mut(n);
+        if !self.fixed_current {
+            pack_fixed(g, fixed);
+            self.fixed_current = true;
+        }
+        // A change of slots that bypassed `slots_changed` would leave stale fixed grains here; every unit
+        // test (the engine contract tests add, remove and replace grains) checks that it did not happen.
+        #[cfg(test)]
+        {
+            let mut fresh = vec![GrainHot::default(); fixed.len()];
+            pack_fixed(g, &mut fresh);
+            let bits = |h: &GrainHot| [h.x, h.y, h.vx, h.vy, h.omega].map(f64::to_bits);
+            let same = fresh
+                .iter()
+                .zip(fixed.iter())
+                .all(|(a, b)| bits(a) == bits(b));
+            assert!(same, "fixed slots changed without Packed::slots_changed");
+        }
+        free
+    }
 }
 
 /// Packs the fixed slots (those after `n_free`) into `fixed`: position and velocity as stored, zero predicted
@@ -528,17 +575,17 @@ mod tests {
             });
             for pool in [None, Some(&pools[0]), Some(&pools[1])] {
                 let mut g = grains(loads);
-                let mut packed = Vec::new();
+                let mut packed = Packed::default();
                 let (m, p) = advance_on(&mut g, dt, gravity, &mut packed, pool);
                 assert_eq!((m.to_bits(), p), (max2.to_bits(), placed));
                 assert_eq!(g.state_hash(), reference.state_hash(), "{pool:?}");
-                assert!(same_bits(&packed, &hot), "{pool:?}");
+                assert!(same_bits(packed.slots(), &hot), "{pool:?}");
             }
             let mut at_rest = grains(loads);
             let (_, _, hot0) = stages_one_by_one(&mut at_rest, 0.0, gravity);
-            let mut packed = Vec::new();
+            let mut packed = Packed::default();
             pack_initial(&grains(loads), gravity, &mut packed);
-            assert!(same_bits(&packed, &hot0));
+            assert!(same_bits(packed.slots(), &hot0));
         }
     }
 
@@ -554,6 +601,15 @@ mod tests {
         assert!(!half_kick_on(&mut g, 1e-3, [0.0, -1.0], Some(&pool)));
         let mut g = grains(false);
         g.vx[733] = f64::NAN;
-        assert!(!advance_on(&mut g, 1e-3, [0.0, -1.0], &mut Vec::new(), Some(&pool)).1);
+        assert!(
+            !advance_on(
+                &mut g,
+                1e-3,
+                [0.0, -1.0],
+                &mut Packed::default(),
+                Some(&pool)
+            )
+            .1
+        );
     }
 }

@@ -43,7 +43,7 @@ use granpile_hooks::{ContactLaws, HistoryLayout, Real};
 use super::blocks::{accumulate_blocks, Blocks};
 use super::pair::{self, ForceSink, GrainHot, PairConst};
 use super::{ContactRecord, ContactStats};
-use crate::engine::step::{self, clear_forces};
+use crate::engine::step::{self, clear_forces, Packed};
 use crate::state::Grains;
 
 /// Pairs with their touching flag and history (`stride` values per pair, live only while touching), as
@@ -187,6 +187,8 @@ pub(crate) struct VerletList<F> {
     rebuilds: u64,
     /// The force loop's thread pool (`None`: serial).
     pool: Option<Arc<rayon::ThreadPool>>,
+    /// The grains as the kernel reads them, one cache line per slot, written by the step's first half.
+    packed: Packed,
     /// Per-pair constants of `pairs`, in pair order; recomputed by the first force loop after a rebuild.
     consts: Vec<PairConst<F>>,
     /// `consts` belong to an older list.
@@ -217,6 +219,7 @@ impl<F: Real> VerletList<F> {
             keys: Vec::new(),
             near: Vec::new(),
             rebuilds: 0,
+            packed: Packed::default(),
             pool: None,
             consts: Vec::new(),
             consts_stale: true,
@@ -244,6 +247,11 @@ impl<F: Real> VerletList<F> {
     /// The pool itself, for a stage that runs while the list is borrowed (the native pair search).
     pub(crate) fn shared_pool(&self) -> Option<Arc<rayon::ThreadPool>> {
         self.pool.clone()
+    }
+
+    /// What the step's first half writes and runs on: the packed grains and the pool.
+    pub(crate) fn integration(&mut self) -> (&mut Packed, Option<&rayon::ThreadPool>) {
+        (&mut self.packed, self.pool.as_deref())
     }
 
     /// Threads of the force loop.
@@ -314,24 +322,34 @@ impl<F: Real> VerletList<F> {
             }
             room
         };
-        // A minimum is the same whatever the order its terms are taken in, so the chunks change no bit.
-        let mut room = match step::usable(self.pool(), n) {
-            None => least(0, b),
+        let w = &self.budgets;
+        // The least room of the watched pairs `k0..k0 + gap.len()`.
+        let least_watched = |k0: usize, gap: &[f64]| {
+            let (wi, wj) = (&w.wi[k0..], &w.wj[k0..]);
+            let mut room = f64::INFINITY;
+            for (k, &gap) in gap.iter().enumerate() {
+                let (i, j) = (wi[k] as usize, wj[k] as usize);
+                let dx = (x[j] - ax[j]) - (x[i] - ax[i]);
+                let dy = (y[j] - ay[j]) - (y[i] - ay[i]);
+                // Both grains move: the pair's relative displacement grows by up to twice the running bound.
+                room = room.min(0.5 * (gap - (dx * dx + dy * dy).sqrt()));
+            }
+            room
+        };
+        // A minimum is the same whatever the order its terms are taken in (`f64::min` drops a NaN either
+        // way), so the chunks change no bit.
+        let room = match step::usable(self.pool(), n) {
+            None => least(0, b).min(least_watched(0, &w.wgap)),
             Some(pool) => pool.install(|| {
-                b.par_chunks(step::CHUNK)
+                let grains = b
+                    .par_chunks(step::CHUNK)
                     .enumerate()
-                    .map(|(c, b)| least(c * step::CHUNK, b))
-                    .reduce(|| f64::INFINITY, f64::min)
+                    .map(|(c, b)| least(c * step::CHUNK, b));
+                let pairs = (w.wgap.par_chunks(step::CHUNK).enumerate())
+                    .map(|(c, gap)| least_watched(c * step::CHUNK, gap));
+                grains.chain(pairs).reduce(|| f64::INFINITY, f64::min)
             }),
         };
-        let w = &self.budgets;
-        for k in 0..w.wi.len() {
-            let (i, j) = (w.wi[k] as usize, w.wj[k] as usize);
-            let dx = (x[j] - ax[j]) - (x[i] - ax[i]);
-            let dy = (y[j] - ay[j]) - (y[i] - ay[i]);
-            // Both grains move: the pair's relative displacement grows by up to twice the running bound.
-            room = room.min(0.5 * (w.wgap[k] - (dx * dx + dy * dy).sqrt()));
-        }
         self.moved = 0.0;
         self.slack = room;
         // NaN room (a non-finite position) rebuilds.
@@ -421,8 +439,8 @@ impl<F: Real> VerletList<F> {
         self.near = near;
     }
 
-    /// Contact forces at the current positions, read from the packed grains `hot` (one per slot, [`GrainHot`]):
-    /// clears the forces, refreshes the pair constants after a rebuild ([`PairConst`]), then [`pair::evaluate`] and [`ForceSink::apply`]
+    /// Contact forces at the current positions, read from the packed grains ([`Packed`], written by the step's
+    /// first half): clears the forces, refreshes the pair constants after a rebuild ([`PairConst`]), then [`pair::evaluate`] and [`ForceSink::apply`]
     /// over every listed pair in order, advancing histories over `dt` (0: initial forces, no advance), counting
     /// into `stats` (reset first). The list must not be detached. Inlined into each engine's force stage, where
     /// grains, laws, list and statistics are fields of one struct: as a call of its own the loop measured 2–3%
@@ -431,7 +449,6 @@ impl<F: Real> VerletList<F> {
     pub(crate) fn forces(
         &mut self,
         g: &mut Grains,
-        hot: &[GrainHot],
         laws: &ContactLaws<F>,
         dt: F,
         stats: &mut ContactStats,
@@ -450,10 +467,10 @@ impl<F: Real> VerletList<F> {
         }
         // The block loop writes every slot's sums, so it needs no clearing.
         if let Some(pool) = parallel {
-            return self.forces_in_parallel(&pool, g, hot, laws, dt, stats);
+            return self.forces_in_parallel(&pool, g, laws, dt, stats);
         }
         clear_forces(g);
-        let (list, consts) = (&mut self.pairs, &self.consts[..]);
+        let (list, hot, consts) = (&mut self.pairs, self.packed.slots(), &self.consts[..]);
         // Constant strides let the compiler drop the slice arithmetic of the common layouts.
         match list.stride {
             0 => accumulate(g, hot, consts, laws, list, dt, stats, 0),
@@ -470,12 +487,11 @@ impl<F: Real> VerletList<F> {
         &mut self,
         pool: &rayon::ThreadPool,
         g: &mut Grains,
-        hot: &[GrainHot],
         laws: &ContactLaws<F>,
         dt: F,
         stats: &mut ContactStats,
     ) {
-        let (list, consts) = (&mut self.pairs, &self.consts[..]);
+        let (list, hot, consts) = (&mut self.pairs, self.packed.slots(), &self.consts[..]);
         let threads = pool.current_num_threads();
         let blocks = &mut self.blocks;
         pool.install(|| accumulate_blocks(g, hot, consts, laws, list, dt, stats, blocks, threads));
@@ -506,6 +522,7 @@ impl<F: Real> VerletList<F> {
     /// removed or replaced). Contacts of grains that are gone are dropped.
     #[cold]
     pub(crate) fn detach(&mut self, g: &Grains) {
+        self.packed.slots_changed();
         let by_id = match &self.by_id {
             Some(c) => c.sorted(|a, b| pairable(g, a, b)),
             None => self.to_ids(g),

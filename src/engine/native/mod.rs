@@ -13,7 +13,6 @@ mod cells;
 use granpile_hooks::ContactLaws;
 
 use super::{ContactRecord, ContactStats, Engine, EngineKind, GrainId, GrainSpec, Grains, Setup};
-use crate::engine::pair::GrainHot;
 use crate::engine::step::{self, Clock, Stages};
 use crate::engine::verlet::VerletList;
 use cells::CellList;
@@ -21,8 +20,6 @@ use cells::CellList;
 /// The hand-rolled engine (f64 state, kernel and history).
 pub struct NativeEngine {
     grains: Grains,
-    /// The grains packed for the force loop ([`step::advance_on`]).
-    hot: Vec<GrainHot>,
     laws: ContactLaws<f64>,
     clock: Clock,
     stats: ContactStats,
@@ -38,7 +35,6 @@ impl NativeEngine {
         let laws = setup.laws;
         let mut e = Self {
             grains: setup.grains,
-            hot: Vec::new(),
             verlet: VerletList::new(laws.layout(), setup.skin),
             laws,
             clock: Clock::new(setup.dt, setup.gravity),
@@ -46,7 +42,7 @@ impl NativeEngine {
             cells: CellList::default(),
         };
         e.detect();
-        step::pack_initial(&e.grains, e.clock.gravity, &mut e.hot);
+        step::pack_initial(&e.grains, e.clock.gravity, e.verlet.integration().0);
         e.force_stage(0.0);
         e
     }
@@ -78,8 +74,8 @@ impl NativeEngine {
 
 impl Stages for NativeEngine {
     fn parts(&mut self) -> step::Parts<'_> {
-        let pool = self.verlet.pool();
-        (&mut self.grains, &mut self.hot, &mut self.clock, pool)
+        let (packed, pool) = self.verlet.integration();
+        (&mut self.grains, packed, &mut self.clock, pool)
     }
 
     fn detect_stage(&mut self, max_drift2: f64) {
@@ -89,7 +85,7 @@ impl Stages for NativeEngine {
     }
 
     fn force_stage(&mut self, dt: f64) {
-        (self.verlet).forces(&mut self.grains, &self.hot, &self.laws, dt, &mut self.stats);
+        (self.verlet).forces(&mut self.grains, &self.laws, dt, &mut self.stats);
     }
 }
 

@@ -46,7 +46,6 @@ use std::time::{Duration, Instant};
 use granpile_hooks::ContactLaws;
 
 use super::{ContactRecord, ContactStats, Engine, EngineKind, Setup};
-use crate::engine::pair::GrainHot;
 use crate::engine::step::{self, Clock, Stages};
 use crate::engine::verlet::VerletList;
 use crate::state::{GrainId, GrainSpec, Grains};
@@ -56,8 +55,6 @@ use world::World;
 /// rapier2d detection and bookkeeping, granpile contact laws and integration.
 pub struct RapierEngine {
     grains: Grains,
-    /// The grains packed for the force loop ([`step::advance_on`]).
-    hot: Vec<GrainHot>,
     laws: ContactLaws<f64>,
     clock: Clock,
     stats: ContactStats,
@@ -81,7 +78,6 @@ impl RapierEngine {
         let world = World::with_grains(detection, &setup.grains);
         let mut e = Self {
             grains: setup.grains,
-            hot: Vec::new(),
             verlet: VerletList::new(setup.laws.layout(), setup.skin),
             laws: setup.laws,
             clock: Clock::new(setup.dt, setup.gravity),
@@ -92,7 +88,7 @@ impl RapierEngine {
         };
         // Initial forces a(0): the dashpots see v(0) itself (a prediction over dt = 0), histories are not
         // advanced (an evaluation with dt = 0).
-        step::pack_initial(&e.grains, e.clock.gravity, &mut e.hot);
+        step::pack_initial(&e.grains, e.clock.gravity, e.verlet.integration().0);
         e.detect();
         e.force_stage(0.0);
         e
@@ -155,8 +151,8 @@ impl RapierEngine {
 
 impl Stages for RapierEngine {
     fn parts(&mut self) -> step::Parts<'_> {
-        let pool = self.verlet.pool();
-        (&mut self.grains, &mut self.hot, &mut self.clock, pool)
+        let (packed, pool) = self.verlet.integration();
+        (&mut self.grains, packed, &mut self.clock, pool)
     }
 
     fn detect_stage(&mut self, max_drift2: f64) {
@@ -166,7 +162,7 @@ impl Stages for RapierEngine {
     }
 
     fn force_stage(&mut self, dt: f64) {
-        (self.verlet).forces(&mut self.grains, &self.hot, &self.laws, dt, &mut self.stats);
+        (self.verlet).forces(&mut self.grains, &self.laws, dt, &mut self.stats);
     }
 }
 
