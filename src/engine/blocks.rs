@@ -304,8 +304,8 @@ struct BlockPairs<'a, F> {
 }
 
 /// Step 2 of one block, after the earlier blocks' cross results: its pairs in list order exactly as the serial
-/// loop runs them (a local pair evaluated and added to both grains, a pair with a fixed grain evaluated, added
-/// to `i` and recorded for the fixed slot, a cross pair's kept result added to `i`).
+/// loop runs them ([`BlockRun::pair`]), the histories walked in chunks of the stride as there (indexed by
+/// pair, they cost 11 % more instructions in this loop: callgrind, 10⁴ grains, 2 threads).
 /// A function of its own, with the slices passed in, on purpose: written inside the parallel closure, with
 /// the slices captured, the same loop over one block took 1.77 s where this one takes 1.48 s (10⁴ grains,
 /// one thread, 6000 steps; the serial loop 0.98 s; docs/SPEED.md).
@@ -330,33 +330,86 @@ fn run_block<F: Real, const S: usize>(
         history,
         cross,
     } = pairs;
-    let s1 = s0 + fx.len();
-    let stride = stride_of::<S>(stride);
-    let mut next_cross = cross.iter();
+    // One length for the three sums, so that one index check covers all of them.
+    let n = fx.len();
+    let mut run = BlockRun {
+        s0,
+        s1: s0 + n,
+        n_free,
+        fx,
+        fy: &mut fy[..n],
+        torque: &mut torque[..n],
+        cross: cross.iter(),
+        part,
+    };
+    // The histories as the serial loop walks them: in chunks of the stride, none without history.
     let members = i.iter().zip(j).zip(consts).zip(touching.iter_mut());
-    for (l, ((((&pi, &pj), c), t), next)) in members.zip(pair::ahead(j)).enumerate() {
-        pair::prefetch(hot, next);
-        let (a, b) = (pi as usize, pj as usize);
-        let (local, fixed) = (b < s1, b >= n_free);
+    match stride_of::<S>(stride) {
+        0 => {
+            for ((((&pi, &pj), c), t), next) in members.zip(pair::ahead(j)) {
+                pair::prefetch(hot, next);
+                run.pair(hot, laws, dt, pi, pj, c, t, &mut []);
+            }
+        }
+        stride => {
+            let members = members.zip(history.chunks_exact_mut(stride));
+            for (((((&pi, &pj), c), t), h), next) in members.zip(pair::ahead(j)) {
+                pair::prefetch(hot, next);
+                run.pair(hot, laws, dt, pi, pj, c, t, h);
+            }
+        }
+    }
+}
+
+/// What [`run_block`] writes while it walks one block's pairs: the block's sums (slots `s0..s1`), its kept
+/// cross results in list order, and its statistics.
+struct BlockRun<'a, 'b> {
+    s0: usize,
+    s1: usize,
+    n_free: usize,
+    fx: &'a mut [f64],
+    fy: &'a mut [f64],
+    torque: &'a mut [f64],
+    cross: std::slice::Iter<'a, Option<PairForce>>,
+    part: &'b mut BlockStats,
+}
+
+impl BlockRun<'_, '_> {
+    /// One pair of the block: a local pair evaluated and added to both grains, a pair with a fixed grain
+    /// evaluated, added to `i` and recorded for the fixed slot, a cross pair's kept result added to `i`.
+    #[inline(always)]
+    #[allow(clippy::too_many_arguments)]
+    fn pair<F: Real>(
+        &mut self,
+        hot: &[GrainHot],
+        laws: &ContactLaws<F>,
+        dt: F,
+        pi: u32,
+        pj: u32,
+        c: &PairConst<F>,
+        t: &mut bool,
+        h: &mut [F],
+    ) {
+        let (a, b, s0) = (pi as usize, pj as usize, self.s0);
+        let (local, fixed) = (b < self.s1, b >= self.n_free);
         let r = if local || fixed {
-            let h = &mut history[l * stride..(l + 1) * stride];
             evaluate_pair(&hot[a], &hot[b], c, laws, t, h, dt)
         } else {
-            *next_cross.next().expect("one kept result per cross pair")
+            *self.cross.next().expect("one kept result per cross pair")
         };
         // `a` and `b` are different grains, so the order of their updates changes no bit.
         if let Some(p) = &r {
-            fx[a - s0] -= p.fx;
-            fy[a - s0] -= p.fy;
-            torque[a - s0] += p.torque_i;
+            self.fx[a - s0] -= p.fx;
+            self.fy[a - s0] -= p.fy;
+            self.torque[a - s0] += p.torque_i;
             if local {
-                fx[b - s0] += p.fx;
-                fy[b - s0] += p.fy;
-                torque[b - s0] += p.torque_j;
+                self.fx[b - s0] += p.fx;
+                self.fy[b - s0] += p.fy;
+                self.torque[b - s0] += p.torque_j;
             } else if fixed {
-                part.on_fixed.push((pj, [p.fx, p.fy, p.torque_j]));
+                self.part.on_fixed.push((pj, [p.fx, p.fy, p.torque_j]));
             }
-            part.count(a, b, p, c.r_min, fixed);
+            self.part.count(a, b, p, c.r_min, fixed);
         }
     }
 }
