@@ -292,20 +292,25 @@ struct BlockSums<'a> {
     torque: &'a mut [f64],
 }
 
-/// One block's pairs: their members, constants, flags and histories, and the kept results of its cross pairs
-/// in list order.
+/// One block's pairs: their members, constants, flags and histories, and its cross pairs: their places in the
+/// block (ascending) and their kept results.
 struct BlockPairs<'a, F> {
     i: &'a [u32],
     j: &'a [u32],
     consts: &'a [PairConst<F>],
     touching: &'a mut [bool],
     history: &'a mut [F],
+    /// The list index of the block's first pair.
+    p0: usize,
+    /// The list indices of the block's cross pairs.
+    cross_at: &'a [u32],
     cross: &'a [Option<PairForce>],
 }
 
 /// Step 2 of one block, after the earlier blocks' cross results: its pairs in list order exactly as the serial
-/// loop runs them ([`BlockRun::pair`]), the histories walked in chunks of the stride as there (indexed by
-/// pair, they cost 11 % more instructions in this loop: callgrind, 10⁴ grains, 2 threads).
+/// loop runs them ([`BlockRun`]). The runs of pairs between two cross pairs are walked as the serial loop walks
+/// its list (the histories in chunks of the stride; indexed by pair, they cost 11 % more instructions in
+/// this loop: callgrind, 10⁴ grains, 2 threads), so that a pair is not tested for being a cross pair.
 /// A function of its own, with the slices passed in, on purpose: written inside the parallel closure, with
 /// the slices captured, the same loop over one block took 1.77 s where this one takes 1.48 s (10⁴ grains,
 /// one thread, 6000 steps; the serial loop 0.98 s; docs/SPEED.md).
@@ -326,91 +331,126 @@ fn run_block<F: Real, const S: usize>(
         i,
         j,
         consts,
-        touching,
-        history,
+        mut touching,
+        mut history,
+        p0,
+        cross_at,
         cross,
     } = pairs;
+    let stride = stride_of::<S>(stride);
     // One length for the three sums, so that one index check covers all of them.
     let n = fx.len();
     let mut run = BlockRun {
         s0,
-        s1: s0 + n,
         n_free,
         fx,
         fy: &mut fy[..n],
         torque: &mut torque[..n],
-        cross: cross.iter(),
         part,
     };
-    // The histories as the serial loop walks them: in chunks of the stride, none without history.
-    let members = i.iter().zip(j).zip(consts).zip(touching.iter_mut());
-    match stride_of::<S>(stride) {
-        0 => {
-            for ((((&pi, &pj), c), t), next) in members.zip(pair::ahead(j)) {
-                pair::prefetch(hot, next);
-                run.pair(hot, laws, dt, pi, pj, c, t, &mut []);
-            }
+    // The runs end at each cross pair and at the block's end.
+    let ends = cross_at.iter().map(|&k| k as usize - p0).chain([i.len()]);
+    let mut from = 0;
+    for (at, kept) in ends.zip(cross.iter().map(Some).chain([None])) {
+        let (t, t_rest) = std::mem::take(&mut touching).split_at_mut(at - from);
+        let (h, h_rest) = std::mem::take(&mut history).split_at_mut((at - from) * stride);
+        let members = (&i[from..at], &j[from..at], &consts[from..at]);
+        run.local::<F, S>(members, t, h, hot, laws, dt, stride);
+        if let Some(Some(p)) = kept {
+            run.cross(i[at], j[at], p, consts[at].r_min);
         }
-        stride => {
-            let members = members.zip(history.chunks_exact_mut(stride));
-            for (((((&pi, &pj), c), t), h), next) in members.zip(pair::ahead(j)) {
-                pair::prefetch(hot, next);
-                run.pair(hot, laws, dt, pi, pj, c, t, h);
-            }
-        }
+        // Past the cross pair: its flag and history were advanced in step 1.
+        touching = t_rest.get_mut(1..).unwrap_or_default();
+        history = h_rest.get_mut(stride..).unwrap_or_default();
+        from = at + 1;
     }
 }
 
-/// What [`run_block`] writes while it walks one block's pairs: the block's sums (slots `s0..s1`), its kept
-/// cross results in list order, and its statistics.
+/// What [`run_block`] writes while it walks one block's pairs: the block's sums (from slot `s0` on) and its
+/// statistics.
 struct BlockRun<'a, 'b> {
     s0: usize,
-    s1: usize,
     n_free: usize,
     fx: &'a mut [f64],
     fy: &'a mut [f64],
     torque: &'a mut [f64],
-    cross: std::slice::Iter<'a, Option<PairForce>>,
     part: &'b mut BlockStats,
 }
 
 impl BlockRun<'_, '_> {
-    /// One pair of the block: a local pair evaluated and added to both grains, a pair with a fixed grain
-    /// evaluated, added to `i` and recorded for the fixed slot, a cross pair's kept result added to `i`.
+    /// A run of pairs with no cross pair among them, in list order: each evaluated; a local pair added to both
+    /// grains, a pair with a fixed grain added to `i` and recorded for the fixed slot.
     #[inline(always)]
     #[allow(clippy::too_many_arguments)]
-    fn pair<F: Real>(
+    fn local<F: Real, const S: usize>(
         &mut self,
+        (i, j, consts): (&[u32], &[u32], &[PairConst<F>]),
+        touching: &mut [bool],
+        history: &mut [F],
         hot: &[GrainHot],
         laws: &ContactLaws<F>,
         dt: F,
-        pi: u32,
-        pj: u32,
-        c: &PairConst<F>,
-        t: &mut bool,
-        h: &mut [F],
+        stride: usize,
     ) {
-        let (a, b, s0) = (pi as usize, pj as usize, self.s0);
-        let (local, fixed) = (b < self.s1, b >= self.n_free);
-        let r = if local || fixed {
-            evaluate_pair(&hot[a], &hot[b], c, laws, t, h, dt)
-        } else {
-            *self.cross.next().expect("one kept result per cross pair")
-        };
-        // `a` and `b` are different grains, so the order of their updates changes no bit.
-        if let Some(p) = &r {
-            self.fx[a - s0] -= p.fx;
-            self.fy[a - s0] -= p.fy;
-            self.torque[a - s0] += p.torque_i;
-            if local {
-                self.fx[b - s0] += p.fx;
-                self.fy[b - s0] += p.fy;
-                self.torque[b - s0] += p.torque_j;
-            } else if fixed {
-                self.part.on_fixed.push((pj, [p.fx, p.fy, p.torque_j]));
+        let members = i.iter().zip(j).zip(consts).zip(touching.iter_mut());
+        match stride {
+            0 => {
+                for ((((&pi, &pj), c), t), next) in members.zip(pair::ahead(j)) {
+                    pair::prefetch(hot, next);
+                    if let Some(p) = evaluate_pair(
+                        &hot[pi as usize],
+                        &hot[pj as usize],
+                        c,
+                        laws,
+                        t,
+                        &mut [],
+                        dt,
+                    ) {
+                        self.add(pi, pj, &p, c.r_min);
+                    }
+                }
             }
-            self.part.count(a, b, p, c.r_min, fixed);
+            stride => {
+                let members = members.zip(history.chunks_exact_mut(stride));
+                for (((((&pi, &pj), c), t), h), next) in members.zip(pair::ahead(j)) {
+                    pair::prefetch(hot, next);
+                    if let Some(p) =
+                        evaluate_pair(&hot[pi as usize], &hot[pj as usize], c, laws, t, h, dt)
+                    {
+                        self.add(pi, pj, &p, c.r_min);
+                    }
+                }
+            }
         }
+    }
+
+    /// The touching pair `pi < pj` of the block, not a cross pair: added to both grains, or to `pi` and
+    /// recorded for the fixed slot `pj`.
+    #[inline(always)]
+    fn add(&mut self, pi: u32, pj: u32, p: &PairForce, r_min: f64) {
+        let (a, b, s0) = (pi as usize, pj as usize, self.s0);
+        self.fx[a - s0] -= p.fx;
+        self.fy[a - s0] -= p.fy;
+        self.torque[a - s0] += p.torque_i;
+        let fixed = b >= self.n_free;
+        if fixed {
+            self.part.on_fixed.push((pj, [p.fx, p.fy, p.torque_j]));
+        } else {
+            self.fx[b - s0] += p.fx;
+            self.fy[b - s0] += p.fy;
+            self.torque[b - s0] += p.torque_j;
+        }
+        self.part.count(a, b, p, r_min, fixed);
+    }
+
+    /// A touching cross pair's kept result, added to its `i`; its `j` is a free grain of a later block.
+    #[inline(always)]
+    fn cross(&mut self, pi: u32, pj: u32, p: &PairForce, r_min: f64) {
+        let (a, s0) = (pi as usize, self.s0);
+        self.fx[a - s0] -= p.fx;
+        self.fy[a - s0] -= p.fy;
+        self.torque[a - s0] += p.torque_i;
+        self.part.count(a, pj as usize, p, r_min, false);
     }
 }
 
@@ -559,6 +599,8 @@ fn blocks_with<F: Real, const S: usize>(
                 consts: &consts[p0..p1],
                 touching,
                 history,
+                p0,
+                cross_at: &cross[cross_start[b]..cross_start[b + 1]],
                 cross: &kept[cross_start[b]..cross_start[b + 1]],
             };
             run_block::<F, S>(
