@@ -350,12 +350,15 @@ fn run_block<F: Real, const S: usize>(
     };
     // The runs end at each cross pair and at the block's end.
     let ends = cross_at.iter().map(|&k| k as usize - p0).chain([i.len()]);
+    // The prefetch runs over the whole block, across the runs.
+    let mut next = pair::ahead(j);
     let mut from = 0;
     for (at, kept) in ends.zip(cross.iter().map(Some).chain([None])) {
         let (t, t_rest) = std::mem::take(&mut touching).split_at_mut(at - from);
         let (h, h_rest) = std::mem::take(&mut history).split_at_mut((at - from) * stride);
         let members = (&i[from..at], &j[from..at], &consts[from..at]);
-        run.local::<F, S>(members, t, h, hot, laws, dt, stride);
+        run.local::<F, S>(members, t, h, &mut next, hot, laws, dt, stride);
+        next.next();
         if let Some(Some(p)) = kept {
             run.cross(i[at], j[at], p, consts[at].r_min);
         }
@@ -387,6 +390,7 @@ impl BlockRun<'_, '_> {
         (i, j, consts): (&[u32], &[u32], &[PairConst<F>]),
         touching: &mut [bool],
         history: &mut [F],
+        next: &mut impl Iterator<Item = u32>,
         hot: &[GrainHot],
         laws: &ContactLaws<F>,
         dt: F,
@@ -395,7 +399,7 @@ impl BlockRun<'_, '_> {
         let members = i.iter().zip(j).zip(consts).zip(touching.iter_mut());
         match stride {
             0 => {
-                for ((((&pi, &pj), c), t), next) in members.zip(pair::ahead(j)) {
+                for ((((&pi, &pj), c), t), next) in members.zip(next) {
                     pair::prefetch(hot, next);
                     if let Some(p) = evaluate_pair(
                         &hot[pi as usize],
@@ -412,7 +416,7 @@ impl BlockRun<'_, '_> {
             }
             stride => {
                 let members = members.zip(history.chunks_exact_mut(stride));
-                for (((((&pi, &pj), c), t), h), next) in members.zip(pair::ahead(j)) {
+                for (((((&pi, &pj), c), t), h), next) in members.zip(next) {
                     pair::prefetch(hot, next);
                     if let Some(p) =
                         evaluate_pair(&hot[pi as usize], &hot[pj as usize], c, laws, t, h, dt)
