@@ -433,9 +433,7 @@ impl BlockRun<'_, '_> {
     #[inline(always)]
     fn add(&mut self, pi: u32, pj: u32, p: &PairForce, r_min: f64) {
         let (a, b, s0) = (pi as usize, pj as usize, self.s0);
-        self.fx[a - s0] -= p.fx;
-        self.fy[a - s0] -= p.fy;
-        self.torque[a - s0] += p.torque_i;
+        self.on_i(a, p);
         let fixed = b >= self.n_free;
         if fixed {
             self.part.on_fixed.push((pj, [p.fx, p.fy, p.torque_j]));
@@ -450,11 +448,17 @@ impl BlockRun<'_, '_> {
     /// A touching cross pair's kept result, added to its `i`; its `j` is a free grain of a later block.
     #[inline(always)]
     fn cross(&mut self, pi: u32, pj: u32, p: &PairForce, r_min: f64) {
-        let (a, s0) = (pi as usize, self.s0);
+        self.on_i(pi as usize, p);
+        self.part.count(pi as usize, pj as usize, p, r_min, false);
+    }
+
+    /// The pair's force and torque on its `i`, the slot `a` of this block.
+    #[inline(always)]
+    fn on_i(&mut self, a: usize, p: &PairForce) {
+        let s0 = self.s0;
         self.fx[a - s0] -= p.fx;
         self.fy[a - s0] -= p.fy;
         self.torque[a - s0] += p.torque_i;
-        self.part.count(a, pj as usize, p, r_min, false);
     }
 }
 

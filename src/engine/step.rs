@@ -250,28 +250,11 @@ pub fn advance_on(
     let (h, n) = (0.5 * dt, g.n_free);
     let pool = usable(pool, n);
     let free = packed.free_slots(g);
-    let (acc, [x, y, angle, vx, vy, omega]) = split(g);
-    let cols = Free {
-        x,
-        y,
-        angle,
-        vx,
-        vy,
-        omega,
-        hot: free,
-    };
+    let (acc, moving) = split(g);
     match pool {
-        None => cols.advance(acc, h, dt, gravity),
+        None => advance_range(moving, free, acc, h, dt, gravity),
         Some(pool) => pool.install(|| {
-            let Free {
-                x,
-                y,
-                angle,
-                vx,
-                vy,
-                omega,
-                hot,
-            } = cols;
+            let [x, y, angle, vx, vy, omega] = moving;
             (
                 x.par_chunks_mut(CHUNK),
                 y.par_chunks_mut(CHUNK),
@@ -279,22 +262,13 @@ pub fn advance_on(
                 vx.par_chunks_mut(CHUNK),
                 vy.par_chunks_mut(CHUNK),
                 omega.par_chunks_mut(CHUNK),
-                hot.par_chunks_mut(CHUNK),
+                free.par_chunks_mut(CHUNK),
             )
                 .into_par_iter()
                 .enumerate()
                 .map(|(c, (x, y, angle, vx, vy, omega, hot))| {
                     let acc = acc.range(c * CHUNK, x.len());
-                    let cols = Free {
-                        x,
-                        y,
-                        angle,
-                        vx,
-                        vy,
-                        omega,
-                        hot,
-                    };
-                    cols.advance(acc, h, dt, gravity)
+                    advance_range([x, y, angle, vx, vy, omega], hot, acc, h, dt, gravity)
                 })
                 .reduce(|| (0.0, true), |a, b| (a.0.max(b.0), a.1 && b.1))
         }),
@@ -414,58 +388,54 @@ fn split(g: &mut Grains) -> (Accel<'_>, [&mut [f64]; 6]) {
     (acc, moving)
 }
 
-/// The columns [`advance_on`] writes, over one range of free grains.
-struct Free<'a> {
-    x: &'a mut [f64],
-    y: &'a mut [f64],
-    angle: &'a mut [f64],
-    vx: &'a mut [f64],
-    vy: &'a mut [f64],
-    omega: &'a mut [f64],
-    hot: &'a mut [GrainHot],
-}
-
-impl Free<'_> {
-    /// Kick, drift, predict and pack every grain of the range (`acc`: the same range), in that order per
-    /// grain; returns the largest squared displacement and whether every new x, y is finite.
-    #[inline(always)]
-    fn advance(self, acc: Accel, h: f64, dt: f64, gravity: [f64; 2]) -> (f64, bool) {
-        let m = self.x.len();
-        let (x, y, angle) = (self.x, &mut self.y[..m], &mut self.angle[..m]);
-        let (vx, vy, omega) = (&mut self.vx[..m], &mut self.vy[..m], &mut self.omega[..m]);
-        let hot = &mut self.hot[..m];
-        let mut max2: f64 = 0.0;
-        let mut placed = true;
-        acc.apply(
-            h,
-            gravity,
-            #[inline(always)]
-            |i, ax, ay, aw| {
-                // half_kick: v(t + dt/2) = v(t) + (dt/2) a(t)
-                let (u, v, w) = (vx[i] + ax, vy[i] + ay, omega[i] + aw);
-                (vx[i], vy[i], omega[i]) = (u, v, w);
-                // drift: x(t + dt) = x(t) + dt v(t + dt/2), θ += dt ω
-                let (dx, dy) = (dt * u, dt * v);
-                let (px, py) = (x[i] + dx, y[i] + dy);
-                (x[i], y[i]) = (px, py);
-                angle[i] += dt * w;
-                max2 = max2.max(dx * dx + dy * dy);
-                placed &= (px + py).is_finite();
-                // predict: v*(t + dt) = v(t + dt/2) + (dt/2) a(t), packed with the new position
-                hot[i] = GrainHot {
-                    x: px,
-                    y: py,
-                    vx: u,
-                    vy: v,
-                    omega: w,
-                    pvx: u + ax,
-                    pvy: v + ay,
-                    pomega: w + aw,
-                };
-            },
-        );
-        (max2, placed)
-    }
+/// Kick, drift, predict and pack every grain of one range of free grains, in that order per grain: `moving`
+/// holds its `[x, y, θ, v_x, v_y, ω]` ([`split`]), `hot` its packed slots, `acc` the same range. Returns the
+/// largest squared displacement and whether every new x, y is finite.
+#[inline(always)]
+fn advance_range(
+    moving: [&mut [f64]; 6],
+    hot: &mut [GrainHot],
+    acc: Accel,
+    h: f64,
+    dt: f64,
+    gravity: [f64; 2],
+) -> (f64, bool) {
+    let [x, y, angle, vx, vy, omega] = moving;
+    let m = x.len();
+    let (y, angle) = (&mut y[..m], &mut angle[..m]);
+    let (vx, vy, omega) = (&mut vx[..m], &mut vy[..m], &mut omega[..m]);
+    let hot = &mut hot[..m];
+    let mut max2: f64 = 0.0;
+    let mut placed = true;
+    acc.apply(
+        h,
+        gravity,
+        #[inline(always)]
+        |i, ax, ay, aw| {
+            // half_kick: v(t + dt/2) = v(t) + (dt/2) a(t)
+            let (u, v, w) = (vx[i] + ax, vy[i] + ay, omega[i] + aw);
+            (vx[i], vy[i], omega[i]) = (u, v, w);
+            // drift: x(t + dt) = x(t) + dt v(t + dt/2), θ += dt ω
+            let (dx, dy) = (dt * u, dt * v);
+            let (px, py) = (x[i] + dx, y[i] + dy);
+            (x[i], y[i]) = (px, py);
+            angle[i] += dt * w;
+            max2 = max2.max(dx * dx + dy * dy);
+            placed &= (px + py).is_finite();
+            // predict: v*(t + dt) = v(t + dt/2) + (dt/2) a(t), packed with the new position
+            hot[i] = GrainHot {
+                x: px,
+                y: py,
+                vx: u,
+                vy: v,
+                omega: w,
+                pvx: u + ax,
+                pvy: v + ay,
+                pomega: w + aw,
+            };
+        },
+    );
+    (max2, placed)
 }
 
 /// Zeroes the contact forces and torques of every slot.
