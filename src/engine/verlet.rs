@@ -352,8 +352,9 @@ impl<F: Real> VerletList<F> {
         };
         self.moved = 0.0;
         self.slack = room;
-        // NaN room (a non-finite position) rebuilds.
-        room.is_nan() || room < 0.0
+        // `f64::min` drops a NaN, so a NaN term could not make the room NaN; none reaches here anyway: a step
+        // with a non-finite position skips detection (`step::velocity_verlet`).
+        room < 0.0
     }
 
     /// The gap below which a rebuild must report an unlisted pair to [`Budgets::note`] at the current grains
