@@ -357,7 +357,7 @@ fn run_block<F: Real, const S: usize>(
         let (t, t_rest) = std::mem::take(&mut touching).split_at_mut(at - from);
         let (h, h_rest) = std::mem::take(&mut history).split_at_mut((at - from) * stride);
         let members = (&i[from..at], &j[from..at], &consts[from..at]);
-        run.local::<F, S>(members, t, h, &mut next, hot, laws, dt, stride);
+        run.local(members, t, h, &mut next, hot, laws, dt, stride);
         next.next();
         if let Some(Some(p)) = kept {
             run.cross(i[at], j[at], p, consts[at].r_min);
@@ -385,7 +385,7 @@ impl BlockRun<'_, '_> {
     /// grains, a pair with a fixed grain added to `i` and recorded for the fixed slot.
     #[inline(always)]
     #[allow(clippy::too_many_arguments)]
-    fn local<F: Real, const S: usize>(
+    fn local<F: Real>(
         &mut self,
         (i, j, consts): (&[u32], &[u32], &[PairConst<F>]),
         touching: &mut [bool],

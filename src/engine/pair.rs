@@ -56,6 +56,24 @@ pub struct GrainHot {
     pub pomega: f64,
 }
 
+impl GrainHot {
+    /// A free grain at `(x, y)` with half-step velocities `v = [v_x, v_y, ω]`, and its predicted ones
+    /// v* = v + a, where `a` is (dt/2) times its acceleration (MODEL §4.1).
+    #[inline(always)]
+    pub fn predicted(x: f64, y: f64, v: [f64; 3], a: [f64; 3]) -> Self {
+        Self {
+            x,
+            y,
+            vx: v[0],
+            vy: v[1],
+            omega: v[2],
+            pvx: v[0] + a[0],
+            pvy: v[1] + a[1],
+            pomega: v[2] + a[2],
+        }
+    }
+}
+
 /// How many pairs ahead the force loops ask for the packed grain `j` ([`prefetch`]). The list runs in `i`
 /// order, so `hot[i]` streams, but `hot[j]` jumps to wherever the neighbour's slot lies; beyond the caches
 /// (10⁵ grains: 8.3 MB of packed grains) each such jump waited on memory. Force stage, one thread, blocks of

@@ -236,10 +236,9 @@ pub fn half_kick_on(
 /// grain instead of four: each grain's (dt/2) a(t) is computed once ([`Accel::apply`]) and used by the kick and
 /// the prediction, which formed it from the same expression, so the bits are those of the separate stages.
 /// The fixed slots are packed as they are, with zero predicted velocities, when they changed ([`Packed`]).
-/// Over chunks of grains in `pool` when it
-/// is worth it (each grain is independent; the maximum and the flag do not depend on the order in which the
-/// chunks are combined). Returns the largest squared displacement (for the skin check) and whether every new
-/// x, y is finite.
+/// Over chunks of grains in `pool` when it is worth it (each grain is independent; the maximum and the flag do
+/// not depend on the order in which the chunks are combined). Returns the largest squared displacement (for
+/// the skin check) and whether every new x, y is finite.
 pub fn advance_on(
     g: &mut Grains,
     dt: f64,
@@ -283,16 +282,7 @@ pub fn pack_initial(g: &Grains, gravity: [f64; 2], packed: &mut Packed) {
     let (x, y) = (&g.x[..n], &g.y[..n]);
     let (vx, vy, omega) = (&g.vx[..n], &g.vy[..n], &g.omega[..n]);
     Accel::of(g, n).apply(0.0, gravity, |i, ax, ay, aw| {
-        free[i] = GrainHot {
-            x: x[i],
-            y: y[i],
-            vx: vx[i],
-            vy: vy[i],
-            omega: omega[i],
-            pvx: vx[i] + ax,
-            pvy: vy[i] + ay,
-            pomega: omega[i] + aw,
-        };
+        free[i] = GrainHot::predicted(x[i], y[i], [vx[i], vy[i], omega[i]], [ax, ay, aw]);
     });
 }
 
@@ -423,16 +413,7 @@ fn advance_range(
             max2 = max2.max(dx * dx + dy * dy);
             placed &= (px + py).is_finite();
             // predict: v*(t + dt) = v(t + dt/2) + (dt/2) a(t), packed with the new position
-            hot[i] = GrainHot {
-                x: px,
-                y: py,
-                vx: u,
-                vy: v,
-                omega: w,
-                pvx: u + ax,
-                pvy: v + ay,
-                pomega: w + aw,
-            };
+            hot[i] = GrainHot::predicted(px, py, [u, v, w], [ax, ay, aw]);
         },
     );
     (max2, placed)

@@ -441,11 +441,11 @@ impl<F: Real> VerletList<F> {
     }
 
     /// Contact forces at the current positions, read from the packed grains ([`Packed`], written by the step's
-    /// first half): clears the forces, refreshes the pair constants after a rebuild ([`PairConst`]), then [`pair::evaluate`] and [`ForceSink::apply`]
-    /// over every listed pair in order, advancing histories over `dt` (0: initial forces, no advance), counting
-    /// into `stats` (reset first). The list must not be detached. Inlined into each engine's force stage, where
-    /// grains, laws, list and statistics are fields of one struct: as a call of its own the loop measured 2–3%
-    /// slower.
+    /// first half): clears the forces, refreshes the pair constants after a rebuild ([`PairConst`]), then
+    /// [`pair::evaluate`] and [`ForceSink::apply`] over every listed pair in order, advancing histories over
+    /// `dt` (0: initial forces, no advance), counting into `stats` (reset first). The list must not be
+    /// detached. Inlined into each engine's force stage, where grains, laws, list and statistics are fields of
+    /// one struct: as a call of its own the loop measured 2–3% slower.
     #[inline(always)]
     pub(crate) fn forces(
         &mut self,
@@ -481,8 +481,9 @@ impl<F: Real> VerletList<F> {
         }
     }
 
-    /// The parallel branch of [`Self::forces`]: the block loop ([`accumulate_blocks`]) in the pool. Not inlined: the serial loop is inlined into each engine's force stage, and this branch need not
-    /// be there with it.
+    /// The parallel branch of [`Self::forces`]: the block loop ([`accumulate_blocks`]) in the pool. Not
+    /// inlined: the serial loop is inlined into each engine's force stage, and this branch need not be there
+    /// with it.
     #[inline(never)]
     fn forces_in_parallel(
         &mut self,
