@@ -72,6 +72,9 @@ fn pair_work(touching: bool) -> usize {
 /// 10.15 s and 10.18 s with weight 3, and 9.95 s and 11.37 s with weight 8 (docs/SPEED.md).
 const TOUCHING_WORK: usize = 3;
 
+/// Pairs per chunk of the parallel work sums of [`Blocks::cut`].
+const CUT_CHUNK: usize = if cfg!(test) { 16 } else { 8192 };
+
 /// Statistics of one block, combined in block order by [`Blocks::combine`].
 #[derive(Clone, Debug, Default)]
 struct BlockStats {
@@ -98,7 +101,7 @@ impl Blocks {
     /// The work of a pair is [`pair_work`]: a pair that touched at the last evaluation runs the whole
     /// kernel, the others stop at the distance test; the heap's old grains (low slots, at the bottom) touch
     /// far more often than the falling new ones, so equal pair counts leave the first block the longest.
-    fn refresh<F>(&mut self, list: &PairList<F>, n_free: usize, threads: usize) {
+    fn refresh<F: Sync>(&mut self, list: &PairList<F>, n_free: usize, threads: usize) {
         if !self.stale && self.slot_start.len() == threads + 1 && self.slot_start[threads] == n_free
         {
             return;
@@ -123,8 +126,13 @@ impl Blocks {
             let end = self.slot_start[b + 1] as u32;
             let (p0, p1) = (self.pair_start[b], self.pair_start[b + 1]);
             let is_cross = |k: &usize| (end..n_free as u32).contains(&list.j[*k]);
-            self.cross
-                .extend((p0..p1).filter(is_cross).map(|k| k as u32));
+            // In order (an indexed filter collects in order), in parallel.
+            let found: Vec<u32> = (p0..p1)
+                .into_par_iter()
+                .filter(is_cross)
+                .map(|k| k as u32)
+                .collect();
+            self.cross.extend_from_slice(&found);
         }
         self.cross_start.push(self.cross.len());
         self.partial.resize_with(threads, BlockStats::default);
@@ -133,16 +141,22 @@ impl Blocks {
     }
 
     /// Boundaries over the free slots `0..n_free` at equal shares of the total `work` of the pairs, moved to
-    /// the next change of `i`.
-    fn cut<F>(
+    /// the next change of `i`. Called inside the pool: the work is summed per chunk of pairs in parallel,
+    /// and the walk to each share skips the chunks that end below it, so it stops where a walk pair by pair
+    /// stops (integer sums: the same cut).
+    fn cut<F: Sync>(
         &mut self,
         list: &PairList<F>,
         n_free: usize,
         threads: usize,
-        work: impl Fn(usize) -> usize,
+        work: impl Fn(usize) -> usize + Sync,
     ) {
         let n = list.i.len();
-        let total: usize = (0..n).map(&work).sum();
+        let chunk_work: Vec<usize> = (0..n.div_ceil(CUT_CHUNK))
+            .into_par_iter()
+            .map(|c| (c * CUT_CHUNK..((c + 1) * CUT_CHUNK).min(n)).map(&work).sum())
+            .collect();
+        let total: usize = chunk_work.iter().sum();
         self.slot_start.clear();
         self.pair_start.clear();
         self.slot_start.push(0);
@@ -152,8 +166,15 @@ impl Blocks {
         for b in 1..threads {
             let target = b * total / threads;
             while k < n && seen < target {
-                seen += work(k);
-                k += 1;
+                // A whole chunk that ends below the share: the walk would pass all of it (work ≥ 0).
+                let whole = chunk_work[k / CUT_CHUNK];
+                if k % CUT_CHUNK == 0 && seen + whole < target {
+                    seen += whole;
+                    k = (k + CUT_CHUNK).min(n);
+                } else {
+                    seen += work(k);
+                    k += 1;
+                }
             }
             // The slot of that pair, never below the previous boundary; the block starts at its first pair.
             let s = list.i.get(k).map_or(n_free, |&i| i as usize);

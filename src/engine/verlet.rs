@@ -97,31 +97,35 @@ impl<F: Real> PairList<F> {
 
     /// Once `i`, `j` hold a freshly built sorted list: takes the touching flag and history of every pair that
     /// also touches in `src` (sorted likewise); all other pairs start fresh (not touching, zero history).
-    fn adopt(&mut self, src: &PairList<F>) {
+    /// With a `pool`, in chunks of consecutive pairs: each pair's flag and history depend on `src` alone, so
+    /// the chunks write the serial values.
+    fn adopt(&mut self, src: &PairList<F>, pool: Option<&rayon::ThreadPool>) {
         let (n, s) = (self.len(), self.stride);
         debug_assert_eq!(s, src.stride);
-        self.touching.clear();
+        // Every value is written below; resizing only sizes the buffers.
         self.touching.resize(n, false);
-        self.history.clear();
         self.history.resize(n * s, F::zero());
-        let mut k = 0;
-        for a in 0..src.len() {
-            if !src.touching[a] {
-                continue;
-            }
-            let want = key(src.i[a], src.j[a]);
-            while k < n && key(self.i[k], self.j[k]) < want {
-                k += 1;
-            }
-            if k == n {
-                break;
-            }
-            if key(self.i[k], self.j[k]) == want {
-                self.touching[k] = true;
-                self.history[k * s..(k + 1) * s].copy_from_slice(src.history(a));
-            }
-            // A touching pair missing from the new list has moved beyond its reach + skin in one step: it does
-            // not touch now, and its history would be dropped at this evaluation anyway.
+        let (i, j) = (&self.i[..], &self.j[..]);
+        let (touching, history) = (&mut self.touching[..], &mut self.history[..]);
+        match pool {
+            Some(pool) if n > ADOPT_CHUNK => pool.install(|| {
+                let one = |(c, (t, h)): (usize, (&mut [bool], &mut [F]))| {
+                    let k0 = c * ADOPT_CHUNK;
+                    let k1 = k0 + t.len();
+                    adopt_range(&i[k0..k1], &j[k0..k1], t, h, src);
+                };
+                if s == 0 {
+                    (touching.par_chunks_mut(ADOPT_CHUNK))
+                        .enumerate()
+                        .for_each(|(c, t)| one((c, (t, &mut []))));
+                } else {
+                    (touching.par_chunks_mut(ADOPT_CHUNK))
+                        .zip(history.par_chunks_mut(ADOPT_CHUNK * s))
+                        .enumerate()
+                        .for_each(one);
+                }
+            }),
+            _ => adopt_range(i, j, touching, history, src),
         }
     }
 
@@ -156,6 +160,50 @@ impl<F: Real> PairList<F> {
             out.history.extend_from_slice(self.history(k));
         }
         out
+    }
+}
+
+/// Pairs per chunk of the parallel [`PairList::adopt`].
+const ADOPT_CHUNK: usize = if cfg!(test) { 16 } else { 8192 };
+
+/// [`PairList::adopt`] for a run of consecutive new pairs `i`, `j` (sorted): writes each one's flag and
+/// history (`stride` values each; zero for a pair that did not touch in `src`).
+fn adopt_range<F: Real>(
+    i: &[u32],
+    j: &[u32],
+    touching: &mut [bool],
+    history: &mut [F],
+    src: &PairList<F>,
+) {
+    let s = src.stride;
+    let Some((&i0, &j0)) = i.first().zip(j.first()) else {
+        return;
+    };
+    let src_key = |a: usize| key(src.i[a], src.j[a]);
+    // The first pair of `src` not below the run's first pair (binary search: `src` is sorted).
+    let (mut a, mut hi) = (0, src.len());
+    while a < hi {
+        let m = (a + hi) / 2;
+        if src_key(m) < key(i0, j0) {
+            a = m + 1;
+        } else {
+            hi = m;
+        }
+    }
+    for k in 0..i.len() {
+        let want = key(i[k], j[k]);
+        while a < src.len() && src_key(a) < want {
+            a += 1;
+        }
+        let h = &mut history[k * s..(k + 1) * s];
+        // A touching pair missing from the new list has moved beyond its reach + skin in one step: it does not
+        // touch now, and its history would be dropped at this evaluation anyway.
+        touching[k] = a < src.len() && src_key(a) == want && src.touching[a];
+        if touching[k] {
+            h.copy_from_slice(src.history(a));
+        } else {
+            h.fill(F::zero());
+        }
     }
 }
 
@@ -376,7 +424,9 @@ impl<F: Real> VerletList<F> {
         if let Some(by_id) = self.by_id.take() {
             self.spare = self.to_slots(g, &by_id);
         }
-        self.pairs.clear();
+        // `adopt` writes every flag and history value, so only the pairs themselves start empty.
+        self.pairs.i.clear();
+        self.pairs.j.clear();
         self.budgets.reset(g, self.skin);
         fill(&mut self.pairs.i, &mut self.pairs.j, &mut self.budgets);
         self.budgets.finish();
@@ -385,7 +435,8 @@ impl<F: Real> VerletList<F> {
                 < key(self.pairs.i[k], self.pairs.j[k])),
             "not canonical"
         );
-        self.pairs.adopt(&self.spare);
+        self.pairs
+            .adopt(&self.spare, step::usable(self.pool.as_deref(), g.n_free));
         self.anchor_x.clear();
         self.anchor_x.extend_from_slice(&g.x[..g.n_free]);
         self.anchor_y.clear();
@@ -610,6 +661,18 @@ const SHARE_FLOOR: f64 = 0.1;
 /// the rounding of the gaps formed at a rebuild and of the kernel's own overlap test (`F` = f32 included).
 const BUDGET_MARGIN: f64 = 1e-5;
 
+/// What one unlisted pair near reach does to the budgets ([`Budgets::judge`], [`Budgets::apply`]), with the
+/// gap left `allowed` = gap − ε.
+#[derive(Clone, Copy, Debug)]
+pub(crate) enum Note {
+    /// `j` is fixed: `b_i ≤ allowed`.
+    Fixed { i: u32, allowed: f64 },
+    /// Both free and moving alike: the pair is watched.
+    Watch { i: u32, j: u32, allowed: f64 },
+    /// Both free, not moving alike: `i` and `j` may move at most `b_i` and `b_j`, their shares of `allowed`.
+    Share { i: u32, j: u32, b_i: f64, b_j: f64 },
+}
+
 /// Per-grain displacement budgets, and watched pairs, set at a rebuild: the list stays complete (every
 /// touching pair listed) as long as every free grain is within its budget `b_i` of its anchor and every
 /// watched pair's relative displacement is below its gap.
@@ -677,12 +740,23 @@ impl Budgets {
     /// gap ([`VerletList::search`]): lowers the budgets or watches the pair (see the type docs).
     #[inline]
     pub(crate) fn note(&mut self, g: &Grains, i: usize, j: usize, dist: f64) {
+        let n = self.judge(g, i, j, dist);
+        self.apply(n);
+    }
+
+    /// What [`Self::note`] does for the pair, decided from the grains alone (so that a parallel pair search
+    /// decides its pairs where it finds them, and [`Self::apply`] follows in the serial order).
+    #[inline]
+    pub(crate) fn judge(&self, g: &Grains, i: usize, j: usize, dist: f64) -> Note {
         let allowed = dist - g.radius[i] - g.radius[j] - self.eps;
-        if !g.is_free(j) {
-            self.b[i] = self.b[i].min(allowed);
-            return;
+        let (i, j) = (i as u32, j as u32);
+        if !g.is_free(j as usize) {
+            return Note::Fixed { i, allowed };
         }
-        let (ui, uj) = ([g.vx[i], g.vy[i]], [g.vx[j], g.vy[j]]);
+        let (ui, uj) = (
+            [g.vx[i as usize], g.vy[i as usize]],
+            [g.vx[j as usize], g.vy[j as usize]],
+        );
         let (dx, dy) = (uj[0] - ui[0], uj[1] - ui[1]);
         // Plain square roots, not `hypot` (2 % of a rebuild-heavy run at 10⁵ grains, docs/SPEED.md): the speeds
         // only choose between the two rules and weigh the shares, and both rules are safe for any speeds (a
@@ -692,19 +766,37 @@ impl Budgets {
         let (si, sj) = (speed(ui), speed(uj));
         let fast = si.max(sj);
         if 2.0 * speed([dx, dy]) <= fast && fast > 0.0 {
-            self.wi.push(i as u32);
-            self.wj.push(j as u32);
-            self.wgap.push(allowed);
+            return Note::Watch { i, j, allowed };
+        }
+        // The faster grain gets the larger share (a resting grain hardly uses its own); the shares sum to 1.
+        let floor = SHARE_FLOOR * fast;
+        let wi = if fast > 0.0 {
+            (si + floor) / (si + sj + 2.0 * floor)
         } else {
-            // The faster grain gets the larger share (a resting grain hardly uses its own); the shares sum to 1.
-            let floor = SHARE_FLOOR * fast;
-            let wi = if fast > 0.0 {
-                (si + floor) / (si + sj + 2.0 * floor)
-            } else {
-                0.5
-            };
-            self.b[i] = self.b[i].min(wi * allowed);
-            self.b[j] = self.b[j].min((1.0 - wi) * allowed);
+            0.5
+        };
+        Note::Share {
+            i,
+            j,
+            b_i: wi * allowed,
+            b_j: (1.0 - wi) * allowed,
+        }
+    }
+
+    /// Applies a decision of [`Self::judge`]: the budgets take the smaller value, a watched pair is appended.
+    #[inline]
+    pub(crate) fn apply(&mut self, n: Note) {
+        match n {
+            Note::Fixed { i, allowed } => self.b[i as usize] = self.b[i as usize].min(allowed),
+            Note::Watch { i, j, allowed } => {
+                self.wi.push(i);
+                self.wj.push(j);
+                self.wgap.push(allowed);
+            }
+            Note::Share { i, j, b_i, b_j } => {
+                self.b[i as usize] = self.b[i as usize].min(b_i);
+                self.b[j as usize] = self.b[j as usize].min(b_j);
+            }
         }
     }
 
@@ -940,5 +1032,71 @@ mod parallel_tests {
             touching > 50,
             "a pile, not a lattice in flight: {touching} contacts"
         );
+    }
+}
+
+#[cfg(test)]
+mod adopt_tests {
+    use std::collections::HashMap;
+
+    use rand::{RngExt, SeedableRng};
+    use rand_chacha::ChaCha8Rng;
+
+    use super::{key, pool, PairList};
+
+    /// A sorted list of random distinct pairs `i < j < 60`, each touching with probability 1/2, with random
+    /// histories of `stride` values.
+    fn random_list(rng: &mut ChaCha8Rng, stride: usize) -> PairList<f64> {
+        let mut keys: Vec<(u32, u32)> = (0..400)
+            .map(|_| {
+                let i = rng.random_range(0..59u32);
+                (i, rng.random_range(i + 1..60))
+            })
+            .collect();
+        keys.sort_unstable();
+        keys.dedup();
+        let mut list = PairList::new(stride);
+        for (i, j) in keys {
+            list.i.push(i);
+            list.j.push(j);
+            list.touching.push(rng.random_range(0..2) == 1);
+            list.history
+                .extend((0..stride).map(|_| rng.random_range(-1.0..1.0)));
+        }
+        list
+    }
+
+    /// Adopting in parallel chunks gives what a lookup by key gives: each new pair that touched in the old
+    /// list keeps its flag and history, bit for bit, every other one starts fresh; with stale values in the
+    /// buffers, which every value overwrites.
+    #[test]
+    fn adopt_in_chunks_is_the_lookup_by_key() {
+        let mut rng = ChaCha8Rng::seed_from_u64(7);
+        for stride in [0, 1, 2, 3] {
+            let old = random_list(&mut rng, stride);
+            let new = random_list(&mut rng, stride);
+            let by_key: HashMap<u64, usize> = (0..old.len())
+                .map(|a| (key(old.i[a], old.j[a]), a))
+                .collect();
+            for threads in [None, Some(2), Some(3)] {
+                let mut list = random_list(&mut rng, stride);
+                (list.i, list.j) = (new.i.clone(), new.j.clone());
+                let p = threads.map(pool);
+                list.adopt(&old, p.as_deref());
+                assert_eq!(list.touching.len(), new.len());
+                assert_eq!(list.history.len(), new.len() * stride);
+                let mut kept = 0;
+                for k in 0..new.len() {
+                    let was = by_key
+                        .get(&key(new.i[k], new.j[k]))
+                        .filter(|&&a| old.touching[a]);
+                    assert_eq!(list.touching[k], was.is_some(), "{threads:?} {stride} {k}");
+                    let want = was.map_or(vec![0.0; stride], |&a| old.history(a).to_vec());
+                    assert_eq!(list.history(k), &want[..], "{threads:?} {stride} {k}");
+                    kept += usize::from(was.is_some());
+                }
+                assert!(kept > 10 && kept < new.len(), "{kept} of {}", new.len());
+            }
+        }
     }
 }

@@ -12,7 +12,7 @@
 use rayon::prelude::*;
 
 use crate::engine::step;
-use crate::engine::verlet::Budgets;
+use crate::engine::verlet::{Budgets, Note};
 use crate::state::Grains;
 
 /// Relative inflation of the cell size, so that rounding in the cell index never puts two grains closer than
@@ -52,21 +52,37 @@ impl CellList {
         self.nx * self.ny
     }
 
-    /// Bins every grain into a grid of cells at least `min_cell` wide over their bounding box.
-    pub(super) fn bin(&mut self, g: &Grains, min_cell: f64) {
+    /// Bins every grain into a grid of cells at least `min_cell` wide over their bounding box. With a `pool`
+    /// (and enough free grains), the bounding box and each grain's cell are computed in chunks in parallel
+    /// (a smallest or largest coordinate is the same in any order, up to the sign of a zero, which moves no
+    /// grain to another cell); the counting sort stays serial.
+    pub(super) fn bin(&mut self, g: &Grains, min_cell: f64, pool: Option<&rayon::ThreadPool>) {
         let n = g.len();
-        let (mut xmin, mut xmax, mut ymin, mut ymax) = (f64::MAX, f64::MIN, f64::MAX, f64::MIN);
-        for s in 0..n {
-            let (x, y) = (g.x[s], g.y[s]);
-            // Non-finite positions (a blown-up grain) are left out of the box; they land in a border cell
-            // and their distances compare false, so they never pair.
-            if x.is_finite() && y.is_finite() {
-                xmin = xmin.min(x);
-                xmax = xmax.max(x);
-                ymin = ymin.min(y);
-                ymax = ymax.max(y);
+        // Non-finite positions (a blown-up grain) are left out of the box; they land in a border cell and
+        // their distances compare false, so they never pair.
+        let bounds = |range: std::ops::Range<usize>| {
+            let mut b = [f64::MAX, f64::MIN, f64::MAX, f64::MIN];
+            for s in range {
+                let (x, y) = (g.x[s], g.y[s]);
+                if x.is_finite() && y.is_finite() {
+                    b = [b[0].min(x), b[1].max(x), b[2].min(y), b[3].max(y)];
+                }
             }
-        }
+            b
+        };
+        let pool = step::usable(pool, g.n_free);
+        let [xmin, xmax, ymin, ymax] = match pool {
+            None => bounds(0..n),
+            Some(pool) => pool.install(|| {
+                (0..n.div_ceil(SCAN_CHUNK))
+                    .into_par_iter()
+                    .map(|c| bounds(c * SCAN_CHUNK..((c + 1) * SCAN_CHUNK).min(n)))
+                    .reduce(
+                        || [f64::MAX, f64::MIN, f64::MAX, f64::MIN],
+                        |a, b| [a[0].min(b[0]), a[1].max(b[1]), a[2].min(b[2]), a[3].max(b[3])],
+                    )
+            }),
+        };
         let (w, h) = (xmax - xmin, ymax - ymin);
         let mut cell = if min_cell.is_finite() && min_cell > 0.0 {
             min_cell * (1.0 + CELL_SLACK)
@@ -90,12 +106,18 @@ impl CellList {
         let cells = self.nx * self.ny;
         self.start.clear();
         self.start.resize(cells + 1, 0);
-        self.cell.resize(n, 0);
-        for s in 0..n {
-            let c = self.cell_of(g.x[s], g.y[s]);
-            self.cell[s] = c as u32;
-            self.start[c] += 1;
+        let mut of_slot = std::mem::take(&mut self.cell);
+        of_slot.resize(n, 0);
+        let this = &*self;
+        let of = |(s, c): (usize, &mut u32)| *c = this.cell_of(g.x[s], g.y[s]) as u32;
+        match pool {
+            None => of_slot.iter_mut().enumerate().for_each(of),
+            Some(pool) => pool.install(|| of_slot.par_iter_mut().enumerate().for_each(of)),
         }
+        for &c in &of_slot {
+            self.start[c as usize] += 1;
+        }
+        self.cell = of_slot;
         // Inclusive prefix sums give each cell's end; filling from the last slot down leaves `start[c]` at the
         // cell's beginning and each cell in ascending slot order.
         for c in 1..cells {
@@ -133,8 +155,9 @@ impl CellList {
     /// `r_i + r_j + search` (`search ≥ skin`, within the binning's cell size) to `budgets`, in ascending `i`.
     ///
     /// With a `pool` (and enough free grains, as for the integration loops), the free slots are scanned in
-    /// chunks in parallel, and the chunks' pairs and reports joined in chunk order: the same list and the
-    /// same sequence of [`Budgets::note`] calls as the serial scan, so the same bits.
+    /// chunks in parallel, each chunk also deciding what its reports do ([`Budgets::judge`]); the pairs are
+    /// joined and the decisions applied in chunk order: the same list and the same sequence of budget updates
+    /// as the serial scan's [`Budgets::note`] calls, so the same bits.
     #[allow(clippy::too_many_arguments)]
     pub(super) fn pairs(
         &mut self,
@@ -148,48 +171,47 @@ impl CellList {
     ) {
         pi.clear();
         pj.clear();
-        let mut near = std::mem::take(&mut self.near);
-        near.clear();
         match step::usable(pool, g.n_free) {
             None => {
-                let mut row = std::mem::take(&mut self.row);
+                let (mut near, mut row) = (
+                    std::mem::take(&mut self.near),
+                    std::mem::take(&mut self.row),
+                );
+                near.clear();
                 self.scan(g, 0..g.n_free, skin, search, pi, pj, &mut near, &mut row);
-                self.row = row;
+                for &(i, j, d2) in &near {
+                    budgets.note(g, i as usize, j as usize, d2.sqrt());
+                }
+                (self.near, self.row) = (near, row);
             }
             Some(pool) => {
                 let this = &*self;
+                let judge = &*budgets;
                 let chunks: Vec<Scan> = pool.install(|| {
                     (0..g.n_free.div_ceil(SCAN_CHUNK))
                         .into_par_iter()
                         .map(|c| {
                             let range = c * SCAN_CHUNK..((c + 1) * SCAN_CHUNK).min(g.n_free);
                             let mut out = Scan::default();
-                            let mut row = Vec::new();
+                            let (mut near, mut row) = (Vec::new(), Vec::new());
                             this.scan(
-                                g,
-                                range,
-                                skin,
-                                search,
-                                &mut out.i,
-                                &mut out.j,
-                                &mut out.near,
-                                &mut row,
+                                g, range, skin, search, &mut out.i, &mut out.j, &mut near, &mut row,
                             );
+                            // Decided here, applied below in chunk order: the serial scan's sequence.
+                            let judged = near.iter().map(|&(i, j, d2)| {
+                                judge.judge(g, i as usize, j as usize, d2.sqrt())
+                            });
+                            out.notes.extend(judged);
                             out
                         })
                         .collect()
                 });
+                join_in_parallel(pool, &chunks, pi, pj);
                 for c in &chunks {
-                    pi.extend_from_slice(&c.i);
-                    pj.extend_from_slice(&c.j);
-                    near.extend_from_slice(&c.near);
+                    c.notes.iter().for_each(|&n| budgets.apply(n));
                 }
             }
         }
-        for &(i, j, d2) in &near {
-            budgets.note(g, i as usize, j as usize, d2.sqrt());
-        }
-        self.near = near;
     }
 
     /// The scan of [`Self::pairs`] over the free slots `range`: appends their listed pairs to `pi`, `pj` and
@@ -244,10 +266,36 @@ impl CellList {
 /// Free slots per chunk of the parallel scan.
 const SCAN_CHUNK: usize = if cfg!(test) { 16 } else { 4096 };
 
-/// One chunk's part of the parallel scan.
+/// One chunk's part of the parallel scan: its pairs, and what its reported pairs do to the budgets.
 #[derive(Default)]
 struct Scan {
     i: Vec<u32>,
     j: Vec<u32>,
-    near: Vec<(u32, u32, f64)>,
+    notes: Vec<Note>,
+}
+
+/// The chunks' pairs, in chunk order, into the (empty) `pi`, `pj`, each chunk copied by a task of its own.
+fn join_in_parallel(
+    pool: &rayon::ThreadPool,
+    chunks: &[Scan],
+    pi: &mut Vec<u32>,
+    pj: &mut Vec<u32>,
+) {
+    let total = chunks.iter().map(|c| c.i.len()).sum();
+    pi.resize(total, 0);
+    pj.resize(total, 0);
+    let mut parts = Vec::with_capacity(chunks.len());
+    let (mut rest_i, mut rest_j) = (&mut pi[..], &mut pj[..]);
+    for c in chunks {
+        let (a, tail_i) = rest_i.split_at_mut(c.i.len());
+        let (b, tail_j) = rest_j.split_at_mut(c.j.len());
+        (rest_i, rest_j) = (tail_i, tail_j);
+        parts.push((a, b, c));
+    }
+    pool.install(|| {
+        parts.into_par_iter().for_each(|(a, b, c)| {
+            a.copy_from_slice(&c.i);
+            b.copy_from_slice(&c.j);
+        });
+    });
 }

@@ -66,7 +66,7 @@ impl NativeEngine {
             let r_free = g.radius[..g.n_free].iter().copied().fold(0.0, f64::max);
             let r_all = g.radius.iter().copied().fold(r_free, f64::max);
             // Every pair has a free member, so no searched reach exceeds r_free + r_all + search.
-            cells.bin(g, r_free + r_all + search);
+            cells.bin(g, r_free + r_all + search, pool.as_deref());
             cells.pairs(g, skin, search, i, j, budgets, pool.as_deref());
         });
     }
