@@ -154,7 +154,11 @@ impl Blocks {
         let n = list.i.len();
         let chunk_work: Vec<usize> = (0..n.div_ceil(CUT_CHUNK))
             .into_par_iter()
-            .map(|c| (c * CUT_CHUNK..((c + 1) * CUT_CHUNK).min(n)).map(&work).sum())
+            .map(|c| {
+                (c * CUT_CHUNK..((c + 1) * CUT_CHUNK).min(n))
+                    .map(&work)
+                    .sum()
+            })
             .collect();
         let total: usize = chunk_work.iter().sum();
         self.slot_start.clear();

@@ -79,7 +79,14 @@ impl CellList {
                     .map(|c| bounds(c * SCAN_CHUNK..((c + 1) * SCAN_CHUNK).min(n)))
                     .reduce(
                         || [f64::MAX, f64::MIN, f64::MAX, f64::MIN],
-                        |a, b| [a[0].min(b[0]), a[1].max(b[1]), a[2].min(b[2]), a[3].max(b[3])],
+                        |a, b| {
+                            [
+                                a[0].min(b[0]),
+                                a[1].max(b[1]),
+                                a[2].min(b[2]),
+                                a[3].max(b[3]),
+                            ]
+                        },
                     )
             }),
         };
