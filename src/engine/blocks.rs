@@ -670,3 +670,76 @@ fn gather_fixed(g: &mut Grains, partial: &[BlockStats]) {
         g.torque[s] += torque;
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use rand::{RngExt, SeedableRng};
+    use rand_chacha::ChaCha8Rng;
+
+    use super::{pair_work, Blocks, CUT_CHUNK};
+    use crate::engine::verlet::PairList;
+
+    /// The cut of the walk pair by pair, as it was before the walk skipped whole chunks.
+    fn walked(list: &PairList<f64>, n_free: usize, threads: usize) -> (Vec<usize>, Vec<usize>) {
+        let n = list.i.len();
+        let work = |k: usize| pair_work(list.touching[k]);
+        let total: usize = (0..n).map(work).sum();
+        let (mut slots, mut pairs) = (vec![0], vec![0]);
+        let (mut seen, mut k) = (0, 0);
+        for b in 1..threads {
+            let target = b * total / threads;
+            while k < n && seen < target {
+                seen += work(k);
+                k += 1;
+            }
+            let s = list
+                .i
+                .get(k)
+                .map_or(n_free, |&i| i as usize)
+                .max(slots[b - 1]);
+            slots.push(s);
+            pairs.push(list.i.partition_point(|&i| (i as usize) < s));
+        }
+        slots.push(n_free);
+        pairs.push(n);
+        (slots, pairs)
+    }
+
+    /// The chunked walk of [`Blocks::cut`] stops where the walk pair by pair stops, for lists shorter and
+    /// longer than a chunk, few and many touching pairs, and thread counts up to more blocks than slots.
+    #[test]
+    fn the_chunked_cut_is_the_walk_pair_by_pair() {
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(2)
+            .build()
+            .unwrap();
+        for n_pairs in [0, 5, CUT_CHUNK, 7 * CUT_CHUNK + 3, 40 * CUT_CHUNK] {
+            for touching_in_8 in [0, 1, 4, 8] {
+                let n_free = 1 + n_pairs / 3;
+                let mut i: Vec<u32> = (0..n_pairs)
+                    .map(|_| rng.random_range(0..n_free as u32))
+                    .collect();
+                i.sort_unstable();
+                let list = PairList {
+                    j: i.iter().map(|&i| i + 1).collect(),
+                    touching: (0..n_pairs)
+                        .map(|_| rng.random_range(0..8) < touching_in_8)
+                        .collect(),
+                    i,
+                    ..Default::default()
+                };
+                for threads in [1, 2, 3, 7, 64] {
+                    let mut b = Blocks::default();
+                    pool.install(|| b.cut(&list, n_free, threads, |k| pair_work(list.touching[k])));
+                    let want = walked(&list, n_free, threads);
+                    assert_eq!(
+                        (b.slot_start, b.pair_start),
+                        want,
+                        "{n_pairs} {touching_in_8} {threads}"
+                    );
+                }
+            }
+        }
+    }
+}
