@@ -749,14 +749,11 @@ impl Budgets {
     #[inline]
     pub(crate) fn judge(&self, g: &Grains, i: usize, j: usize, dist: f64) -> Note {
         let allowed = dist - g.radius[i] - g.radius[j] - self.eps;
-        let (i, j) = (i as u32, j as u32);
-        if !g.is_free(j as usize) {
-            return Note::Fixed { i, allowed };
+        let (slot_i, slot_j) = (i as u32, j as u32);
+        if !g.is_free(j) {
+            return Note::Fixed { i: slot_i, allowed };
         }
-        let (ui, uj) = (
-            [g.vx[i as usize], g.vy[i as usize]],
-            [g.vx[j as usize], g.vy[j as usize]],
-        );
+        let (ui, uj) = ([g.vx[i], g.vy[i]], [g.vx[j], g.vy[j]]);
         let (dx, dy) = (uj[0] - ui[0], uj[1] - ui[1]);
         // Plain square roots, not `hypot` (2 % of a rebuild-heavy run at 10⁵ grains, docs/SPEED.md): the speeds
         // only choose between the two rules and weigh the shares, and both rules are safe for any speeds (a
@@ -766,7 +763,11 @@ impl Budgets {
         let (si, sj) = (speed(ui), speed(uj));
         let fast = si.max(sj);
         if 2.0 * speed([dx, dy]) <= fast && fast > 0.0 {
-            return Note::Watch { i, j, allowed };
+            return Note::Watch {
+                i: slot_i,
+                j: slot_j,
+                allowed,
+            };
         }
         // The faster grain gets the larger share (a resting grain hardly uses its own); the shares sum to 1.
         let floor = SHARE_FLOOR * fast;
@@ -776,8 +777,8 @@ impl Budgets {
             0.5
         };
         Note::Share {
-            i,
-            j,
+            i: slot_i,
+            j: slot_j,
             b_i: wi * allowed,
             b_j: (1.0 - wi) * allowed,
         }
