@@ -126,13 +126,8 @@ impl Blocks {
             let end = self.slot_start[b + 1] as u32;
             let (p0, p1) = (self.pair_start[b], self.pair_start[b + 1]);
             let is_cross = |k: &usize| (end..n_free as u32).contains(&list.j[*k]);
-            // In order (an indexed filter collects in order), in parallel.
-            let found: Vec<u32> = (p0..p1)
-                .into_par_iter()
-                .filter(is_cross)
-                .map(|k| k as u32)
-                .collect();
-            self.cross.extend_from_slice(&found);
+            // In parallel, in order (a parallel extend keeps the order of the items).
+            (self.cross).par_extend((p0..p1).into_par_iter().filter(is_cross).map(|k| k as u32));
         }
         self.cross_start.push(self.cross.len());
         self.partial.resize_with(threads, BlockStats::default);

@@ -176,20 +176,13 @@ fn adopt_range<F: Real>(
     src: &PairList<F>,
 ) {
     let s = src.stride;
-    let Some((&i0, &j0)) = i.first().zip(j.first()) else {
+    let Some(&i0) = i.first() else {
         return;
     };
     let src_key = |a: usize| key(src.i[a], src.j[a]);
-    // The first pair of `src` not below the run's first pair (binary search: `src` is sorted).
-    let (mut a, mut hi) = (0, src.len());
-    while a < hi {
-        let m = (a + hi) / 2;
-        if src_key(m) < key(i0, j0) {
-            a = m + 1;
-        } else {
-            hi = m;
-        }
-    }
+    // `src` is sorted: start at its first pair with the run's first `i`; the walk below passes the few
+    // with a lower `j`.
+    let mut a = src.i.partition_point(|&x| x < i0);
     for k in 0..i.len() {
         let want = key(i[k], j[k]);
         while a < src.len() && src_key(a) < want {

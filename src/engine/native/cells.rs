@@ -58,17 +58,23 @@ impl CellList {
     /// grain to another cell); the counting sort stays serial.
     pub(super) fn bin(&mut self, g: &Grains, min_cell: f64, pool: Option<&rayon::ThreadPool>) {
         let n = g.len();
+        // Boxes as [x_min, x_max, y_min, y_max].
+        const EMPTY: [f64; 4] = [f64::MAX, f64::MIN, f64::MAX, f64::MIN];
+        let merge = |a: [f64; 4], b: [f64; 4]| {
+            [
+                a[0].min(b[0]),
+                a[1].max(b[1]),
+                a[2].min(b[2]),
+                a[3].max(b[3]),
+            ]
+        };
         // Non-finite positions (a blown-up grain) are left out of the box; they land in a border cell and
         // their distances compare false, so they never pair.
         let bounds = |range: std::ops::Range<usize>| {
-            let mut b = [f64::MAX, f64::MIN, f64::MAX, f64::MIN];
-            for s in range {
-                let (x, y) = (g.x[s], g.y[s]);
-                if x.is_finite() && y.is_finite() {
-                    b = [b[0].min(x), b[1].max(x), b[2].min(y), b[3].max(y)];
-                }
-            }
-            b
+            let finite = range
+                .map(|s| (g.x[s], g.y[s]))
+                .filter(|(x, y)| x.is_finite() && y.is_finite());
+            finite.fold(EMPTY, |b, (x, y)| merge(b, [x, x, y, y]))
         };
         let pool = step::usable(pool, g.n_free);
         let [xmin, xmax, ymin, ymax] = match pool {
@@ -77,17 +83,7 @@ impl CellList {
                 (0..n.div_ceil(SCAN_CHUNK))
                     .into_par_iter()
                     .map(|c| bounds(c * SCAN_CHUNK..((c + 1) * SCAN_CHUNK).min(n)))
-                    .reduce(
-                        || [f64::MAX, f64::MIN, f64::MAX, f64::MIN],
-                        |a, b| {
-                            [
-                                a[0].min(b[0]),
-                                a[1].max(b[1]),
-                                a[2].min(b[2]),
-                                a[3].max(b[3]),
-                            ]
-                        },
-                    )
+                    .reduce(|| EMPTY, merge)
             }),
         };
         let (w, h) = (xmax - xmin, ymax - ymin);
