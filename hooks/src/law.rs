@@ -151,40 +151,40 @@ pub struct ContactResponse<F> {
 }
 
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub(crate) struct Tangential<F> {
-    pub(crate) mu: F,
-    pub(crate) k_t: F,
-    pub(crate) gamma_ratio: F,
-    pub(crate) slot: usize,
+struct Tangential<F> {
+    mu: F,
+    k_t: F,
+    gamma_ratio: F,
+    slot: usize,
 }
 
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub(crate) struct Rolling<F> {
-    pub(crate) length: ContactLength<F>,
-    pub(crate) k_n: F,
-    pub(crate) mu: F,
-    pub(crate) gamma_r: F,
+struct Rolling<F> {
+    length: ContactLength<F>,
+    k_n: F,
+    mu: F,
+    gamma_r: F,
     /// `Spin`, or `RollingVelocity` with its per-contact factor s = R_eff/R_ref (MODEL §3.3).
-    pub(crate) displacement: RollingDisplacement,
+    displacement: RollingDisplacement,
     /// 1/R_ref, for s.
     inv_r_ref: F,
-    pub(crate) slot: usize,
+    slot: usize,
 }
 
 /// A compiled law set: parameters in the engine's float type and the history layout.
 #[derive(Clone, Debug, PartialEq)]
 pub struct ContactLaws<F> {
-    pub(crate) k_n: F,
+    k_n: F,
     /// γ_n = damping_coefficient · sqrt(m_eff), with damping_coefficient = 2 ζ sqrt(k_n).
     damping_coefficient: F,
-    pub(crate) tangential: Option<Tangential<F>>,
-    pub(crate) rolling: Option<Rolling<F>>,
+    tangential: Option<Tangential<F>>,
+    rolling: Option<Rolling<F>>,
     onset_correction: bool,
     layout: HistoryLayout,
     /// The law set of contacts with a fixed grain, when it differs from this one (`laws.rolling.substrate` =
     /// false: the same laws without the rolling moment, the same history layout). `None` by default, so a
     /// scene that keeps rolling resistance on the substrate pays one test of this option per contact.
-    pub(crate) fixed_pairs: Option<Box<ContactLaws<F>>>,
+    fixed_pairs: Option<Box<ContactLaws<F>>>,
     /// The configuration it was built from, with ζ resolved.
     summary: LawSummary,
 }

@@ -24,7 +24,6 @@ pub mod rolling;
 pub mod slider;
 pub mod stability;
 pub mod tangential;
-pub mod wide;
 
 pub use error::LawError;
 pub use geometry::ContactGeometry;

@@ -17,7 +17,6 @@ pub mod rapier;
 pub mod settings;
 pub mod step;
 mod verlet;
-mod wide;
 
 #[cfg(test)]
 mod contract_tests;

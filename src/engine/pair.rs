@@ -109,9 +109,7 @@ pub(crate) fn prefetch(hot: &[GrainHot], slot: u32) {
 /// radii in the kernel's float type, the normal damping γ_n = [`ContactLaws::gamma_n`] of the pair's m_eff, and
 /// the smaller radius for the overlap guard's statistic. The kernel gets exactly the values it computed per
 /// step before, so the results are unchanged bit for bit.
-/// `repr(C)`: the lanes of the wide loop load r_i, r_j, γ_n and r_min of an f64 pair as one 256-bit row.
 #[derive(Clone, Copy, Debug, Default)]
-#[repr(C)]
 pub struct PairConst<F> {
     /// R_i.
     pub r_i: F,
@@ -188,25 +186,6 @@ pub fn evaluate<F: Real>(
     })
 }
 
-/// One pair's contribution as the wide force loop applies it ([`ForceSink::apply_lane`]). A pair that does not
-/// touch carries the neutral values: +0 where a value is subtracted and −0 where it is added (x − (+0) and
-/// x + (−0) are x, bit for bit, for every x, −0 included), and overlap 0, which no deepest contact takes.
-#[derive(Clone, Copy, Debug, Default)]
-pub struct LaneForce {
-    /// Force on `j`, subtracted from `i`.
-    pub minus: [f64; 2],
-    /// Force on `j`, added to `j`.
-    pub plus: [f64; 2],
-    /// Torques on `i` and `j`, added.
-    pub torque: [f64; 2],
-    /// Added to the force on fixed grains (`j` fixed: the force on `j`).
-    pub on_fixed_plus: [f64; 2],
-    /// Subtracted from the force on fixed grains (`i` fixed: the force on `j`).
-    pub on_fixed_minus: [f64; 2],
-    /// Overlap δ.
-    pub overlap: f64,
-}
-
 /// Where the force loop adds pair results: the grains' force and torque columns (cleared first by the caller),
 /// with what the statistics need, borrowed apart so that the loop's index checks are shared.
 pub struct ForceSink<'a> {
@@ -249,43 +228,6 @@ impl<'a> ForceSink<'a> {
         self.torque[i] += p.torque_i;
         self.torque[j] += p.torque_j;
         self.count(i, j, p, r_min, stats);
-    }
-
-    /// Free slots are those below this (the rest are fixed grains).
-    pub fn n_free(&self) -> usize {
-        self.n_free
-    }
-
-    /// One pair of a group of the wide force loop (`engine::wide`): the additions of [`Self::apply`] with
-    /// values chosen so that a pair that does not touch changes nothing, without a branch on it (see
-    /// [`LaneForce`]); the counts are the loop's. A touching pair adds what [`Self::apply`] adds, in the same
-    /// order, so the sums are the same bits.
-    #[inline(always)]
-    pub fn apply_lane(
-        &mut self,
-        i: usize,
-        j: usize,
-        p: &LaneForce,
-        r_min: f64,
-        stats: &mut ContactStats,
-    ) {
-        self.fx[i] -= p.minus[0];
-        self.fy[i] -= p.minus[1];
-        self.fx[j] += p.plus[0];
-        self.fy[j] += p.plus[1];
-        self.torque[i] += p.torque[0];
-        self.torque[j] += p.torque[1];
-        stats.force_on_fixed[0] += p.on_fixed_plus[0];
-        stats.force_on_fixed[1] += p.on_fixed_plus[1];
-        stats.force_on_fixed[0] -= p.on_fixed_minus[0];
-        stats.force_on_fixed[1] -= p.on_fixed_minus[1];
-        let ids = || (self.id[i], self.id[j]);
-        let deepest = if j >= self.n_free || i >= self.n_free {
-            &mut stats.deepest_fixed
-        } else {
-            &mut stats.deepest_free
-        };
-        deepest.record_with(p.overlap, r_min, ids);
     }
 
     /// Counts the touching pair `i < j` into `stats` (the statistics part of [`Self::apply`]).

@@ -42,7 +42,6 @@ use granpile_hooks::{ContactLaws, HistoryLayout, Real};
 
 use super::blocks::{accumulate_blocks, Blocks};
 use super::pair::{self, ForceSink, GrainHot, PairConst};
-use super::wide;
 use super::{ContactRecord, ContactStats};
 use crate::engine::step::{self, clear_forces, Packed};
 use crate::state::Grains;
@@ -516,10 +515,7 @@ impl<F: Real> VerletList<F> {
             return self.forces_in_parallel(&pool, g, laws, dt, stats);
         }
         clear_forces(g);
-        let (list, hot, consts) = (&mut self.pairs, self.packed.slots(), &self.consts);
-        if wide::accumulate(g, hot, consts, laws, list, dt, stats) {
-            return;
-        }
+        let (list, hot, consts) = (&mut self.pairs, self.packed.slots(), &self.consts[..]);
         // Constant strides let the compiler drop the slice arithmetic of the common layouts.
         match list.stride {
             0 => accumulate(g, hot, consts, laws, list, dt, stats, 0),
@@ -907,7 +903,7 @@ fn accumulate<F: Real>(
 /// One pair of the serial loop: evaluated and, if touching, applied. Returns whether it touches.
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
-pub(super) fn serial_pair<F: Real>(
+fn serial_pair<F: Real>(
     sink: &mut ForceSink<'_>,
     hot: &[GrainHot],
     c: &PairConst<F>,
