@@ -41,6 +41,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::error::LawError;
 use crate::geometry::ContactGeometry;
+use crate::kernel::{RollingPart, TangentialPart};
 use crate::normal::{spring_dashpot, NormalConfig};
 use crate::real::Real;
 use crate::rolling::{self, ContactLength, RollingConfig, RollingDisplacement, REFERENCE_RADIUS};
@@ -150,41 +151,44 @@ pub struct ContactResponse<F> {
     pub rolling_at_cap: bool,
 }
 
+/// The compiled Cundall–Strack law (MODEL §3.2): μ, k_t, γ_t/γ_n and the history slot of ξ.
 #[derive(Clone, Copy, Debug, PartialEq)]
-struct Tangential<F> {
-    mu: F,
-    k_t: F,
-    gamma_ratio: F,
-    slot: usize,
+pub struct Tangential<F> {
+    pub(crate) mu: F,
+    pub(crate) k_t: F,
+    pub(crate) gamma_ratio: F,
+    pub(crate) slot: usize,
 }
 
+/// The compiled rolling-resistance law (MODEL §3.3): l_c or its rule, k_n and μ for the rule, γ_r, the
+/// reading, and the history slot of δ_r.
 #[derive(Clone, Copy, Debug, PartialEq)]
-struct Rolling<F> {
-    length: ContactLength<F>,
-    k_n: F,
-    mu: F,
-    gamma_r: F,
+pub struct Rolling<F> {
+    pub(crate) length: ContactLength<F>,
+    pub(crate) k_n: F,
+    pub(crate) mu: F,
+    pub(crate) gamma_r: F,
     /// `Spin`, or `RollingVelocity` with its per-contact factor s = R_eff/R_ref (MODEL §3.3).
-    displacement: RollingDisplacement,
+    pub(crate) displacement: RollingDisplacement,
     /// 1/R_ref, for s.
-    inv_r_ref: F,
-    slot: usize,
+    pub(crate) inv_r_ref: F,
+    pub(crate) slot: usize,
 }
 
 /// A compiled law set: parameters in the engine's float type and the history layout.
 #[derive(Clone, Debug, PartialEq)]
 pub struct ContactLaws<F> {
-    k_n: F,
+    pub(crate) k_n: F,
     /// γ_n = damping_coefficient · sqrt(m_eff), with damping_coefficient = 2 ζ sqrt(k_n).
     damping_coefficient: F,
-    tangential: Option<Tangential<F>>,
-    rolling: Option<Rolling<F>>,
-    onset_correction: bool,
+    pub(crate) tangential: Option<Tangential<F>>,
+    pub(crate) rolling: Option<Rolling<F>>,
+    pub(crate) onset_correction: bool,
     layout: HistoryLayout,
     /// The law set of contacts with a fixed grain, when it differs from this one (`laws.rolling.substrate` =
     /// false: the same laws without the rolling moment, the same history layout). `None` by default, so a
     /// scene that keeps rolling resistance on the substrate pays one test of this option per contact.
-    fixed_pairs: Option<Box<ContactLaws<F>>>,
+    pub(crate) fixed_pairs: Option<Box<ContactLaws<F>>>,
     /// The configuration it was built from, with ζ resolved.
     summary: LawSummary,
 }
@@ -401,112 +405,119 @@ impl<F: Real> ContactLaws<F> {
         history: &mut [F],
         advance: Advance<F>,
     ) -> ContactResponse<F> {
-        let half = F::of(0.5);
-        let n = g.n;
-        let t = g.t();
-        let (a_i, a_j) = g.lever_arms();
-        let dot = |v: [F; 2], u: [F; 2]| v[0] * u[0] + v[1] * u[1];
-        let v_n = dot(kin.now.dv, n);
-
-        // Onset (module docs): span over which histories advance and weight of the dashpots.
-        let (span, weight) = if advance.dt == F::zero() {
-            (F::zero(), None)
-        } else if advance.fresh && self.onset_correction {
-            let tau = if v_n < F::zero() {
-                (g.overlap / -v_n).min(advance.dt)
-            } else {
-                advance.dt
-            };
-            (tau, Some(half + tau / advance.dt))
-        } else {
-            (advance.dt, None)
-        };
-
-        // Normal (MODEL §3.1). `f_n` is the force of this evaluation (weighted dashpot at onset); `f_n_plain`,
-        // the plain law's, sets the cap against which the springs are stored (see `slider`).
-        let (f_el, f_n) = spring_dashpot(
+        respond(
             self.k_n,
+            self.onset_correction,
+            &self.tangential,
+            &self.rolling,
+            g,
             gamma_n,
-            g.overlap,
-            v_n,
-            weight.unwrap_or(F::one()),
-        );
-        let f_n_plain = match weight {
-            Some(_) => spring_dashpot(self.k_n, gamma_n, g.overlap, v_n, F::one()).1,
-            None => f_n,
-        };
-        let mut out = ContactResponse {
-            f_n,
-            f_el,
-            ..Default::default()
-        };
-
-        // Tangential (MODEL §3.2): ξ += v_t(t − dt/2) span; dashpot on v_t(t).
-        if let Some(tan) = &self.tangential {
-            let v_t_half = dot(kin.half.dv, t) - (kin.half.w_i * a_i + kin.half.w_j * a_j);
-            let v_t_now = dot(kin.now.dv, t) - (kin.now.w_i * a_i + kin.now.w_j * a_j);
-            let xi = &mut history[tan.slot];
-            *xi = *xi + v_t_half * span;
-            let s = capped_spring(
-                tan.k_t,
-                tan.gamma_ratio * gamma_n,
-                tan.mu * f_n_plain,
-                xi,
-                v_t_now,
-                weight.map(|w| OnsetWeight {
-                    weight: w,
-                    cap: tan.mu * f_n,
-                }),
-            );
-            out.f_t = s.value;
-            out.friction_cap = tan.mu * f_n;
-            out.sliding = s.at_cap;
-            out.torque_i = -a_i * s.value;
-            out.torque_j = -a_j * s.value;
-        }
-
-        // Rolling (MODEL §3.3): δ_r += (ω_i − ω_j)(t − dt/2) span; τ_rr on i, −τ_rr on j.
-        if let Some(roll) = &self.rolling {
-            let (k_r, mu_r) = match roll.length {
-                ContactLength::Fixed { k_r, mu_r } => (k_r, mu_r),
-                ContactLength::Rule(rule) => {
-                    let l_c = rule.length(g);
-                    (roll.k_n * l_c * l_c, roll.mu * l_c)
-                }
-            };
-            // `rolling_velocity`: the spring is the length R_eff δ_r with k_roll = k_r/R_ref², its cap
-            // μ_roll f_el = (μ_r/R_ref) f_el, and the moment is R_eff times its force: k_r, γ_r × s², cap × s,
-            // s = R_eff/R_ref. δ_r itself stays an angle, so the history is the same for both readings.
-            let (k_r, mu_r, gamma_r) = match roll.displacement {
-                RollingDisplacement::Spin => (k_r, mu_r, roll.gamma_r),
-                RollingDisplacement::RollingVelocity => {
-                    let s = g.r_i * g.r_j / (g.r_i + g.r_j) * roll.inv_r_ref;
-                    let s2 = s * s;
-                    (k_r * s2, mu_r * s, roll.gamma_r * s2)
-                }
-            };
-            let dr = &mut history[roll.slot];
-            *dr = *dr + (kin.half.w_i - kin.half.w_j) * span;
-            // The rolling cap μ_r f_el has no dashpot: the weighted law shares it.
-            let cap = mu_r * f_el;
-            let s = capped_spring(
-                k_r,
-                gamma_r,
-                cap,
-                dr,
-                kin.now.w_i - kin.now.w_j,
-                weight.map(|w| OnsetWeight { weight: w, cap }),
-            );
-            out.rolling_moment = s.value;
-            out.rolling_cap = cap;
-            out.rolling_at_cap = s.at_cap;
-            out.torque_i = out.torque_i + s.value;
-            out.torque_j = out.torque_j - s.value;
-        }
-
-        out.force_on_j = [f_n * n[0] + out.f_t * t[0], f_n * n[1] + out.f_t * t[1]];
-        out
+            kin,
+            history,
+            advance,
+        )
     }
+}
+
+/// The kernel of [`ContactLaws::evaluate_with_damping`] with its sub-models as parameters: the normal law
+/// (k_n, the onset correction), a tangential part and a rolling part (`kernel`). The law set passes its own
+/// optional parts, read at every contact; a [`crate::kernel::Shaped`] kernel passes parts fixed at set-up, so
+/// that a scene's force loop carries no branch on which laws it uses. Same operations either way, so the same
+/// bits.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn respond<F: Real, T: TangentialPart<F>, R: RollingPart<F>>(
+    k_n: F,
+    onset_correction: bool,
+    tangential: &T,
+    rolling: &R,
+    g: &ContactGeometry<F>,
+    gamma_n: F,
+    kin: &Kinematics<F>,
+    history: &mut [F],
+    advance: Advance<F>,
+) -> ContactResponse<F> {
+    let half = F::of(0.5);
+    let n = g.n;
+    let t = g.t();
+    let (a_i, a_j) = g.lever_arms();
+    let dot = |v: [F; 2], u: [F; 2]| v[0] * u[0] + v[1] * u[1];
+    let v_n = dot(kin.now.dv, n);
+
+    // Onset (module docs): span over which histories advance and weight of the dashpots.
+    let (span, weight) = if advance.dt == F::zero() {
+        (F::zero(), None)
+    } else if advance.fresh && onset_correction {
+        let tau = if v_n < F::zero() {
+            (g.overlap / -v_n).min(advance.dt)
+        } else {
+            advance.dt
+        };
+        (tau, Some(half + tau / advance.dt))
+    } else {
+        (advance.dt, None)
+    };
+
+    // Normal (MODEL §3.1). `f_n` is the force of this evaluation (weighted dashpot at onset); `f_n_plain`,
+    // the plain law's, sets the cap against which the springs are stored (see `slider`).
+    let (f_el, f_n) = spring_dashpot(k_n, gamma_n, g.overlap, v_n, weight.unwrap_or(F::one()));
+    let f_n_plain = match weight {
+        Some(_) => spring_dashpot(k_n, gamma_n, g.overlap, v_n, F::one()).1,
+        None => f_n,
+    };
+    let mut out = ContactResponse {
+        f_n,
+        f_el,
+        ..Default::default()
+    };
+
+    // Tangential (MODEL §3.2): ξ += v_t(t − dt/2) span; dashpot on v_t(t).
+    if let Some(tan) = tangential.part() {
+        let v_t_half = dot(kin.half.dv, t) - (kin.half.w_i * a_i + kin.half.w_j * a_j);
+        let v_t_now = dot(kin.now.dv, t) - (kin.now.w_i * a_i + kin.now.w_j * a_j);
+        let xi = &mut history[tan.slot];
+        *xi = *xi + v_t_half * span;
+        let s = capped_spring(
+            tan.k_t,
+            tan.gamma_ratio * gamma_n,
+            tan.mu * f_n_plain,
+            xi,
+            v_t_now,
+            weight.map(|w| OnsetWeight {
+                weight: w,
+                cap: tan.mu * f_n,
+            }),
+        );
+        out.f_t = s.value;
+        out.friction_cap = tan.mu * f_n;
+        out.sliding = s.at_cap;
+        out.torque_i = -a_i * s.value;
+        out.torque_j = -a_j * s.value;
+    }
+
+    // Rolling (MODEL §3.3): δ_r += (ω_i − ω_j)(t − dt/2) span; τ_rr on i, −τ_rr on j.
+    if let Some((k_r, mu_r, gamma_r, slot)) = rolling.constants(g) {
+        let dr = &mut history[slot];
+        *dr = *dr + (kin.half.w_i - kin.half.w_j) * span;
+        // The rolling cap μ_r f_el has no dashpot: the weighted law shares it.
+        let cap = mu_r * f_el;
+        let s = capped_spring(
+            k_r,
+            gamma_r,
+            cap,
+            dr,
+            kin.now.w_i - kin.now.w_j,
+            weight.map(|w| OnsetWeight { weight: w, cap }),
+        );
+        out.rolling_moment = s.value;
+        out.rolling_cap = cap;
+        out.rolling_at_cap = s.at_cap;
+        out.torque_i = out.torque_i + s.value;
+        out.torque_j = out.torque_j - s.value;
+    }
+
+    out.force_on_j = [f_n * n[0] + out.f_t * t[0], f_n * n[1] + out.f_t * t[1]];
+    out
 }
 
 #[cfg(test)]

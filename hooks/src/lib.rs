@@ -11,12 +11,15 @@
 //! - [`slider`]: the capped spring-dashpot kernel shared by the tangential and rolling laws;
 //! - [`law`]: composition, per-contact history layout, and [`law::ContactLaws::evaluate`], the one kernel
 //!   both engines call;
+//! - [`kernel`]: that kernel with the sub-models a scene uses fixed at set-up
+//!   ([`law::ContactLaws::with_kernel`]), so that a force loop is compiled once per law combination;
 //! - [`history`]: how each history value transforms when a pair's i and j swap;
 //! - [`stability`]: stability bound of every active mode and the default time step (§4).
 
 pub mod error;
 pub mod geometry;
 pub mod history;
+pub mod kernel;
 pub mod law;
 pub mod normal;
 pub mod real;

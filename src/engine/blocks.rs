@@ -31,7 +31,8 @@
 
 use rayon::prelude::*;
 
-use granpile_hooks::{ContactLaws, Real};
+use granpile_hooks::kernel::PairKernel;
+use granpile_hooks::Real;
 
 use super::pair::{self, GrainHot, PairConst, PairForce};
 use super::verlet::PairList;
@@ -250,11 +251,11 @@ impl BlockStats {
 /// One pair as the serial loop treats it: a fresh history (the pair did not touch, `t` false) is zeroed, the
 /// kernel runs, the flag follows.
 #[inline(always)]
-fn evaluate_pair<F: Real>(
+fn evaluate_pair<F: Real, K: PairKernel<F>>(
     a: &GrainHot,
     b: &GrainHot,
     c: &PairConst<F>,
-    laws: &ContactLaws<F>,
+    laws: &K,
     t: &mut bool,
     h: &mut [F],
     dt: F,
@@ -280,12 +281,12 @@ struct CrossShare<'a, F> {
 /// Step 1 for one share: every cross pair evaluated as the serial loop would, its result kept in `out`. A
 /// function of its own for the reason given at [`run_block`].
 #[inline(never)]
-fn run_cross<F: Real, const S: usize>(
+fn run_cross<F: Real, K: PairKernel<F>, const S: usize>(
     out: &mut [Option<PairForce>],
     share: CrossShare<'_, F>,
     (i, j, consts): (&[u32], &[u32], &[PairConst<F>]),
     hot: &[GrainHot],
-    laws: &ContactLaws<F>,
+    laws: &K,
     dt: F,
     stride: usize,
 ) {
@@ -336,11 +337,11 @@ struct BlockPairs<'a, F> {
 /// one thread, 6000 steps; the serial loop 0.98 s; docs/SPEED.md).
 #[inline(never)]
 #[allow(clippy::too_many_arguments)]
-fn run_block<F: Real, const S: usize>(
+fn run_block<F: Real, K: PairKernel<F>, const S: usize>(
     sums: BlockSums<'_>,
     pairs: BlockPairs<'_, F>,
     hot: &[GrainHot],
-    laws: &ContactLaws<F>,
+    laws: &K,
     dt: F,
     stride: usize,
     part: &mut BlockStats,
@@ -405,14 +406,14 @@ impl BlockRun<'_, '_> {
     /// grains, a pair with a fixed grain added to `i` and recorded for the fixed slot.
     #[inline(always)]
     #[allow(clippy::too_many_arguments)]
-    fn local<F: Real>(
+    fn local<F: Real, K: PairKernel<F>>(
         &mut self,
         (i, j, consts): (&[u32], &[u32], &[PairConst<F>]),
         touching: &mut [bool],
         history: &mut [F],
         next: &mut impl Iterator<Item = u32>,
         hot: &[GrainHot],
-        laws: &ContactLaws<F>,
+        laws: &K,
         dt: F,
         stride: usize,
     ) {
@@ -496,11 +497,11 @@ fn pieces<'a, T>(mut v: &'a mut [T], bounds: &[usize], scale: usize) -> Vec<&'a 
 /// The parallel force loop (module docs): the grains' forces and torques (every slot written, no clearing
 /// needed) and `stats` (reset by the caller), bit for bit those of the serial loop.
 #[allow(clippy::too_many_arguments)]
-pub(crate) fn accumulate_blocks<F: Real>(
+pub(crate) fn accumulate_blocks<F: Real, K: PairKernel<F>>(
     g: &mut Grains,
     hot: &[GrainHot],
     consts: &[PairConst<F>],
-    laws: &ContactLaws<F>,
+    laws: &K,
     list: &mut PairList<F>,
     dt: F,
     stats: &mut ContactStats,
@@ -511,11 +512,13 @@ pub(crate) fn accumulate_blocks<F: Real>(
     // fresh history is a store or two instead of a call to memset, and the slicing folds away. With a
     // stride read at run time the one-block loop measured 1.6–1.9× slower than the serial loop on the same
     // pairs (docs/SPEED.md).
-    match list.stride {
-        0 => blocks_with::<F, 0>(g, hot, consts, laws, list, dt, stats, blocks, threads),
-        1 => blocks_with::<F, 1>(g, hot, consts, laws, list, dt, stats, blocks, threads),
-        2 => blocks_with::<F, 2>(g, hot, consts, laws, list, dt, stats, blocks, threads),
-        _ => blocks_with::<F, ANY_STRIDE>(g, hot, consts, laws, list, dt, stats, blocks, threads),
+    match K::STRIDE.unwrap_or(list.stride) {
+        0 => blocks_with::<F, K, 0>(g, hot, consts, laws, list, dt, stats, blocks, threads),
+        1 => blocks_with::<F, K, 1>(g, hot, consts, laws, list, dt, stats, blocks, threads),
+        2 => blocks_with::<F, K, 2>(g, hot, consts, laws, list, dt, stats, blocks, threads),
+        _ => {
+            blocks_with::<F, K, ANY_STRIDE>(g, hot, consts, laws, list, dt, stats, blocks, threads)
+        }
     }
 }
 
@@ -535,11 +538,11 @@ fn stride_of<const S: usize>(dynamic: usize) -> usize {
 
 /// [`accumulate_blocks`] for the history stride `S` ([`stride_of`]).
 #[allow(clippy::too_many_arguments)]
-fn blocks_with<F: Real, const S: usize>(
+fn blocks_with<F: Real, K: PairKernel<F>, const S: usize>(
     g: &mut Grains,
     hot: &[GrainHot],
     consts: &[PairConst<F>],
-    laws: &ContactLaws<F>,
+    laws: &K,
     list: &mut PairList<F>,
     dt: F,
     stats: &mut ContactStats,
@@ -591,7 +594,7 @@ fn blocks_with<F: Real, const S: usize>(
                 touching,
                 history,
             };
-            run_cross::<F, S>(out, share, (i, j, consts), hot, laws, dt, stride)
+            run_cross::<F, K, S>(out, share, (i, j, consts), hot, laws, dt, stride)
         });
 
     // 2. Every block over its own free slots.
@@ -631,7 +634,7 @@ fn blocks_with<F: Real, const S: usize>(
                 cross_at: &cross[cross_start[b]..cross_start[b + 1]],
                 cross: &kept[cross_start[b]..cross_start[b + 1]],
             };
-            run_block::<F, S>(
+            run_block::<F, K, S>(
                 BlockSums { s0, fx, fy, torque },
                 own,
                 hot,

@@ -6,6 +6,7 @@
 //! through a [`ForceSink`]: the same arithmetic in the same order as reading the [`Grains`] columns directly,
 //! so the same bits.
 
+use granpile_hooks::kernel::PairKernel;
 use granpile_hooks::{Advance, ContactGeometry, ContactLaws, Kinematics, Real, RelativeMotion};
 
 use super::{ContactStats, CAP_MARGIN};
@@ -141,11 +142,11 @@ impl<F: Real> PairConst<F> {
 /// `None` if it does not touch (then `history` is left alone, the caller drops it). `fresh` says the history
 /// was just created (zero). Geometry is formed in f64, then rounded to `F`.
 #[inline(always)]
-pub fn evaluate<F: Real>(
+pub fn evaluate<F: Real, K: PairKernel<F>>(
     a: &GrainHot,
     b: &GrainHot,
     c: &PairConst<F>,
-    laws: &ContactLaws<F>,
+    laws: &K,
     history: &mut [F],
     fresh: bool,
     dt: F,
@@ -164,14 +165,14 @@ pub fn evaluate<F: Real>(
             w_j: F::of(b.pomega),
         },
     };
-    // A law set of its own for contacts with a fixed grain (`laws.rolling.substrate` = false, MODEL §3.3),
-    // like a LAMMPS pair_coeff per type pair; `None` by default, then nothing else is looked at. Its k_n and
-    // damping are the main set's, so the pair's γ_n holds for it too.
-    let laws = match laws.fixed_pairs() {
-        Some(fixed) if c.touches_fixed => fixed,
-        _ => laws,
-    };
-    let r = laws.evaluate_with_damping(&geom, c.gamma_n, &kin, history, Advance { dt, fresh });
+    let r = laws.evaluate(
+        &geom,
+        c.gamma_n,
+        &kin,
+        history,
+        Advance { dt, fresh },
+        c.touches_fixed,
+    );
     let near = |value: F, cap: F| {
         cap > F::zero() && value.abs().to_f64() >= (1.0 - CAP_MARGIN) * cap.to_f64()
     };

@@ -38,6 +38,7 @@ use std::sync::{Arc, Mutex, OnceLock};
 
 use rayon::prelude::*;
 
+use granpile_hooks::kernel::{KernelVisitor, PairKernel};
 use granpile_hooks::{ContactLaws, HistoryLayout, Real};
 
 use super::blocks::{accumulate_blocks, Blocks};
@@ -516,13 +517,14 @@ impl<F: Real> VerletList<F> {
         }
         clear_forces(g);
         let (list, hot, consts) = (&mut self.pairs, self.packed.slots(), &self.consts[..]);
-        // Constant strides let the compiler drop the slice arithmetic of the common layouts.
-        match list.stride {
-            0 => accumulate(g, hot, consts, laws, list, dt, stats, 0),
-            1 => accumulate(g, hot, consts, laws, list, dt, stats, 1),
-            2 => accumulate(g, hot, consts, laws, list, dt, stats, 2),
-            s => accumulate(g, hot, consts, laws, list, dt, stats, s),
-        }
+        laws.with_kernel(SerialLoop {
+            g,
+            hot,
+            consts,
+            list,
+            dt,
+            stats,
+        });
     }
 
     /// The parallel branch of [`Self::forces`]: the block loop ([`accumulate_blocks`]) in the pool. Not
@@ -540,7 +542,17 @@ impl<F: Real> VerletList<F> {
         let (list, hot, consts) = (&mut self.pairs, self.packed.slots(), &self.consts[..]);
         let threads = pool.current_num_threads();
         let blocks = &mut self.blocks;
-        pool.install(|| accumulate_blocks(g, hot, consts, laws, list, dt, stats, blocks, threads));
+        let blocks = BlockLoop {
+            g,
+            hot,
+            consts,
+            list,
+            dt,
+            stats,
+            blocks,
+            threads,
+        };
+        pool.install(|| laws.with_kernel(blocks));
     }
 
     /// The touching contacts by grain id, sorted by `(i, j)`.
@@ -853,16 +865,80 @@ fn refresh_consts<F: Real>(
     }
 }
 
+/// The serial force loop ([`accumulate`]) as a [`KernelVisitor`]: compiled once per kernel shape, so that a
+/// scene's loop carries no branch on which laws it uses ([`ContactLaws::with_kernel`]).
+struct SerialLoop<'a, F> {
+    g: &'a mut Grains,
+    hot: &'a [GrainHot],
+    consts: &'a [PairConst<F>],
+    list: &'a mut PairList<F>,
+    dt: F,
+    stats: &'a mut ContactStats,
+}
+
+impl<F: Real> KernelVisitor<F> for SerialLoop<'_, F> {
+    type Output = ();
+
+    fn visit<K: PairKernel<F>>(self, laws: &K) {
+        let Self {
+            g,
+            hot,
+            consts,
+            list,
+            dt,
+            stats,
+        } = self;
+        // Constant strides let the compiler drop the slice arithmetic of the common layouts (a shaped
+        // kernel fixes its own, so only that arm is compiled for it).
+        match K::STRIDE.unwrap_or(list.stride) {
+            0 => accumulate(g, hot, consts, laws, list, dt, stats, 0),
+            1 => accumulate(g, hot, consts, laws, list, dt, stats, 1),
+            2 => accumulate(g, hot, consts, laws, list, dt, stats, 2),
+            s => accumulate(g, hot, consts, laws, list, dt, stats, s),
+        }
+    }
+}
+
+/// The parallel block loop ([`accumulate_blocks`]) as a [`KernelVisitor`], as [`SerialLoop`].
+struct BlockLoop<'a, F> {
+    g: &'a mut Grains,
+    hot: &'a [GrainHot],
+    consts: &'a [PairConst<F>],
+    list: &'a mut PairList<F>,
+    dt: F,
+    stats: &'a mut ContactStats,
+    blocks: &'a mut Blocks,
+    threads: usize,
+}
+
+impl<F: Real> KernelVisitor<F> for BlockLoop<'_, F> {
+    type Output = ();
+
+    fn visit<K: PairKernel<F>>(self, laws: &K) {
+        let Self {
+            g,
+            hot,
+            consts,
+            list,
+            dt,
+            stats,
+            blocks,
+            threads,
+        } = self;
+        accumulate_blocks(g, hot, consts, laws, list, dt, stats, blocks, threads)
+    }
+}
+
 /// The force loop: [`pair::evaluate`] then [`ForceSink::apply`] over every listed pair in order. A pair that
 /// starts touching is evaluated as fresh, from zero history (zeroing there rather than when a contact ends
 /// measured a few percent faster).
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
-fn accumulate<F: Real>(
+fn accumulate<F: Real, K: PairKernel<F>>(
     g: &mut Grains,
     hot: &[GrainHot],
     consts: &[PairConst<F>],
-    laws: &ContactLaws<F>,
+    laws: &K,
     list: &mut PairList<F>,
     dt: F,
     stats: &mut ContactStats,
@@ -903,11 +979,11 @@ fn accumulate<F: Real>(
 /// One pair of the serial loop: evaluated and, if touching, applied. Returns whether it touches.
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
-fn serial_pair<F: Real>(
+fn serial_pair<F: Real, K: PairKernel<F>>(
     sink: &mut ForceSink<'_>,
     hot: &[GrainHot],
     c: &PairConst<F>,
-    laws: &ContactLaws<F>,
+    laws: &K,
     i: u32,
     j: u32,
     fresh: bool,
