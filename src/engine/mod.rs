@@ -283,8 +283,15 @@ pub trait Engine: Send {
     /// Forces are not re-evaluated: the next step's first half kick still carries the removed grains'
     /// pushes, so a removal between steps acts at t + dt/2, and every other contact is left exactly as it was.
     fn remove_grains(&mut self, ids: &[GrainId]);
-    /// Contact statistics of the last force evaluation.
+    /// Contact statistics of the last force evaluation. The deepest contacts are there after every step;
+    /// the counts, the largest overlap and the force on fixed grains only after a step with
+    /// [`Engine::set_counting`] on (the default).
     fn stats(&self) -> &ContactStats;
+    /// Whether the next steps fill every field of [`Engine::stats`] (`true`, the default) or only the deepest
+    /// contacts, which the overlap guard reads after every step (`false`). The driver counts only before the
+    /// stages that read the counts (equilibrium, outputs, the end of a session): the counting is a tenth of
+    /// the serial force loop on a static pile (docs/SPEED.md, "Session 10"). No trajectory depends on it.
+    fn set_counting(&mut self, _on: bool) {}
     /// Touching contacts with their history, sorted by (i, j).
     fn contacts(&self) -> Vec<ContactRecord>;
     /// Replaces the contact history (checkpoint restore): the given pairs count as existing contacts. A

@@ -211,9 +211,10 @@ impl<'a> ForceSink<'a> {
     }
 
     /// Adds the forces and torques of the touching pair `i < j` to both grains and counts it into `stats`
-    /// (`r_min`: the smaller radius, [`PairConst::r_min`]).
+    /// (`r_min`: the smaller radius, [`PairConst::r_min`]): every statistic if `COUNT`, else only the
+    /// deepest contacts ([`crate::engine::Engine::set_counting`]).
     #[inline(always)]
-    pub fn apply(
+    pub fn apply<const COUNT: bool>(
         &mut self,
         i: usize,
         j: usize,
@@ -228,7 +229,23 @@ impl<'a> ForceSink<'a> {
         self.fy[j] += fy;
         self.torque[i] += p.torque_i;
         self.torque[j] += p.torque_j;
-        self.count(i, j, p, r_min, stats);
+        if COUNT {
+            self.count(i, j, p, r_min, stats);
+        } else {
+            self.deepest(i, j, p.overlap, r_min, stats);
+        }
+    }
+
+    /// Records the touching pair `i < j` in the deepest contacts only (the overlap guard's statistic, read
+    /// after every step; see `DeepestContact::record`), as [`Self::count`] does.
+    #[inline(always)]
+    pub fn deepest(&self, i: usize, j: usize, overlap: f64, r_min: f64, stats: &mut ContactStats) {
+        let ids = || (self.id[i], self.id[j]);
+        if j >= self.n_free || i >= self.n_free {
+            stats.deepest_fixed.record_with(overlap, r_min, ids);
+        } else {
+            stats.deepest_free.record_with(overlap, r_min, ids);
+        }
     }
 
     /// Counts the touching pair `i < j` into `stats` (the statistics part of [`Self::apply`]).

@@ -237,6 +237,9 @@ pub(crate) struct VerletList<F> {
     consts_stale: bool,
     /// The blocks of the parallel force loop ([`accumulate_blocks`]); refreshed when stale.
     blocks: Blocks,
+    /// Whether the serial force loop fills every statistic or only the deepest contacts
+    /// ([`Engine::set_counting`](super::Engine::set_counting)).
+    counting: bool,
 }
 
 impl<F: Real> VerletList<F> {
@@ -266,6 +269,7 @@ impl<F: Real> VerletList<F> {
             consts: Vec::new(),
             consts_stale: true,
             blocks: Blocks::default(),
+            counting: true,
         }
         .with_threads(crate::engine::default_threads())
     }
@@ -279,6 +283,12 @@ impl<F: Real> VerletList<F> {
     /// Uses `n` threads in the force loop (0 or 1: serial). The results do not depend on `n`.
     pub(crate) fn set_threads(&mut self, n: usize) {
         self.pool = (n > 1).then(|| pool(n));
+    }
+
+    /// See [`Engine::set_counting`](super::Engine::set_counting). The block loop (threads) always counts:
+    /// its statistics are gathered per block, and a sweep's tasks, which the saving is for, run serially.
+    pub(crate) fn set_counting(&mut self, on: bool) {
+        self.counting = on;
     }
 
     /// The force loop's pool, which the integration stages share (`None`: serial).
@@ -517,6 +527,7 @@ impl<F: Real> VerletList<F> {
         }
         clear_forces(g);
         let (list, hot, consts) = (&mut self.pairs, self.packed.slots(), &self.consts[..]);
+        let counting = self.counting;
         laws.with_kernel(SerialLoop {
             g,
             hot,
@@ -524,6 +535,7 @@ impl<F: Real> VerletList<F> {
             list,
             dt,
             stats,
+            counting,
         });
     }
 
@@ -874,12 +886,25 @@ struct SerialLoop<'a, F> {
     list: &'a mut PairList<F>,
     dt: F,
     stats: &'a mut ContactStats,
+    /// Every statistic, or only the deepest contacts.
+    counting: bool,
 }
 
 impl<F: Real> KernelVisitor<F> for SerialLoop<'_, F> {
     type Output = ();
 
     fn visit<K: PairKernel<F>>(self, laws: &K) {
+        if self.counting {
+            self.run::<K, true>(laws)
+        } else {
+            self.run::<K, false>(laws)
+        }
+    }
+}
+
+impl<F: Real> SerialLoop<'_, F> {
+    /// [`accumulate`] with the kernel `K`, counting every statistic if `COUNT`.
+    fn run<K: PairKernel<F>, const COUNT: bool>(self, laws: &K) {
         let Self {
             g,
             hot,
@@ -887,14 +912,15 @@ impl<F: Real> KernelVisitor<F> for SerialLoop<'_, F> {
             list,
             dt,
             stats,
+            ..
         } = self;
         // Constant strides let the compiler drop the slice arithmetic of the common layouts (a shaped
         // kernel fixes its own, so only that arm is compiled for it).
         match K::STRIDE.unwrap_or(list.stride) {
-            0 => accumulate(g, hot, consts, laws, list, dt, stats, 0),
-            1 => accumulate(g, hot, consts, laws, list, dt, stats, 1),
-            2 => accumulate(g, hot, consts, laws, list, dt, stats, 2),
-            s => accumulate(g, hot, consts, laws, list, dt, stats, s),
+            0 => accumulate::<F, K, COUNT>(g, hot, consts, laws, list, dt, stats, 0),
+            1 => accumulate::<F, K, COUNT>(g, hot, consts, laws, list, dt, stats, 1),
+            2 => accumulate::<F, K, COUNT>(g, hot, consts, laws, list, dt, stats, 2),
+            s => accumulate::<F, K, COUNT>(g, hot, consts, laws, list, dt, stats, s),
         }
     }
 }
@@ -934,7 +960,7 @@ impl<F: Real> KernelVisitor<F> for BlockLoop<'_, F> {
 /// measured a few percent faster).
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
-fn accumulate<F: Real, K: PairKernel<F>>(
+fn accumulate<F: Real, K: PairKernel<F>, const COUNT: bool>(
     g: &mut Grains,
     hot: &[GrainHot],
     consts: &[PairConst<F>],
@@ -960,7 +986,7 @@ fn accumulate<F: Real, K: PairKernel<F>>(
     if stride == 0 {
         for ((((&i, &j), t), c), next) in pairs.zip(pair::ahead(j)) {
             pair::prefetch(hot, next);
-            *t = serial_pair(&mut sink, hot, c, laws, i, j, !*t, &mut [], dt, stats);
+            *t = serial_pair::<F, K, COUNT>(&mut sink, hot, c, laws, i, j, !*t, &mut [], dt, stats);
         }
     } else {
         let next = pair::ahead(j);
@@ -971,7 +997,7 @@ fn accumulate<F: Real, K: PairKernel<F>>(
             if fresh {
                 h.fill(F::zero());
             }
-            *t = serial_pair(&mut sink, hot, c, laws, i, j, fresh, h, dt, stats);
+            *t = serial_pair::<F, K, COUNT>(&mut sink, hot, c, laws, i, j, fresh, h, dt, stats);
         }
     }
 }
@@ -979,7 +1005,7 @@ fn accumulate<F: Real, K: PairKernel<F>>(
 /// One pair of the serial loop: evaluated and, if touching, applied. Returns whether it touches.
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
-fn serial_pair<F: Real, K: PairKernel<F>>(
+fn serial_pair<F: Real, K: PairKernel<F>, const COUNT: bool>(
     sink: &mut ForceSink<'_>,
     hot: &[GrainHot],
     c: &PairConst<F>,
@@ -994,7 +1020,7 @@ fn serial_pair<F: Real, K: PairKernel<F>>(
     let (i, j) = (i as usize, j as usize);
     match pair::evaluate(&hot[i], &hot[j], c, laws, h, fresh, dt) {
         Some(p) => {
-            sink.apply(i, j, &p, c.r_min, stats);
+            sink.apply::<COUNT>(i, j, &p, c.r_min, stats);
             true
         }
         None => false,

@@ -11,6 +11,8 @@
 //!    5. [`Protocol::checkpoint`] writes a checkpoint if one is due;
 //! 3. **session limits**: a cancel request ([`Cancel`]) or the stop time or step ([`Until`]) pause the run;
 //! 4. **one engine step**, after the frame recorder ([`Driver::frames`]) has seen the state if a frame is due;
+//!    it counts the contacts into the statistics only if the periodic stage after it or the end of the
+//!    session reads them ([`Engine::set_counting`]);
 //! 5. the **finiteness check**: a step whose state holds a NaN or an infinity (the engine's step flags it,
 //!    [`crate::engine::step::Clock::nonfinite`]) stops the run with [`Error::NonFinite`], naming the step, the
 //!    time, the grain and the quantities, after writing the last good state to [`Driver::last_good`];
@@ -164,6 +166,13 @@ impl Until {
         self.time.is_some_and(|u| e.time() >= u - 0.5 * e.dt())
             || self.step.is_some_and(|s| e.steps() >= s)
     }
+
+    /// Whether [`Self::reached`] may hold after one more step (a step's rounding of t is within the half
+    /// step of slack).
+    fn reached_after_step(&self, e: &dyn Engine) -> bool {
+        self.time.is_some_and(|u| e.time() + e.dt() >= u - e.dt())
+            || self.step.is_some_and(|s| e.steps() + 1 >= s)
+    }
 }
 
 /// How a session ended.
@@ -221,6 +230,7 @@ impl Driver {
         let (wall, first) = (Instant::now(), engine.steps());
         let mut particle_steps = 0;
         let stop = self.stages(engine, protocol, &mut particle_steps);
+        engine.set_counting(true);
         if let Some(d) = &self.display {
             d.finish();
         }
@@ -299,6 +309,15 @@ impl Driver {
                 next_good = engine.steps() + LAST_GOOD_EVERY;
             }
             *particle_steps += engine.grains().len() as u64;
+            // The step counts its contacts only if the periodic stage after it or the end of the session
+            // reads them; the deepest contacts are always there for the guard (Engine::set_counting). `due`
+            // depends on the step count and on what the periodic stage itself records, so asking it one step
+            // ahead is exact.
+            engine.set_counting(
+                protocol.due(engine.steps() + 1)
+                    || self.until.reached_after_step(engine)
+                    || self.cancel.is_cancelled(),
+            );
             engine.step();
             // 5. The finiteness check.
             if engine.clock().nonfinite {
@@ -408,4 +427,94 @@ pub fn rows(mode: impl Into<ProgressMode>, label: &str, expected: u64) -> Option
 
 fn shown(p: Progress) -> Option<Progress> {
     p.is_shown().then_some(p)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::app::bench::bench_scenario;
+    use crate::engine::{build, EngineKind, Precision};
+
+    /// At every periodic stage, the statistics must be those of a twin engine that counts at every step.
+    struct Twin {
+        every: u64,
+        twin: Box<dyn Engine>,
+        checked: u64,
+        touching: usize,
+    }
+
+    impl Twin {
+        fn compare(&mut self, engine: &dyn Engine) {
+            self.twin.run(engine.steps() - self.twin.steps());
+            assert_eq!(engine.stats(), self.twin.stats(), "step {}", engine.steps());
+            self.touching = self.touching.max(engine.stats().contacts);
+        }
+    }
+
+    impl Protocol for Twin {
+        type End = ();
+
+        fn due(&self, s: u64) -> bool {
+            s % self.every == 0
+        }
+
+        fn check(&mut self, engine: &mut dyn Engine, _: Found) -> Result<Option<()>> {
+            self.compare(engine);
+            self.checked += 1;
+            Ok(None)
+        }
+    }
+
+    /// The driver counts the contacts only on the steps whose statistics a stage reads: there they are
+    /// complete (the periodic stage, the end of a session), on both engines; the trajectory is the twin's.
+    #[test]
+    fn the_counts_are_complete_wherever_a_stage_reads_them() {
+        let s = bench_scenario(120).unwrap();
+        for kind in [EngineKind::Native, EngineKind::Rapier] {
+            let mut e = build(kind, Precision::F64, s.prepare().unwrap().setup);
+            let twin = build(kind, Precision::F64, s.prepare().unwrap().setup);
+            let mut p = Twin {
+                every: 7,
+                twin,
+                checked: 0,
+                touching: 0,
+            };
+            let session = Driver {
+                until: Until::step(1500),
+                ..Driver::default()
+            }
+            .run(e.as_mut(), &mut p)
+            .unwrap();
+            assert_eq!(session.stop, Stop::Paused);
+            assert_eq!(p.checked, 1500 / 7 + 1, "steps 0, 7, …, 1498");
+            assert!(p.touching > 50, "{kind}: a pile, not a lattice in flight");
+            // The session's end reads them too.
+            p.compare(e.as_ref());
+            assert_eq!(e.grains().state_hash(), p.twin.grains().state_hash());
+        }
+    }
+
+    /// A step without counting keeps the deepest contacts (the guard's statistic) and leaves the counts at
+    /// zero; the trajectory does not change.
+    #[test]
+    fn without_counting_only_the_deepest_contacts_are_kept() {
+        let s = bench_scenario(120).unwrap();
+        for kind in [EngineKind::Native, EngineKind::Rapier] {
+            let mut lean = build(kind, Precision::F64, s.prepare().unwrap().setup);
+            let mut full = build(kind, Precision::F64, s.prepare().unwrap().setup);
+            lean.set_counting(false);
+            for _ in 0..1500 {
+                lean.step();
+                full.step();
+                let (l, f) = (lean.stats(), full.stats());
+                assert_eq!(l.deepest_free, f.deepest_free);
+                assert_eq!(l.deepest_fixed, f.deepest_fixed);
+                assert_eq!((l.contacts, l.sliding, l.max_overlap), (0, 0, 0.0));
+                assert_eq!(l.force_on_fixed, [0.0; 2]);
+            }
+            assert!(full.stats().contacts > 50);
+            assert!(full.stats().deepest_free.fraction > 0.0);
+            assert_eq!(lean.grains().state_hash(), full.grains().state_hash());
+        }
+    }
 }

@@ -162,6 +162,10 @@ impl Engine for NativeEngine {
     fn set_threads(&mut self, n: usize) {
         self.verlet.set_threads(n);
     }
+
+    fn set_counting(&mut self, on: bool) {
+        self.verlet.set_counting(on);
+    }
 }
 
 #[cfg(test)]

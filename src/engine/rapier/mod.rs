@@ -243,4 +243,8 @@ impl Engine for RapierEngine {
     fn set_threads(&mut self, n: usize) {
         self.verlet.set_threads(n);
     }
+
+    fn set_counting(&mut self, on: bool) {
+        self.verlet.set_counting(on);
+    }
 }
