@@ -92,6 +92,9 @@ struct BlockStats {
     /// The block's running deepest (for the record chain).
     running_free: DeepestContact,
     running_fixed: DeepestContact,
+    /// Whether the loop counts every statistic or records only the deepest contacts
+    /// ([`crate::engine::Engine::set_counting`]).
+    counting: bool,
 }
 
 impl Blocks {
@@ -194,7 +197,7 @@ impl Blocks {
             stats.sliding += p.sliding;
             stats.rolling_at_cap += p.rolling_at_cap;
             stats.max_overlap = stats.max_overlap.max(p.max_overlap);
-            for (_, f) in &p.on_fixed {
+            for (_, f) in p.on_fixed.iter().filter(|_| p.counting) {
                 stats.force_on_fixed[0] += f[0];
                 stats.force_on_fixed[1] += f[1];
             }
@@ -211,8 +214,10 @@ impl Blocks {
 }
 
 impl BlockStats {
-    /// Empties the block's statistics for a new loop (keeping the buffers).
-    fn reset(&mut self) {
+    /// Empties the block's statistics for a new loop (keeping the buffers), which counts every statistic
+    /// if `counting`.
+    fn reset(&mut self, counting: bool) {
+        self.counting = counting;
         (
             self.contacts,
             self.sliding,
@@ -230,11 +235,13 @@ impl BlockStats {
     /// the list holds no fixed–fixed pair and fixed slots follow the free ones.
     #[inline(always)]
     fn count(&mut self, i: usize, j: usize, p: &PairForce, r_min: f64, fixed: bool) {
-        self.contacts += 1;
         let overlap = p.overlap;
-        self.max_overlap = self.max_overlap.max(overlap);
-        self.sliding += usize::from(p.sliding);
-        self.rolling_at_cap += usize::from(p.rolling_at_cap);
+        if self.counting {
+            self.contacts += 1;
+            self.max_overlap = self.max_overlap.max(overlap);
+            self.sliding += usize::from(p.sliding);
+            self.rolling_at_cap += usize::from(p.rolling_at_cap);
+        }
         let running = if fixed {
             &mut self.running_fixed
         } else {
@@ -507,18 +514,25 @@ pub(crate) fn accumulate_blocks<F: Real, K: PairKernel<F>>(
     stats: &mut ContactStats,
     blocks: &mut Blocks,
     threads: usize,
+    counting: bool,
 ) {
     // The common history strides as constants, as in the serial loop: with the stride known, zeroing a
     // fresh history is a store or two instead of a call to memset, and the slicing folds away. With a
     // stride read at run time the one-block loop measured 1.6–1.9× slower than the serial loop on the same
     // pairs (docs/SPEED.md).
     match K::STRIDE.unwrap_or(list.stride) {
-        0 => blocks_with::<F, K, 0>(g, hot, consts, laws, list, dt, stats, blocks, threads),
-        1 => blocks_with::<F, K, 1>(g, hot, consts, laws, list, dt, stats, blocks, threads),
-        2 => blocks_with::<F, K, 2>(g, hot, consts, laws, list, dt, stats, blocks, threads),
-        _ => {
-            blocks_with::<F, K, ANY_STRIDE>(g, hot, consts, laws, list, dt, stats, blocks, threads)
-        }
+        0 => blocks_with::<F, K, 0>(
+            g, hot, consts, laws, list, dt, stats, blocks, threads, counting,
+        ),
+        1 => blocks_with::<F, K, 1>(
+            g, hot, consts, laws, list, dt, stats, blocks, threads, counting,
+        ),
+        2 => blocks_with::<F, K, 2>(
+            g, hot, consts, laws, list, dt, stats, blocks, threads, counting,
+        ),
+        _ => blocks_with::<F, K, ANY_STRIDE>(
+            g, hot, consts, laws, list, dt, stats, blocks, threads, counting,
+        ),
     }
 }
 
@@ -548,6 +562,7 @@ fn blocks_with<F: Real, K: PairKernel<F>, const S: usize>(
     stats: &mut ContactStats,
     blocks: &mut Blocks,
     threads: usize,
+    counting: bool,
 ) {
     let (slots, n_free) = (g.len(), g.n_free);
     blocks.refresh(list, n_free, threads);
@@ -610,7 +625,7 @@ fn blocks_with<F: Real, K: PairKernel<F>, const S: usize>(
         .for_each(|(b, (((((fx, fy), torque), touching), history), part))| {
             let (s0, s1) = (slot_start[b], slot_start[b + 1]);
             let (p0, p1) = (pair_start[b], pair_start[b + 1]);
-            part.reset();
+            part.reset(counting);
             fx.fill(0.0);
             fy.fill(0.0);
             torque.fill(0.0);

@@ -237,7 +237,7 @@ pub(crate) struct VerletList<F> {
     consts_stale: bool,
     /// The blocks of the parallel force loop ([`accumulate_blocks`]); refreshed when stale.
     blocks: Blocks,
-    /// Whether the serial force loop fills every statistic or only the deepest contacts
+    /// Whether the force loops fill every statistic or only the deepest contacts
     /// ([`Engine::set_counting`](super::Engine::set_counting)).
     counting: bool,
 }
@@ -285,8 +285,8 @@ impl<F: Real> VerletList<F> {
         self.pool = (n > 1).then(|| pool(n));
     }
 
-    /// See [`Engine::set_counting`](super::Engine::set_counting). The block loop (threads) always counts:
-    /// its statistics are gathered per block, and a sweep's tasks, which the saving is for, run serially.
+    /// See [`Engine::set_counting`](super::Engine::set_counting); both the serial loop and the block loop
+    /// (threads) honour it.
     pub(crate) fn set_counting(&mut self, on: bool) {
         self.counting = on;
     }
@@ -563,6 +563,7 @@ impl<F: Real> VerletList<F> {
             stats,
             blocks,
             threads,
+            counting: self.counting,
         };
         pool.install(|| laws.with_kernel(blocks));
     }
@@ -935,6 +936,7 @@ struct BlockLoop<'a, F> {
     stats: &'a mut ContactStats,
     blocks: &'a mut Blocks,
     threads: usize,
+    counting: bool,
 }
 
 impl<F: Real> KernelVisitor<F> for BlockLoop<'_, F> {
@@ -950,8 +952,11 @@ impl<F: Real> KernelVisitor<F> for BlockLoop<'_, F> {
             stats,
             blocks,
             threads,
+            counting,
         } = self;
-        accumulate_blocks(g, hot, consts, laws, list, dt, stats, blocks, threads)
+        accumulate_blocks(
+            g, hot, consts, laws, list, dt, stats, blocks, threads, counting,
+        )
     }
 }
 
@@ -978,28 +983,68 @@ fn accumulate<F: Real, K: PairKernel<F>, const COUNT: bool>(
         ..
     } = list;
     let mut sink = ForceSink::new(g);
-    let pairs = i
-        .iter()
-        .zip(j.iter())
-        .zip(touching.iter_mut())
-        .zip(consts.iter());
     if stride == 0 {
+        let pairs = i
+            .iter()
+            .zip(j.iter())
+            .zip(touching.iter_mut())
+            .zip(consts.iter());
         for ((((&i, &j), t), c), next) in pairs.zip(pair::ahead(j)) {
             pair::prefetch(hot, next);
             *t = serial_pair::<F, K, COUNT>(&mut sink, hot, c, laws, i, j, !*t, &mut [], dt, stats);
         }
-    } else {
-        let next = pair::ahead(j);
-        for (((((&i, &j), t), c), h), next) in pairs.zip(history.chunks_exact_mut(stride)).zip(next)
-        {
-            pair::prefetch(hot, next);
-            let fresh = !*t;
-            if fresh {
-                h.fill(F::zero());
-            }
-            *t = serial_pair::<F, K, COUNT>(&mut sink, hot, c, laws, i, j, fresh, h, dt, stats);
-        }
+        return;
     }
+    // The pairs with a pair `PREFETCH_AHEAD` places on, whose grain `j` is asked for ahead, then the last
+    // ones: each range zips slices of one length, which the compiler walks with one index (an iterator that
+    // ran out into zeros cost instructions at every pair).
+    let split = i.len().saturating_sub(pair::PREFETCH_AHEAD);
+    let (t0, t1) = touching.split_at_mut(split);
+    let (h0, h1) = history.split_at_mut(split * stride);
+    let later = &j[j.len() - split..];
+    let (i0, i1) = i.split_at(split);
+    let (j0, j1) = j.split_at(split);
+    let (c0, c1) = consts.split_at(split);
+    let pairs = i0
+        .iter()
+        .zip(j0)
+        .zip(t0)
+        .zip(c0)
+        .zip(h0.chunks_exact_mut(stride));
+    for (((((&i, &j), t), c), h), &next) in pairs.zip(later) {
+        pair::prefetch(hot, next);
+        *t = history_pair::<F, K, COUNT>(&mut sink, hot, c, laws, i, j, !*t, h, dt, stats);
+    }
+    let pairs = i1
+        .iter()
+        .zip(j1)
+        .zip(t1)
+        .zip(c1)
+        .zip(h1.chunks_exact_mut(stride));
+    for ((((&i, &j), t), c), h) in pairs {
+        *t = history_pair::<F, K, COUNT>(&mut sink, hot, c, laws, i, j, !*t, h, dt, stats);
+    }
+}
+
+/// [`serial_pair`] of a pair with history `h`: zeroed first if the pair is `fresh` (it did not touch).
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn history_pair<F: Real, K: PairKernel<F>, const COUNT: bool>(
+    sink: &mut ForceSink<'_>,
+    hot: &[GrainHot],
+    c: &PairConst<F>,
+    laws: &K,
+    i: u32,
+    j: u32,
+    fresh: bool,
+    h: &mut [F],
+    dt: F,
+    stats: &mut ContactStats,
+) -> bool {
+    if fresh {
+        h.fill(F::zero());
+    }
+    serial_pair::<F, K, COUNT>(sink, hot, c, laws, i, j, fresh, h, dt, stats)
 }
 
 /// One pair of the serial loop: evaluated and, if touching, applied. Returns whether it touches.

@@ -466,13 +466,20 @@ mod tests {
     }
 
     /// The driver counts the contacts only on the steps whose statistics a stage reads: there they are
-    /// complete (the periodic stage, the end of a session), on both engines; the trajectory is the twin's.
+    /// complete (the periodic stage, the end of a session), on both engines, serial and with the block
+    /// loop; the trajectory is the twin's.
     #[test]
     fn the_counts_are_complete_wherever_a_stage_reads_them() {
         let s = bench_scenario(120).unwrap();
-        for kind in [EngineKind::Native, EngineKind::Rapier] {
+        for (kind, threads) in [
+            (EngineKind::Native, 1),
+            (EngineKind::Native, 2),
+            (EngineKind::Rapier, 1),
+        ] {
             let mut e = build(kind, Precision::F64, s.prepare().unwrap().setup);
-            let twin = build(kind, Precision::F64, s.prepare().unwrap().setup);
+            let mut twin = build(kind, Precision::F64, s.prepare().unwrap().setup);
+            e.set_threads(threads);
+            twin.set_threads(threads);
             let mut p = Twin {
                 every: 7,
                 twin,
@@ -487,7 +494,10 @@ mod tests {
             .unwrap();
             assert_eq!(session.stop, Stop::Paused);
             assert_eq!(p.checked, 1500 / 7 + 1, "steps 0, 7, …, 1498");
-            assert!(p.touching > 50, "{kind}: a pile, not a lattice in flight");
+            assert!(
+                p.touching > 50,
+                "{kind}, {threads} threads: a pile, not a lattice in flight"
+            );
             // The session's end reads them too.
             p.compare(e.as_ref());
             assert_eq!(e.grains().state_hash(), p.twin.grains().state_hash());
@@ -495,13 +505,20 @@ mod tests {
     }
 
     /// A step without counting keeps the deepest contacts (the guard's statistic) and leaves the counts at
-    /// zero; the trajectory does not change.
+    /// zero, serial and with the block loop; the trajectory does not change.
     #[test]
     fn without_counting_only_the_deepest_contacts_are_kept() {
         let s = bench_scenario(120).unwrap();
-        for kind in [EngineKind::Native, EngineKind::Rapier] {
+        for (kind, threads) in [
+            (EngineKind::Native, 1),
+            (EngineKind::Native, 2),
+            (EngineKind::Rapier, 1),
+            (EngineKind::Rapier, 2),
+        ] {
             let mut lean = build(kind, Precision::F64, s.prepare().unwrap().setup);
             let mut full = build(kind, Precision::F64, s.prepare().unwrap().setup);
+            lean.set_threads(threads);
+            full.set_threads(threads);
             lean.set_counting(false);
             for _ in 0..1500 {
                 lean.step();
