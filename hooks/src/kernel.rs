@@ -232,50 +232,44 @@ impl<F: Real> ContactLaws<F> {
         let (Some(tangential), None) = (self.tangential, self.fixed_pairs()) else {
             return visitor.visit(self);
         };
-        let shaped = |rolling| Shaped {
-            k_n: self.k_n,
-            onset_correction: self.onset_correction,
-            tangential,
-            rolling,
-            stride: self.history_len(),
-        };
-        let shaped_without = || Shaped {
-            k_n: self.k_n,
-            onset_correction: self.onset_correction,
-            tangential,
-            rolling: Without,
-            stride: self.history_len(),
-        };
-        let shaped_overlap = |rolling| Shaped {
-            k_n: self.k_n,
-            onset_correction: self.onset_correction,
-            tangential,
-            rolling,
-            stride: self.history_len(),
-        };
         let Some(roll) = self.rolling else {
-            return visitor.visit(&shaped_without());
+            return visitor.visit(&self.shaped(tangential, Without));
         };
         if roll.displacement != RollingDisplacement::Spin {
             return visitor.visit(self);
         }
         let (gamma_r, slot) = (roll.gamma_r, roll.slot);
         match roll.length {
-            ContactLength::Fixed { k_r, mu_r } => visitor.visit(&shaped(FixedLength {
-                k_r,
-                mu_r,
-                gamma_r,
-                slot,
-            })),
-            ContactLength::Rule(ContactLengthRule::Overlap) => {
-                visitor.visit(&shaped_overlap(OverlapLength {
+            ContactLength::Fixed { k_r, mu_r } => visitor.visit(&self.shaped(
+                tangential,
+                FixedLength {
+                    k_r,
+                    mu_r,
+                    gamma_r,
+                    slot,
+                },
+            )),
+            ContactLength::Rule(ContactLengthRule::Overlap) => visitor.visit(&self.shaped(
+                tangential,
+                OverlapLength {
                     k_n: roll.k_n,
                     mu: roll.mu,
                     gamma_r,
                     slot,
-                }))
-            }
+                },
+            )),
             ContactLength::Rule(ContactLengthRule::Chord) => visitor.visit(self),
+        }
+    }
+
+    /// This law set's normal law with the parts `tangential` and `rolling`.
+    fn shaped<R>(&self, tangential: Tangential<F>, rolling: R) -> Shaped<F, Tangential<F>, R> {
+        Shaped {
+            k_n: self.k_n,
+            onset_correction: self.onset_correction,
+            tangential,
+            rolling,
+            stride: self.history_len(),
         }
     }
 }

@@ -1013,7 +1013,7 @@ fn accumulate<F: Real, K: PairKernel<F>, const COUNT: bool>(
         .zip(h0.chunks_exact_mut(stride));
     for (((((&i, &j), t), c), h), &next) in pairs.zip(later) {
         pair::prefetch(hot, next);
-        *t = history_pair::<F, K, COUNT>(&mut sink, hot, c, laws, i, j, !*t, h, dt, stats);
+        *t = serial_pair::<F, K, COUNT>(&mut sink, hot, c, laws, i, j, !*t, h, dt, stats);
     }
     let pairs = i1
         .iter()
@@ -1022,32 +1022,12 @@ fn accumulate<F: Real, K: PairKernel<F>, const COUNT: bool>(
         .zip(c1)
         .zip(h1.chunks_exact_mut(stride));
     for ((((&i, &j), t), c), h) in pairs {
-        *t = history_pair::<F, K, COUNT>(&mut sink, hot, c, laws, i, j, !*t, h, dt, stats);
+        *t = serial_pair::<F, K, COUNT>(&mut sink, hot, c, laws, i, j, !*t, h, dt, stats);
     }
 }
 
-/// [`serial_pair`] of a pair with history `h`: zeroed first if the pair is `fresh` (it did not touch).
-#[inline(always)]
-#[allow(clippy::too_many_arguments)]
-fn history_pair<F: Real, K: PairKernel<F>, const COUNT: bool>(
-    sink: &mut ForceSink<'_>,
-    hot: &[GrainHot],
-    c: &PairConst<F>,
-    laws: &K,
-    i: u32,
-    j: u32,
-    fresh: bool,
-    h: &mut [F],
-    dt: F,
-    stats: &mut ContactStats,
-) -> bool {
-    if fresh {
-        h.fill(F::zero());
-    }
-    serial_pair::<F, K, COUNT>(sink, hot, c, laws, i, j, fresh, h, dt, stats)
-}
-
-/// One pair of the serial loop: evaluated and, if touching, applied. Returns whether it touches.
+/// One pair of the serial loop: its history `h` zeroed first if it is `fresh` (it did not touch), then
+/// evaluated and, if touching, applied. Returns whether it touches.
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
 fn serial_pair<F: Real, K: PairKernel<F>, const COUNT: bool>(
@@ -1062,6 +1042,9 @@ fn serial_pair<F: Real, K: PairKernel<F>, const COUNT: bool>(
     dt: F,
     stats: &mut ContactStats,
 ) -> bool {
+    if fresh {
+        h.fill(F::zero());
+    }
     let (i, j) = (i as usize, j as usize);
     match pair::evaluate(&hot[i], &hot[j], c, laws, h, fresh, dt) {
         Some(p) => {
