@@ -236,8 +236,8 @@ impl<'a> ForceSink<'a> {
         }
     }
 
-    /// Records the touching pair `i < j` in the deepest contacts only (the overlap guard's statistic, read
-    /// after every step; see `DeepestContact::record`), as [`Self::count`] does.
+    /// Records the touching pair `i < j` in the deepest contacts (the overlap guard's statistic, read after
+    /// every step; see `DeepestContact::record`); ids are read only for a new deepest.
     #[inline(always)]
     pub fn deepest(&self, i: usize, j: usize, overlap: f64, r_min: f64, stats: &mut ContactStats) {
         let ids = || (self.id[i], self.id[j]);
@@ -256,18 +256,13 @@ impl<'a> ForceSink<'a> {
         stats.max_overlap = stats.max_overlap.max(overlap);
         stats.sliding += usize::from(p.sliding);
         stats.rolling_at_cap += usize::from(p.rolling_at_cap);
-        // The overlap guard's statistic (see `DeepestContact::record`); ids are read only for a new deepest.
-        let ids = || (self.id[i], self.id[j]);
         if j >= self.n_free {
             stats.force_on_fixed[0] += p.fx;
             stats.force_on_fixed[1] += p.fy;
-            stats.deepest_fixed.record_with(overlap, r_min, ids);
         } else if i >= self.n_free {
             stats.force_on_fixed[0] -= p.fx;
             stats.force_on_fixed[1] -= p.fy;
-            stats.deepest_fixed.record_with(overlap, r_min, ids);
-        } else {
-            stats.deepest_free.record_with(overlap, r_min, ids);
         }
+        self.deepest(i, j, overlap, r_min, stats);
     }
 }
