@@ -36,6 +36,7 @@ use granpile_hooks::Real;
 
 use super::pair::{self, GrainHot, PairConst, PairForce};
 use super::verlet::PairList;
+use super::vex;
 use super::{ContactStats, DeepestContact};
 use crate::state::{GrainId, Grains};
 
@@ -288,27 +289,48 @@ struct CrossShare<'a, F> {
 /// Step 1 for one share: every cross pair evaluated as the serial loop would, its result kept in `out`. A
 /// function of its own for the reason given at [`run_block`].
 #[inline(never)]
-fn run_cross<F: Real, K: PairKernel<F>, const S: usize>(
-    out: &mut [Option<PairForce>],
-    share: CrossShare<'_, F>,
-    (i, j, consts): (&[u32], &[u32], &[PairConst<F>]),
-    hot: &[GrainHot],
-    laws: &K,
+fn run_cross<F: Real, K: PairKernel<F>, const S: usize>(task: CrossTask<'_, F, K, S>) {
+    vex::run(task)
+}
+
+/// [`run_cross`]'s work, as [`vex::run`] compiles it.
+struct CrossTask<'a, F, K, const S: usize> {
+    out: &'a mut [Option<PairForce>],
+    share: CrossShare<'a, F>,
+    members: (&'a [u32], &'a [u32], &'a [PairConst<F>]),
+    hot: &'a [GrainHot],
+    laws: &'a K,
     dt: F,
     stride: usize,
-) {
-    let CrossShare {
-        p0,
-        pairs,
-        touching,
-        history,
-    } = share;
-    let stride = stride_of::<S>(stride);
-    for (o, &k) in out.iter_mut().zip(pairs) {
-        let (k, l) = (k as usize, k as usize - p0);
-        let (a, b) = (&hot[i[k] as usize], &hot[j[k] as usize]);
-        let h = &mut history[l * stride..(l + 1) * stride];
-        *o = evaluate_pair(a, b, &consts[k], laws, &mut touching[l], h, dt);
+}
+
+impl<F: Real, K: PairKernel<F>, const S: usize> vex::Body for CrossTask<'_, F, K, S> {
+    type Out = ();
+
+    #[inline(always)]
+    fn run(self) {
+        let CrossTask {
+            out,
+            share,
+            members: (i, j, consts),
+            hot,
+            laws,
+            dt,
+            stride,
+        } = self;
+        let CrossShare {
+            p0,
+            pairs,
+            touching,
+            history,
+        } = share;
+        let stride = stride_of::<S>(stride);
+        for (o, &k) in out.iter_mut().zip(pairs) {
+            let (k, l) = (k as usize, k as usize - p0);
+            let (a, b) = (&hot[i[k] as usize], &hot[j[k] as usize]);
+            let h = &mut history[l * stride..(l + 1) * stride];
+            *o = evaluate_pair(a, b, &consts[k], laws, &mut touching[l], h, dt);
+        }
     }
 }
 
@@ -343,57 +365,78 @@ struct BlockPairs<'a, F> {
 /// the slices captured, the same loop over one block took 1.77 s where this one takes 1.48 s (10⁴ grains,
 /// one thread, 6000 steps; the serial loop 0.98 s; docs/SPEED.md).
 #[inline(never)]
-#[allow(clippy::too_many_arguments)]
-fn run_block<F: Real, K: PairKernel<F>, const S: usize>(
-    sums: BlockSums<'_>,
-    pairs: BlockPairs<'_, F>,
-    hot: &[GrainHot],
-    laws: &K,
+fn run_block<F: Real, K: PairKernel<F>, const S: usize>(task: BlockTask<'_, F, K, S>) {
+    vex::run(task)
+}
+
+/// [`run_block`]'s work, as [`vex::run`] compiles it.
+struct BlockTask<'a, F, K, const S: usize> {
+    sums: BlockSums<'a>,
+    pairs: BlockPairs<'a, F>,
+    hot: &'a [GrainHot],
+    laws: &'a K,
     dt: F,
     stride: usize,
-    part: &mut BlockStats,
+    part: &'a mut BlockStats,
     n_free: usize,
-) {
-    let BlockSums { s0, fx, fy, torque } = sums;
-    let BlockPairs {
-        i,
-        j,
-        consts,
-        mut touching,
-        mut history,
-        p0,
-        cross_at,
-        cross,
-    } = pairs;
-    let stride = stride_of::<S>(stride);
-    // One length for the three sums, so that one index check covers all of them.
-    let n = fx.len();
-    let mut run = BlockRun {
-        s0,
-        n_free,
-        fx,
-        fy: &mut fy[..n],
-        torque: &mut torque[..n],
-        part,
-    };
-    // The runs end at each cross pair and at the block's end.
-    let ends = cross_at.iter().map(|&k| k as usize - p0).chain([i.len()]);
-    // The prefetch runs over the whole block, across the runs.
-    let mut next = pair::ahead(j);
-    let mut from = 0;
-    for (at, kept) in ends.zip(cross.iter().map(Some).chain([None])) {
-        let (t, t_rest) = std::mem::take(&mut touching).split_at_mut(at - from);
-        let (h, h_rest) = std::mem::take(&mut history).split_at_mut((at - from) * stride);
-        let members = (&i[from..at], &j[from..at], &consts[from..at]);
-        run.local(members, t, h, &mut next, hot, laws, dt, stride);
-        next.next();
-        if let Some(Some(p)) = kept {
-            run.cross(i[at], j[at], p, consts[at].r_min);
+}
+
+impl<F: Real, K: PairKernel<F>, const S: usize> vex::Body for BlockTask<'_, F, K, S> {
+    type Out = ();
+
+    #[inline(always)]
+    fn run(self) {
+        let BlockTask {
+            sums,
+            pairs,
+            hot,
+            laws,
+            dt,
+            stride,
+            part,
+            n_free,
+        } = self;
+        let BlockSums { s0, fx, fy, torque } = sums;
+        let BlockPairs {
+            i,
+            j,
+            consts,
+            mut touching,
+            mut history,
+            p0,
+            cross_at,
+            cross,
+        } = pairs;
+        let stride = stride_of::<S>(stride);
+        // One length for the three sums, so that one index check covers all of them.
+        let n = fx.len();
+        let mut run = BlockRun {
+            s0,
+            n_free,
+            fx,
+            fy: &mut fy[..n],
+            torque: &mut torque[..n],
+            part,
+        };
+        // The runs end at each cross pair and at the block's end.
+        let ends = cross_at.iter().map(|&k| k as usize - p0).chain([i.len()]);
+        // The prefetch runs over the whole block, across the runs.
+        let mut next = pair::ahead(j);
+        let mut from = 0;
+        for (at, kept) in ends.zip(cross.iter().map(Some).chain([None])) {
+            let (t, t_rest) = std::mem::take(&mut touching).split_at_mut(at - from);
+            let (h, h_rest) = std::mem::take(&mut history).split_at_mut((at - from) * stride);
+            let members = (&i[from..at], &j[from..at], &consts[from..at]);
+            run.local(members, t, h, &mut next, hot, laws, dt, stride);
+            next.next();
+            if let Some(Some(p)) = kept {
+                run.cross(i[at], j[at], p, consts[at].r_min);
+            }
+            // Past the cross pair: its flag and history were advanced in step 1.
+            touching = t_rest.get_mut(1..).unwrap_or_default();
+            history = h_rest.get_mut(stride..).unwrap_or_default();
+            from = at + 1;
         }
-        // Past the cross pair: its flag and history were advanced in step 1.
-        touching = t_rest.get_mut(1..).unwrap_or_default();
-        history = h_rest.get_mut(stride..).unwrap_or_default();
-        from = at + 1;
     }
 }
 
@@ -609,7 +652,15 @@ fn blocks_with<F: Real, K: PairKernel<F>, const S: usize>(
                 touching,
                 history,
             };
-            run_cross::<F, K, S>(out, share, (i, j, consts), hot, laws, dt, stride)
+            run_cross(CrossTask::<F, K, S> {
+                out,
+                share,
+                members: (i, j, consts),
+                hot,
+                laws,
+                dt,
+                stride,
+            })
         });
 
     // 2. Every block over its own free slots.
@@ -649,16 +700,16 @@ fn blocks_with<F: Real, K: PairKernel<F>, const S: usize>(
                 cross_at: &cross[cross_start[b]..cross_start[b + 1]],
                 cross: &kept[cross_start[b]..cross_start[b + 1]],
             };
-            run_block::<F, K, S>(
-                BlockSums { s0, fx, fy, torque },
-                own,
+            run_block(BlockTask::<F, K, S> {
+                sums: BlockSums { s0, fx, fy, torque },
+                pairs: own,
                 hot,
                 laws,
                 dt,
                 stride,
                 part,
                 n_free,
-            );
+            });
         });
 
     // 3. The fixed slots' sums and the statistics, in block order.

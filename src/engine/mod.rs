@@ -17,6 +17,7 @@ pub mod rapier;
 pub mod settings;
 pub mod step;
 mod verlet;
+mod vex;
 
 #[cfg(test)]
 mod contract_tests;

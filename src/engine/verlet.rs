@@ -43,6 +43,7 @@ use granpile_hooks::{ContactLaws, HistoryLayout, Real};
 
 use super::blocks::{accumulate_blocks, Blocks};
 use super::pair::{self, ForceSink, GrainHot, PairConst};
+use super::vex;
 use super::{ContactRecord, ContactStats};
 use crate::engine::step::{self, clear_forces, Packed};
 use crate::state::Grains;
@@ -895,47 +896,26 @@ impl<F: Real> KernelVisitor<F> for SerialLoop<'_, F> {
     type Output = ();
 
     fn visit<K: PairKernel<F>>(self, laws: &K) {
-        #[cfg(target_arch = "x86_64")]
-        if vex_available() {
-            // SAFETY: the machine has AVX (`vex_available`).
-            return unsafe { self.with_vex(laws) };
-        }
-        self.counted(laws)
+        vex::run(SerialRun { lp: self, laws })
     }
 }
 
-/// Whether this machine has AVX, so that the serial loop can run its VEX-encoded copy
-/// ([`SerialLoop::with_vex`]; detected once).
-#[cfg(target_arch = "x86_64")]
-fn vex_available() -> bool {
-    static AVX: OnceLock<bool> = OnceLock::new();
-    #[cfg(test)]
-    if SSE_ONLY.with(std::cell::Cell::get) {
-        return false;
-    }
-    *AVX.get_or_init(|| std::is_x86_feature_detected!("avx"))
+/// The serial loop with its kernel, as [`vex::run`] compiles it.
+struct SerialRun<'a, 'k, F, K> {
+    lp: SerialLoop<'a, F>,
+    laws: &'k K,
 }
 
-#[cfg(all(test, target_arch = "x86_64"))]
-thread_local! {
-    /// Tests: this thread's serial loops run the SSE copy even where AVX is there.
-    static SSE_ONLY: std::cell::Cell<bool> = const { std::cell::Cell::new(false) };
+impl<F: Real, K: PairKernel<F>> vex::Body for SerialRun<'_, '_, F, K> {
+    type Out = ();
+
+    #[inline(always)]
+    fn run(self) {
+        self.lp.counted(self.laws)
+    }
 }
 
 impl<F: Real> SerialLoop<'_, F> {
-    /// The loop compiled with AVX enabled: the same scalar operations in VEX encoding, whose three-operand
-    /// forms drop most register copies of the SSE code (the kernel is bound by its instruction count:
-    /// docs/SPEED.md, "Session 10"). No multiply-add is formed (`fma` stays off, and Rust never contracts),
-    /// square roots and divisions are the IEEE ones: the same bits.
-    ///
-    /// # Safety
-    /// The machine must have AVX.
-    #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx")]
-    unsafe fn with_vex<K: PairKernel<F>>(self, laws: &K) {
-        self.counted(laws)
-    }
-
     /// [`Self::run`] with or without the counts.
     #[inline(always)]
     fn counted<K: PairKernel<F>>(self, laws: &K) {
@@ -1127,8 +1107,8 @@ mod parallel_tests {
     use crate::app::bench::bench_scenario;
     use crate::engine::{build, EngineKind, Precision};
 
-    /// The serial loop's VEX copy and its SSE copy give the same pile, bit for bit, on both engines (the
-    /// machine must have AVX, or there would be only one copy to run).
+    /// The force loops' VEX copies and their SSE copies give the same pile, bit for bit, on both engines,
+    /// serial and by blocks (the machine must have AVX, or there would be only one copy to run).
     #[cfg(target_arch = "x86_64")]
     #[test]
     fn the_vex_and_sse_loops_give_the_same_pile() {
@@ -1137,13 +1117,17 @@ mod parallel_tests {
             "no AVX: the VEX copy of the serial loop cannot run here"
         );
         let s = bench_scenario(120).unwrap();
-        for kind in [EngineKind::Native, EngineKind::Rapier] {
+        for (kind, threads) in [
+            (EngineKind::Native, 1),
+            (EngineKind::Rapier, 1),
+            (EngineKind::Native, 2),
+        ] {
             let run = |sse: bool| {
-                super::SSE_ONLY.with(|c| c.set(sse));
+                crate::engine::vex::SSE_ONLY.store(sse, std::sync::atomic::Ordering::Relaxed);
                 let mut e = build(kind, Precision::F64, s.prepare().unwrap().setup);
-                e.set_threads(1);
+                e.set_threads(threads);
                 e.run(1500);
-                super::SSE_ONLY.with(|c| c.set(false));
+                crate::engine::vex::SSE_ONLY.store(false, std::sync::atomic::Ordering::Relaxed);
                 (e.grains().state_hash(), e.stats().clone())
             };
             let (vex, sse) = (run(false), run(true));
@@ -1151,7 +1135,7 @@ mod parallel_tests {
                 vex.1.contacts > 50,
                 "{kind}: a pile, not a lattice in flight"
             );
-            assert_eq!(vex, sse, "{kind}");
+            assert_eq!(vex, sse, "{kind}, {threads} threads");
         }
     }
 
