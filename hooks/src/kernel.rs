@@ -30,6 +30,29 @@ pub trait RollingPart<F: Real>: Copy + Send + Sync {
     fn constants(&self, g: &ContactGeometry<F>) -> Option<(F, F, F, usize)>;
 }
 
+/// A part fixed at set-up, with the history values it keeps per contact (0 or 1): a [`Shaped`] kernel's
+/// history stride is the sum of its two parts'.
+pub trait FixedPart {
+    /// History values per contact.
+    const HISTORY: usize;
+}
+
+impl FixedPart for Without {
+    const HISTORY: usize = 0;
+}
+
+impl<F> FixedPart for Tangential<F> {
+    const HISTORY: usize = 1;
+}
+
+impl<F> FixedPart for FixedLength<F> {
+    const HISTORY: usize = 1;
+}
+
+impl<F> FixedPart for OverlapLength<F> {
+    const HISTORY: usize = 1;
+}
+
 /// No sub-model (a frictionless scene, or one without rolling resistance).
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct Without;
@@ -172,49 +195,39 @@ pub struct Shaped<F, T, R> {
     onset_correction: bool,
     tangential: T,
     rolling: R,
-    stride: usize,
 }
 
-/// The history stride of a shape: one value per sub-model with history.
-const fn stride_of(tangential: bool, rolling: bool) -> usize {
-    tangential as usize + rolling as usize
+impl<F, T, R> PairKernel<F> for Shaped<F, T, R>
+where
+    F: Real,
+    T: TangentialPart<F> + FixedPart,
+    R: RollingPart<F> + FixedPart,
+{
+    const STRIDE: Option<usize> = Some(T::HISTORY + R::HISTORY);
+
+    #[inline(always)]
+    fn evaluate(
+        &self,
+        g: &ContactGeometry<F>,
+        gamma_n: F,
+        kin: &Kinematics<F>,
+        history: &mut [F],
+        advance: Advance<F>,
+        _touches_fixed: bool,
+    ) -> ContactResponse<F> {
+        respond(
+            self.k_n,
+            self.onset_correction,
+            &self.tangential,
+            &self.rolling,
+            g,
+            gamma_n,
+            kin,
+            history,
+            advance,
+        )
+    }
 }
-
-macro_rules! shaped_kernel {
-    ($t:ty, $r:ty, $has_t:expr, $has_r:expr) => {
-        impl<F: Real> PairKernel<F> for Shaped<F, $t, $r> {
-            const STRIDE: Option<usize> = Some(stride_of($has_t, $has_r));
-
-            #[inline(always)]
-            fn evaluate(
-                &self,
-                g: &ContactGeometry<F>,
-                gamma_n: F,
-                kin: &Kinematics<F>,
-                history: &mut [F],
-                advance: Advance<F>,
-                _touches_fixed: bool,
-            ) -> ContactResponse<F> {
-                debug_assert_eq!(self.stride, stride_of($has_t, $has_r));
-                respond(
-                    self.k_n,
-                    self.onset_correction,
-                    &self.tangential,
-                    &self.rolling,
-                    g,
-                    gamma_n,
-                    kin,
-                    history,
-                    advance,
-                )
-            }
-        }
-    };
-}
-
-shaped_kernel!(Tangential<F>, Without, true, false);
-shaped_kernel!(Tangential<F>, FixedLength<F>, true, true);
-shaped_kernel!(Tangential<F>, OverlapLength<F>, true, true);
 
 /// A force loop compiled once per kernel shape ([`ContactLaws::with_kernel`]).
 pub trait KernelVisitor<F: Real> {
@@ -269,7 +282,6 @@ impl<F: Real> ContactLaws<F> {
             onset_correction: self.onset_correction,
             tangential,
             rolling,
-            stride: self.history_len(),
         }
     }
 }
