@@ -19,7 +19,7 @@ use std::time::Instant;
 use rayon::prelude::*;
 
 use crate::engine::pair::GrainHot;
-use crate::engine::StageTimes;
+use crate::engine::{vex, StageTimes};
 use crate::state::{Grains, Loads};
 
 /// Time step, gravity, simulated time, steps taken and wall time per stage.
@@ -160,38 +160,139 @@ impl<'a> Accel<'a> {
         }
     }
 
-    /// Calls `each(i, h (F/m + g)_x, h (F/m + g)_y, h τ/I)` for every grain `i` of the range (F, τ with the
-    /// loads): one expression for the kick and the prediction, hence the same bits in the serial and the
-    /// parallel loops.
+    /// The scaled accelerations h (F/m + g)_x, h (F/m + g)_y, h τ/I of the `N` grains from `s` (F, τ with the
+    /// loads): one expression for the kick and the prediction, hence the same bits in every loop.
     #[inline(always)]
-    fn apply(self, h: f64, gravity: [f64; 2], mut each: impl FnMut(usize, f64, f64, f64)) {
-        let n = self.fx.len();
-        let (fx, fy, torque) = (&self.fx[..n], &self.fy[..n], &self.torque[..n]);
-        let (inv_m, inv_i) = (&self.inv_m[..n], &self.inv_i[..n]);
+    fn group<const N: usize>(&self, s: usize, h: f64, gravity: [f64; 2]) -> [[f64; N]; 3] {
+        let at = |c: &'a [f64]| -> &'a [f64; N] { group_of(c, s) };
+        let (fx, fy, torque) = (at(self.fx), at(self.fy), at(self.torque));
+        let (inv_m, inv_i) = (at(self.inv_m), at(self.inv_i));
+        let mut a = [[0.0; N]; 3];
         match self.loads {
             None => {
-                for i in 0..n {
-                    each(
-                        i,
-                        h * (fx[i] * inv_m[i] + gravity[0]),
-                        h * (fy[i] * inv_m[i] + gravity[1]),
-                        h * torque[i] * inv_i[i],
-                    );
+                for k in 0..N {
+                    a[0][k] = h * (fx[k] * inv_m[k] + gravity[0]);
+                    a[1][k] = h * (fy[k] * inv_m[k] + gravity[1]);
+                    a[2][k] = h * torque[k] * inv_i[k];
                 }
             }
             Some([lx, ly, lt]) => {
-                let (lx, ly, lt) = (&lx[..n], &ly[..n], &lt[..n]);
-                for i in 0..n {
-                    each(
-                        i,
-                        h * ((fx[i] + lx[i]) * inv_m[i] + gravity[0]),
-                        h * ((fy[i] + ly[i]) * inv_m[i] + gravity[1]),
-                        h * (torque[i] + lt[i]) * inv_i[i],
-                    );
+                let (lx, ly, lt) = (at(lx), at(ly), at(lt));
+                for k in 0..N {
+                    a[0][k] = h * ((fx[k] + lx[k]) * inv_m[k] + gravity[0]);
+                    a[1][k] = h * ((fy[k] + ly[k]) * inv_m[k] + gravity[1]);
+                    a[2][k] = h * (torque[k] + lt[k]) * inv_i[k];
                 }
             }
         }
+        a
     }
+
+    /// Runs `pass` over every grain of the range, [`GROUP`] grains at a time and the rest one by one, each
+    /// group with its [`Self::group`] accelerations; compiled with AVX where the machine has it
+    /// ([`vex::run`]). Returns the pass, with what it gathered.
+    #[inline(always)]
+    fn run<P: GroupPass>(self, h: f64, gravity: [f64; 2], pass: P) -> P {
+        vex::run(Groups {
+            acc: self,
+            h,
+            gravity,
+            pass,
+        })
+    }
+}
+
+/// Grains per group of the integration passes ([`GroupPass`]): each step of a pass runs over a group's grains
+/// in one short loop of fixed length, which the compiler evaluates two (SSE2) or four (AVX) grains per
+/// instruction, every grain's operations and their order unchanged, hence the same bits as grain by grain.
+/// Bench heap, callgrind, per free grain: `advance_on` 67 → 35 instructions, `half_kick_on` 17 → 9 (groups of 4:
+/// 61 and 13, spilling less but paying each group's index checks more often; 32: 37 and 9; docs/SPEED.md,
+/// "Session 11").
+const GROUP: usize = 16;
+
+/// The `N` entries of `c` from `s`, as an array (the group's loops then check no index).
+#[inline(always)]
+fn group_of<const N: usize>(c: &[f64], s: usize) -> &[f64; N] {
+    c[s..s + N].try_into().expect("a whole group")
+}
+
+/// [`group_of`], writable.
+#[inline(always)]
+fn group_of_mut<const N: usize>(c: &mut [f64], s: usize) -> &mut [f64; N] {
+    (&mut c[s..s + N]).try_into().expect("a whole group")
+}
+
+/// An integration pass over groups of free grains ([`Accel::run`]).
+trait GroupPass {
+    /// The `N` grains from `s`, with their scaled accelerations `a` ([`Accel::group`]).
+    fn group<const N: usize>(&mut self, s: usize, a: [[f64; N]; 3]);
+}
+
+/// [`Accel::run`] as [`vex::run`] compiles it.
+struct Groups<'a, P> {
+    acc: Accel<'a>,
+    h: f64,
+    gravity: [f64; 2],
+    pass: P,
+}
+
+impl<P: GroupPass> vex::Body for Groups<'_, P> {
+    type Out = P;
+
+    #[inline(always)]
+    fn run(self) -> P {
+        let Self {
+            acc,
+            h,
+            gravity,
+            mut pass,
+        } = self;
+        let n = acc.fx.len();
+        let whole = n - n % GROUP;
+        for s in (0..whole).step_by(GROUP) {
+            pass.group::<GROUP>(s, acc.group::<GROUP>(s, h, gravity));
+        }
+        for s in whole..n {
+            pass.group::<1>(s, acc.group::<1>(s, h, gravity));
+        }
+        pass
+    }
+}
+
+/// The last kick of a step ([`half_kick_on`]) over one range of free grains: `v` holds its `[v_x, v_y, ω]`.
+struct Kick<'a> {
+    v: [&'a mut [f64]; 3],
+    /// Every new v and ω so far is finite.
+    moved: bool,
+}
+
+impl GroupPass for Kick<'_> {
+    #[inline(always)]
+    fn group<const N: usize>(&mut self, s: usize, a: [[f64; N]; 3]) {
+        let [vx, vy, omega] = &mut self.v;
+        let [vx, vy, omega] = [vx, vy, omega].map(|c| group_of_mut::<N>(c, s));
+        self.moved &= kick(vx, vy, omega, a);
+    }
+}
+
+/// v += a for one group (`v`: `[v_x, v_y, ω]`); whether every new v and ω is finite. The columns come as
+/// separate borrows so that the compiler knows they do not overlap (and can evaluate several grains at once).
+#[inline(always)]
+fn kick<const N: usize>(
+    vx: &mut [f64; N],
+    vy: &mut [f64; N],
+    omega: &mut [f64; N],
+    [ax, ay, aw]: [[f64; N]; 3],
+) -> bool {
+    let mut finite = [true; N];
+    for k in 0..N {
+        vx[k] += ax[k];
+        vy[k] += ay[k];
+        omega[k] += aw[k];
+        // v_x + v_y + ω is finite iff all three are (short of an overflow near 1e308).
+        finite[k] = (vx[k] + vy[k] + omega[k]).is_finite();
+    }
+    finite.iter().fold(true, |all, &f| all & f)
 }
 
 /// The last stage of a step: v += (dt/2) (F/m + g), ω += (dt/2) τ/I for the free grains (F, τ: contact sums
@@ -207,16 +308,12 @@ pub fn half_kick_on(
     let (h, n) = (0.5 * dt, g.n_free);
     let pool = usable(pool, n);
     let (acc, [_, _, _, vx, vy, omega]) = split(g);
-    // v_x + v_y + ω is finite iff all three are (short of an overflow near 1e308); reading only.
     let kick = |acc: Accel, vx: &mut [f64], vy: &mut [f64], omega: &mut [f64]| {
-        let mut moved = true;
-        acc.apply(h, gravity, |i, ax, ay, aw| {
-            vx[i] += ax;
-            vy[i] += ay;
-            omega[i] += aw;
-            moved &= (vx[i] + vy[i] + omega[i]).is_finite();
-        });
-        moved
+        let pass = Kick {
+            v: [vx, vy, omega],
+            moved: true,
+        };
+        acc.run(h, gravity, pass).moved
     };
     match pool {
         None => kick(acc, vx, vy, omega),
@@ -233,7 +330,7 @@ pub fn half_kick_on(
 
 /// The first half of a step for the free grains — `half_kick`, `drift`, `predict` of the module docs — and
 /// the packing of every slot for the force loop ([`GrainHot`]: x, v(t + dt/2), v*(t + dt)), in one pass per
-/// grain instead of four: each grain's (dt/2) a(t) is computed once ([`Accel::apply`]) and used by the kick and
+/// grain instead of four: each grain's (dt/2) a(t) is computed once ([`Accel::group`]) and used by the kick and
 /// the prediction, which formed it from the same expression, so the bits are those of the separate stages.
 /// The fixed slots are packed as they are, with zero predicted velocities, when they changed ([`Packed`]).
 /// Over chunks of grains in `pool` when it is worth it (each grain is independent; the maximum and the flag do
@@ -281,9 +378,32 @@ pub fn pack_initial(g: &Grains, gravity: [f64; 2], packed: &mut Packed) {
     let free = packed.free_slots(g);
     let (x, y) = (&g.x[..n], &g.y[..n]);
     let (vx, vy, omega) = (&g.vx[..n], &g.vy[..n], &g.omega[..n]);
-    Accel::of(g, n).apply(0.0, gravity, |i, ax, ay, aw| {
-        free[i] = GrainHot::predicted(x[i], y[i], [vx[i], vy[i], omega[i]], [ax, ay, aw]);
-    });
+    Accel::of(g, n).run(
+        0.0,
+        gravity,
+        Pack {
+            at: [x, y, vx, vy, omega],
+            hot: free,
+        },
+    );
+}
+
+/// The packing of [`pack_initial`]: `at` holds the free grains' `[x, y, v_x, v_y, ω]`.
+struct Pack<'a> {
+    at: [&'a [f64]; 5],
+    hot: &'a mut [GrainHot],
+}
+
+impl GroupPass for Pack<'_> {
+    #[inline(always)]
+    fn group<const N: usize>(&mut self, s: usize, [ax, ay, aw]: [[f64; N]; 3]) {
+        let [x, y, vx, vy, omega] = self.at.map(|c| group_of::<N>(c, s));
+        let hot = &mut self.hot[s..s + N];
+        for k in 0..N {
+            hot[k] =
+                GrainHot::predicted(x[k], y[k], [vx[k], vy[k], omega[k]], [ax[k], ay[k], aw[k]]);
+        }
+    }
 }
 
 /// The grains as the force loop reads them: every slot packed into one cache line ([`GrainHot`]). The free
@@ -381,7 +501,6 @@ fn split(g: &mut Grains) -> (Accel<'_>, [&mut [f64]; 6]) {
 /// Kick, drift, predict and pack every grain of one range of free grains, in that order per grain: `moving`
 /// holds its `[x, y, θ, v_x, v_y, ω]` ([`split`]), `hot` its packed slots, `acc` the same range. Returns the
 /// largest squared displacement and whether every new x, y is finite.
-#[inline(always)]
 fn advance_range(
     moving: [&mut [f64]; 6],
     hot: &mut [GrainHot],
@@ -390,33 +509,76 @@ fn advance_range(
     dt: f64,
     gravity: [f64; 2],
 ) -> (f64, bool) {
-    let [x, y, angle, vx, vy, omega] = moving;
-    let m = x.len();
-    let (y, angle) = (&mut y[..m], &mut angle[..m]);
-    let (vx, vy, omega) = (&mut vx[..m], &mut vy[..m], &mut omega[..m]);
-    let hot = &mut hot[..m];
-    let mut max2: f64 = 0.0;
-    let mut placed = true;
-    acc.apply(
-        h,
-        gravity,
-        #[inline(always)]
-        |i, ax, ay, aw| {
-            // half_kick: v(t + dt/2) = v(t) + (dt/2) a(t)
-            let (u, v, w) = (vx[i] + ax, vy[i] + ay, omega[i] + aw);
-            (vx[i], vy[i], omega[i]) = (u, v, w);
-            // drift: x(t + dt) = x(t) + dt v(t + dt/2), θ += dt ω
-            let (dx, dy) = (dt * u, dt * v);
-            let (px, py) = (x[i] + dx, y[i] + dy);
-            (x[i], y[i]) = (px, py);
-            angle[i] += dt * w;
-            max2 = max2.max(dx * dx + dy * dy);
-            placed &= (px + py).is_finite();
-            // predict: v*(t + dt) = v(t + dt/2) + (dt/2) a(t), packed with the new position
-            hot[i] = GrainHot::predicted(px, py, [u, v, w], [ax, ay, aw]);
-        },
-    );
-    (max2, placed)
+    let pass = Advance {
+        moving,
+        hot,
+        dt,
+        max2: 0.0,
+        placed: true,
+    };
+    let done = acc.run(h, gravity, pass);
+    (done.max2, done.placed)
+}
+
+/// The pass of [`advance_range`], with the largest squared displacement and the finiteness of the positions
+/// so far.
+struct Advance<'a> {
+    moving: [&'a mut [f64]; 6],
+    hot: &'a mut [GrainHot],
+    dt: f64,
+    max2: f64,
+    placed: bool,
+}
+
+impl GroupPass for Advance<'_> {
+    #[inline(always)]
+    fn group<const N: usize>(&mut self, s: usize, a: [[f64; N]; 3]) {
+        let [x, y, angle, vx, vy, omega] = &mut self.moving;
+        let [x, y, angle, vx, vy, omega] =
+            [x, y, angle, vx, vy, omega].map(|c| group_of_mut::<N>(c, s));
+        let hot = (&mut self.hot[s..s + N]).try_into().expect("a whole group");
+        let (d2, placed) = advance(x, y, angle, vx, vy, omega, hot, a, self.dt);
+        // The largest of the squares in any order (f64::max passes over a NaN either way).
+        self.max2 = d2.iter().fold(self.max2, |m, &d| m.max(d));
+        self.placed &= placed;
+    }
+}
+
+/// Kick, drift, predict and pack one group (`moving`: `[x, y, θ, v_x, v_y, ω]`, `a`: the scaled
+/// accelerations); returns each grain's squared displacement and whether every new x, y is finite. Separate
+/// borrows, as in [`kick`].
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn advance<const N: usize>(
+    x: &mut [f64; N],
+    y: &mut [f64; N],
+    angle: &mut [f64; N],
+    vx: &mut [f64; N],
+    vy: &mut [f64; N],
+    omega: &mut [f64; N],
+    hot: &mut [GrainHot; N],
+    [ax, ay, aw]: [[f64; N]; 3],
+    dt: f64,
+) -> ([f64; N], bool) {
+    let (mut d2, mut finite) = ([0.0; N], [true; N]);
+    for k in 0..N {
+        // half_kick: v(t + dt/2) = v(t) + (dt/2) a(t)
+        vx[k] += ax[k];
+        vy[k] += ay[k];
+        omega[k] += aw[k];
+        // drift: x(t + dt) = x(t) + dt v(t + dt/2), θ += dt ω
+        let (dx, dy) = (dt * vx[k], dt * vy[k]);
+        x[k] += dx;
+        y[k] += dy;
+        angle[k] += dt * omega[k];
+        d2[k] = dx * dx + dy * dy;
+        finite[k] = (x[k] + y[k]).is_finite();
+    }
+    // predict: v*(t + dt) = v(t + dt/2) + (dt/2) a(t), packed with the new position
+    for k in 0..N {
+        hot[k] = GrainHot::predicted(x[k], y[k], [vx[k], vy[k], omega[k]], [ax[k], ay[k], aw[k]]);
+    }
+    (d2, finite.iter().fold(true, |all, &f| all & f))
 }
 
 /// Zeroes the contact forces and torques of every slot.
@@ -453,26 +615,34 @@ mod tests {
         g
     }
 
+    /// (dt/2) (F/m + g) and (dt/2) τ/I of slot `i` (F, τ with the loads), written out.
+    fn accel_of(g: &Grains, i: usize, h: f64, gravity: [f64; 2]) -> [f64; 3] {
+        let l = g.loads.as_ref();
+        let l = l.map_or([0.0; 3], |l| [l.fx[i], l.fy[i], l.torque[i]]);
+        [
+            h * ((g.fx[i] + l[0]) * g.inv_mass[i] + gravity[0]),
+            h * ((g.fy[i] + l[1]) * g.inv_mass[i] + gravity[1]),
+            h * (g.torque[i] + l[2]) * g.inv_inertia[i],
+        ]
+    }
+
+    /// The kick v += (dt/2) a of every free grain as a plain loop.
+    fn kick_one_by_one(g: &mut Grains, dt: f64, gravity: [f64; 2]) {
+        for i in 0..g.n_free {
+            let a = accel_of(g, i, 0.5 * dt, gravity);
+            g.vx[i] += a[0];
+            g.vy[i] += a[1];
+            g.omega[i] += a[2];
+        }
+    }
+
     /// The stages of the module docs as plain loops, one after the other, and the packing: the reference that
     /// the one pass of [`advance_on`] must match bit for bit. Returns the largest squared displacement, the
     /// finiteness of the positions and the packed slots.
     fn stages_one_by_one(g: &mut Grains, dt: f64, gravity: [f64; 2]) -> (f64, bool, Vec<GrainHot>) {
         let (h, n) = (0.5 * dt, g.n_free);
-        let accel = |g: &Grains, i: usize| {
-            let l = g.loads.as_ref();
-            let l = l.map_or([0.0; 3], |l| [l.fx[i], l.fy[i], l.torque[i]]);
-            [
-                h * ((g.fx[i] + l[0]) * g.inv_mass[i] + gravity[0]),
-                h * ((g.fy[i] + l[1]) * g.inv_mass[i] + gravity[1]),
-                h * (g.torque[i] + l[2]) * g.inv_inertia[i],
-            ]
-        };
-        for i in 0..n {
-            let a = accel(g, i);
-            g.vx[i] += a[0];
-            g.vy[i] += a[1];
-            g.omega[i] += a[2];
-        }
+        let accel = |g: &Grains, i: usize| accel_of(g, i, h, gravity);
+        kick_one_by_one(g, dt, gravity);
         let (mut max2, mut placed) = (0.0_f64, true);
         for i in 0..n {
             let (dx, dy) = (dt * g.vx[i], dt * g.vy[i]);
@@ -531,6 +701,15 @@ mod tests {
                 assert_eq!((m.to_bits(), p), (max2.to_bits(), placed));
                 assert_eq!(g.state_hash(), reference.state_hash(), "{pool:?}");
                 assert!(same_bits(packed.slots(), &hot), "{pool:?}");
+                // The last kick, on the new forces of a step.
+                let mut kicked = reference.clone();
+                for s in 0..g.len() {
+                    g.fx[s] = -g.fx[s] * 0.5;
+                    kicked.fx[s] = g.fx[s];
+                }
+                assert!(half_kick_on(&mut g, dt, gravity, pool));
+                kick_one_by_one(&mut kicked, dt, gravity);
+                assert_eq!(g.state_hash(), kicked.state_hash(), "{pool:?}");
             }
             let mut at_rest = grains(loads);
             let (_, _, hot0) = stages_one_by_one(&mut at_rest, 0.0, gravity);
@@ -540,27 +719,28 @@ mod tests {
         }
     }
 
-    /// A non-finite velocity or position in one chunk is reported whatever the split.
+    /// A non-finite velocity or position is reported whatever the split, in a whole group of [`GROUP`] grains
+    /// and among the last grains (900 free: 56 groups and 4 grains one by one).
     #[test]
-    fn a_non_finite_grain_is_caught_in_parallel() {
+    fn a_non_finite_grain_is_caught_in_any_split() {
         let pool = rayon::ThreadPoolBuilder::new()
             .num_threads(2)
             .build()
             .unwrap();
-        let mut g = grains(false);
-        g.fx[517] = f64::INFINITY;
-        assert!(!half_kick_on(&mut g, 1e-3, [0.0, -1.0], Some(&pool)));
-        let mut g = grains(false);
-        g.vx[733] = f64::NAN;
-        assert!(
-            !advance_on(
-                &mut g,
-                1e-3,
-                [0.0, -1.0],
-                &mut Packed::default(),
-                Some(&pool)
-            )
-            .1
-        );
+        assert_eq!(grains(false).n_free % GROUP, 4);
+        for pool in [None, Some(&pool)] {
+            for slot in [517, 733, 898] {
+                let mut g = grains(false);
+                g.fx[slot] = f64::INFINITY;
+                assert!(!half_kick_on(&mut g, 1e-3, [0.0, -1.0], pool));
+                let mut g = grains(false);
+                g.vx[slot] = f64::NAN;
+                let mut packed = Packed::default();
+                assert!(!advance_on(&mut g, 1e-3, [0.0, -1.0], &mut packed, pool).1);
+            }
+            let mut g = grains(false);
+            assert!(half_kick_on(&mut g, 1e-3, [0.0, -1.0], pool));
+            assert!(advance_on(&mut g, 1e-3, [0.0, -1.0], &mut Packed::default(), pool).1);
+        }
     }
 }

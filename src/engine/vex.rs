@@ -1,7 +1,9 @@
-//! The force loops compiled twice: for baseline x86-64 (SSE2) and, chosen once at run time where the
-//! machine has AVX, with `#[target_feature(enable = "avx")]`. The second copy runs the same scalar
-//! operations in VEX encoding, whose three-operand forms drop most of the register copies the two-operand
-//! SSE code needs: the contact kernel is bound by its instruction count (docs/SPEED.md, "Session 10").
+//! The force loops and the integration passes compiled twice: for baseline x86-64 (SSE2) and, chosen once at
+//! run time where the machine has AVX, with `#[target_feature(enable = "avx")]`. The second copy runs the
+//! same operations in VEX encoding, whose three-operand forms drop most of the register copies the
+//! two-operand SSE code needs (the contact kernel is bound by its instruction count, docs/SPEED.md, "Session
+//! 10"), and whose 256-bit registers hold four grains of an integration pass where SSE2 holds two
+//! (`step::GROUP`).
 //! Same bits: no multiply-add is formed (`fma` stays off, and Rust never contracts a product and a sum),
 //! and square root and division are the IEEE ones in both encodings.
 
