@@ -367,13 +367,11 @@ impl<F: Real> VerletList<F> {
         let b = &self.budgets.b[..n];
         // The least room of the grains `s0..s0 + b.len()`.
         let least = |s0: usize, b: &[f64]| {
-            let (x, y, ax, ay) = (&x[s0..], &y[s0..], &ax[s0..], &ay[s0..]);
-            let mut room = f64::INFINITY;
-            for (s, &b) in b.iter().enumerate() {
-                let (dx, dy) = (x[s] - ax[s], y[s] - ay[s]);
-                room = room.min(b - (dx * dx + dy * dy).sqrt());
-            }
-            room
+            let r = s0..s0 + b.len();
+            vex::run(LeastRoom {
+                at: [&x[r.clone()], &y[r.clone()], &ax[r.clone()], &ay[r]],
+                b,
+            })
         };
         let w = &self.budgets;
         // The least room of the watched pairs `k0..k0 + gap.len()`.
@@ -879,6 +877,47 @@ fn refresh_consts<F: Real>(
     }
 }
 
+/// The least room `b − |x − anchor|` of a range of grains (`at`: its `[x, y, anchor_x, anchor_y]`, `b`: its
+/// budgets), for [`VerletList::measure`]: [`ROOM_LANES`] running minima side by side, which the compiler
+/// evaluates several grains per instruction (a square root each), combined at the end. A minimum is the same
+/// whatever the order of its terms (`f64::min` drops a NaN either way), so the lanes change no bit.
+struct LeastRoom<'a> {
+    at: [&'a [f64]; 4],
+    b: &'a [f64],
+}
+
+/// Running minima of [`LeastRoom`]. Bench heap warm-up, callgrind: `measure` 89.4e6 → 61.5e6 instructions over
+/// its 782 calls, the rest being the watched pairs (a gather by slot, left as it was; docs/SPEED.md,
+/// "Session 11").
+const ROOM_LANES: usize = 8;
+
+impl vex::Body for LeastRoom<'_> {
+    type Out = f64;
+
+    #[inline(always)]
+    fn run(self) -> f64 {
+        let [x, y, ax, ay] = self.at;
+        let room = |s: usize| {
+            let (dx, dy) = (x[s] - ax[s], y[s] - ay[s]);
+            self.b[s] - (dx * dx + dy * dy).sqrt()
+        };
+        let n = self.b.len();
+        let whole = n - n % ROOM_LANES;
+        let mut lanes = [f64::INFINITY; ROOM_LANES];
+        for s in (0..whole).step_by(ROOM_LANES) {
+            let (x, y) = (&x[s..s + ROOM_LANES], &y[s..s + ROOM_LANES]);
+            let (ax, ay) = (&ax[s..s + ROOM_LANES], &ay[s..s + ROOM_LANES]);
+            let b = &self.b[s..s + ROOM_LANES];
+            for k in 0..ROOM_LANES {
+                let (dx, dy) = (x[k] - ax[k], y[k] - ay[k]);
+                lanes[k] = lanes[k].min(b[k] - (dx * dx + dy * dy).sqrt());
+            }
+        }
+        let rest = (whole..n).fold(f64::INFINITY, |r, s| r.min(room(s)));
+        lanes.iter().fold(rest, |r, &l| r.min(l))
+    }
+}
+
 /// The serial force loop ([`accumulate`]) as a [`KernelVisitor`]: compiled once per kernel shape, so that a
 /// scene's loop carries no branch on which laws it uses ([`ContactLaws::with_kernel`]).
 struct SerialLoop<'a, F> {
@@ -1275,6 +1314,60 @@ mod adopt_tests {
                     kept += usize::from(was.is_some());
                 }
                 assert!(kept > 10 && kept < new.len(), "{kept} of {}", new.len());
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod room_tests {
+    use rand::{RngExt, SeedableRng};
+    use rand_chacha::ChaCha8Rng;
+
+    use super::{vex, LeastRoom, ROOM_LANES};
+
+    /// The lanes of [`LeastRoom`] give the minimum of the plain loop, bit for bit, for every length around
+    /// whole groups (the last grains taken one by one), with a NaN among the terms (dropped either way) and
+    /// with the least room in a lane or among the last grains.
+    #[test]
+    fn the_least_room_is_the_plain_minimum() {
+        let mut rng = ChaCha8Rng::seed_from_u64(11);
+        for n in [
+            0,
+            1,
+            ROOM_LANES - 1,
+            ROOM_LANES,
+            3 * ROOM_LANES + 5,
+            40 * ROOM_LANES,
+        ] {
+            for (nan, last_least) in [(None, false), (Some(n / 2), false), (None, true)] {
+                let mut col = |scale: f64| -> Vec<f64> {
+                    (0..n)
+                        .map(|_| scale * rng.random_range(-1.0..1.0))
+                        .collect()
+                };
+                let (x, y, ax, ay) = (col(1.0), col(1.0), col(1.0), col(1.0));
+                let mut b: Vec<f64> = col(2.0).iter().map(|v| v.abs()).collect();
+                if let Some(k) = nan.filter(|_| n > 1) {
+                    b[k] = f64::NAN;
+                }
+                if last_least && n > 0 {
+                    b[n - 1] = -10.0;
+                }
+                let plain = (0..n).fold(f64::INFINITY, |r, s| {
+                    let (dx, dy) = (x[s] - ax[s], y[s] - ay[s]);
+                    r.min(b[s] - (dx * dx + dy * dy).sqrt())
+                });
+                let lanes = vex::run(LeastRoom {
+                    at: [&x, &y, &ax, &ay],
+                    b: &b,
+                });
+                assert_eq!(
+                    lanes.to_bits(),
+                    plain.to_bits(),
+                    "n = {n}, NaN at {nan:?}, {last_least}"
+                );
+                assert!(n == 0 || plain.is_finite());
             }
         }
     }
