@@ -206,8 +206,10 @@ impl<'a> Accel<'a> {
 /// in one short loop of fixed length, which the compiler evaluates two (SSE2) or four (AVX) grains per
 /// instruction, every grain's operations and their order unchanged, hence the same bits as grain by grain.
 /// Bench heap, callgrind, per free grain: `advance_on` 67 → 35 instructions, `half_kick_on` 17 → 9 (groups of 4:
-/// 61 and 13, spilling less but paying each group's index checks more often; 32: 37 and 9; docs/SPEED.md,
-/// "Session 11").
+/// 61 and 13, spilling less but paying each group's index checks more often; 32: 37 and 9). In time (blocks
+/// alternating with the grain-by-grain code in one run): the integration stage 0.61× at 10⁵ grains, where
+/// the passes stream from memory, 0.89× on a clogged L = 100 discharge, 0.96× on the bench heap, whose
+/// grains stay in cache and whose stores bound the pass (docs/SPEED.md, "Session 11").
 const GROUP: usize = 16;
 
 /// The `N` entries of `c` from `s`, as an array (the group's loops then check no index).
