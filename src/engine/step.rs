@@ -202,12 +202,12 @@ impl<'a> Accel<'a> {
     }
 }
 
-/// Grains per group of the integration passes ([`GroupPass`]): each step of a pass runs over a group's grains
-/// in one short loop of fixed length, which the compiler evaluates two (SSE2) or four (AVX) grains per
+/// Grains per group of the integration passes ([`GroupPass`]): each stage of a pass runs over a group's
+/// grains in one short loop of fixed length, which the compiler evaluates two (SSE2) or four (AVX) grains per
 /// instruction, every grain's operations and their order unchanged, hence the same bits as grain by grain.
 /// Bench heap, callgrind, per free grain: `advance_on` 67 → 35 instructions, `half_kick_on` 17 → 9 (groups of 4:
-/// 61 and 13, spilling less but paying each group's index checks more often; 32: 37 and 9). In time (blocks
-/// alternating with the grain-by-grain code in one run): the integration stage 0.61× at 10⁵ grains, where
+/// 61 and 13, every group paying its index checks; 8: 50 and 9; 32: 37 and 9). In time (blocks alternating
+/// with the code before, grain by grain, in one run): the integration stage 0.61× at 10⁵ grains, where
 /// the passes stream from memory, 0.89× on a clogged L = 100 discharge, 0.96× on the bench heap, whose
 /// grains stay in cache and whose stores bound the pass (docs/SPEED.md, "Session 11").
 const GROUP: usize = 16;
@@ -277,8 +277,9 @@ impl GroupPass for Kick<'_> {
     }
 }
 
-/// v += a for one group (`v`: `[v_x, v_y, ω]`); whether every new v and ω is finite. The columns come as
-/// separate borrows so that the compiler knows they do not overlap (and can evaluate several grains at once).
+/// v += a for one group (`a`: the scaled accelerations); whether every new v and ω is finite. The columns
+/// come as separate borrows so that the compiler knows they do not overlap (and can evaluate several grains
+/// at once).
 #[inline(always)]
 fn kick<const N: usize>(
     vx: &mut [f64; N],
@@ -546,9 +547,8 @@ impl GroupPass for Advance<'_> {
     }
 }
 
-/// Kick, drift, predict and pack one group (`moving`: `[x, y, θ, v_x, v_y, ω]`, `a`: the scaled
-/// accelerations); returns each grain's squared displacement and whether every new x, y is finite. Separate
-/// borrows, as in [`kick`].
+/// Kick, drift, predict and pack one group (`a`: the scaled accelerations); returns each grain's squared
+/// displacement and whether every new x, y is finite. Separate borrows, as in [`kick`].
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
 fn advance<const N: usize>(

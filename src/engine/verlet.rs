@@ -897,9 +897,10 @@ impl vex::Body for LeastRoom<'_> {
     #[inline(always)]
     fn run(self) -> f64 {
         let [x, y, ax, ay] = self.at;
-        let room = |s: usize| {
-            let (dx, dy) = (x[s] - ax[s], y[s] - ay[s]);
-            self.b[s] - (dx * dx + dy * dy).sqrt()
+        // The room of one grain: its budget less its displacement since the rebuild.
+        let room = |x: f64, y: f64, ax: f64, ay: f64, b: f64| {
+            let (dx, dy) = (x - ax, y - ay);
+            b - (dx * dx + dy * dy).sqrt()
         };
         let n = self.b.len();
         let whole = n - n % ROOM_LANES;
@@ -909,11 +910,12 @@ impl vex::Body for LeastRoom<'_> {
             let (ax, ay) = (&ax[s..s + ROOM_LANES], &ay[s..s + ROOM_LANES]);
             let b = &self.b[s..s + ROOM_LANES];
             for k in 0..ROOM_LANES {
-                let (dx, dy) = (x[k] - ax[k], y[k] - ay[k]);
-                lanes[k] = lanes[k].min(b[k] - (dx * dx + dy * dy).sqrt());
+                lanes[k] = lanes[k].min(room(x[k], y[k], ax[k], ay[k], b[k]));
             }
         }
-        let rest = (whole..n).fold(f64::INFINITY, |r, s| r.min(room(s)));
+        let rest = (whole..n).fold(f64::INFINITY, |r, s| {
+            r.min(room(x[s], y[s], ax[s], ay[s], self.b[s]))
+        });
         lanes.iter().fold(rest, |r, &l| r.min(l))
     }
 }
