@@ -214,13 +214,13 @@ const GROUP: usize = 16;
 
 /// The `N` entries of `c` from `s`, as an array (the group's loops then check no index).
 #[inline(always)]
-fn group_of<const N: usize>(c: &[f64], s: usize) -> &[f64; N] {
+fn group_of<T, const N: usize>(c: &[T], s: usize) -> &[T; N] {
     c[s..s + N].try_into().expect("a whole group")
 }
 
 /// [`group_of`], writable.
 #[inline(always)]
-fn group_of_mut<const N: usize>(c: &mut [f64], s: usize) -> &mut [f64; N] {
+fn group_of_mut<T, const N: usize>(c: &mut [T], s: usize) -> &mut [T; N] {
     (&mut c[s..s + N]).try_into().expect("a whole group")
 }
 
@@ -272,7 +272,7 @@ impl GroupPass for Kick<'_> {
     #[inline(always)]
     fn group<const N: usize>(&mut self, s: usize, a: [[f64; N]; 3]) {
         let [vx, vy, omega] = &mut self.v;
-        let [vx, vy, omega] = [vx, vy, omega].map(|c| group_of_mut::<N>(c, s));
+        let [vx, vy, omega] = [vx, vy, omega].map(|c| group_of_mut::<_, N>(c, s));
         self.moved &= kick(vx, vy, omega, a);
     }
 }
@@ -311,7 +311,7 @@ pub fn half_kick_on(
     let (h, n) = (0.5 * dt, g.n_free);
     let pool = usable(pool, n);
     let (acc, [_, _, _, vx, vy, omega]) = split(g);
-    let kick = |acc: Accel, vx: &mut [f64], vy: &mut [f64], omega: &mut [f64]| {
+    let kick_range = |acc: Accel, vx: &mut [f64], vy: &mut [f64], omega: &mut [f64]| {
         let pass = Kick {
             v: [vx, vy, omega],
             moved: true,
@@ -319,13 +319,15 @@ pub fn half_kick_on(
         acc.run(h, gravity, pass).moved
     };
     match pool {
-        None => kick(acc, vx, vy, omega),
+        None => kick_range(acc, vx, vy, omega),
         Some(pool) => pool.install(|| {
             vx.par_chunks_mut(CHUNK)
                 .zip(vy.par_chunks_mut(CHUNK))
                 .zip(omega.par_chunks_mut(CHUNK))
                 .enumerate()
-                .map(|(c, ((vx, vy), omega))| kick(acc.range(c * CHUNK, vx.len()), vx, vy, omega))
+                .map(|(c, ((vx, vy), omega))| {
+                    kick_range(acc.range(c * CHUNK, vx.len()), vx, vy, omega)
+                })
                 .reduce(|| true, |a, b| a && b)
         }),
     }
@@ -400,8 +402,8 @@ struct Pack<'a> {
 impl GroupPass for Pack<'_> {
     #[inline(always)]
     fn group<const N: usize>(&mut self, s: usize, [ax, ay, aw]: [[f64; N]; 3]) {
-        let [x, y, vx, vy, omega] = self.at.map(|c| group_of::<N>(c, s));
-        let hot = &mut self.hot[s..s + N];
+        let [x, y, vx, vy, omega] = self.at.map(|c| group_of::<_, N>(c, s));
+        let hot = group_of_mut::<_, N>(self.hot, s);
         for k in 0..N {
             hot[k] =
                 GrainHot::predicted(x[k], y[k], [vx[k], vy[k], omega[k]], [ax[k], ay[k], aw[k]]);
@@ -538,8 +540,8 @@ impl GroupPass for Advance<'_> {
     fn group<const N: usize>(&mut self, s: usize, a: [[f64; N]; 3]) {
         let [x, y, angle, vx, vy, omega] = &mut self.moving;
         let [x, y, angle, vx, vy, omega] =
-            [x, y, angle, vx, vy, omega].map(|c| group_of_mut::<N>(c, s));
-        let hot = (&mut self.hot[s..s + N]).try_into().expect("a whole group");
+            [x, y, angle, vx, vy, omega].map(|c| group_of_mut::<_, N>(c, s));
+        let hot = group_of_mut::<_, N>(self.hot, s);
         let (d2, placed) = advance(x, y, angle, vx, vy, omega, hot, a, self.dt);
         // The largest of the squares in any order (f64::max passes over a NaN either way).
         self.max2 = d2.iter().fold(self.max2, |m, &d| m.max(d));
