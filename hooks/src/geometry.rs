@@ -17,25 +17,46 @@ pub struct ContactGeometry<F> {
     pub r_j: F,
 }
 
+/// Whether disks of radii `r_i`, `r_j` whose centres are `√d2` apart overlap (and are not at one point,
+/// where the normal is undefined). A NaN distance counts as touching, so that the NaN reaches the forces
+/// and the step's finiteness check.
+#[inline(always)]
+fn touches<F: Real>(d2: F, r_i: F, r_j: F) -> bool {
+    let reach = r_i + r_j;
+    !(d2 >= reach * reach || d2 <= F::zero())
+}
+
 impl<F: Real> ContactGeometry<F> {
     /// The geometry of disks at `x_i` and `x_j` with radii `r_i`, `r_j`, or `None` when they do not overlap.
     /// `dx = x_j − x_i` is passed in so that callers can use periodic images or a precomputed difference.
     #[inline(always)]
     pub fn from_separation(dx: [F; 2], r_i: F, r_j: F) -> Option<Self> {
-        let reach = r_i + r_j;
         let d2 = dx[0] * dx[0] + dx[1] * dx[1];
-        if d2 >= reach * reach || d2 <= F::zero() {
+        if !touches(d2, r_i, r_j) {
             return None;
         }
         let distance = d2.sqrt();
-        let inv = distance.recip();
-        Some(Self {
+        Some(Self::at(dx, distance, distance.recip(), r_i, r_j))
+    }
+
+    /// [`Self::from_separation`] with `d2 = dx·dx`, the distance `√d2` and its reciprocal formed by the
+    /// caller (a force loop forms them for several pairs at once, in the vector unit): the same values bit
+    /// for bit, since square root and division are the exactly rounded IEEE operations in either unit.
+    #[inline(always)]
+    pub fn from_distance(dx: [F; 2], d2: F, distance: F, inv: F, r_i: F, r_j: F) -> Option<Self> {
+        touches(d2, r_i, r_j).then(|| Self::at(dx, distance, inv, r_i, r_j))
+    }
+
+    /// The geometry of touching disks at separation `dx`, distance D and 1/D.
+    #[inline(always)]
+    fn at(dx: [F; 2], distance: F, inv: F, r_i: F, r_j: F) -> Self {
+        Self {
             n: [dx[0] * inv, dx[1] * inv],
             distance,
-            overlap: reach - distance,
+            overlap: r_i + r_j - distance,
             r_i,
             r_j,
-        })
+        }
     }
 
     /// Tangent t: the normal rotated by +90°.
@@ -79,6 +100,36 @@ mod tests {
             approx
         );
         assert!((g.overlap - delta).abs() < 1e-15);
+    }
+
+    /// The geometry from a distance formed outside is the one formed inside, and the same pairs touch: apart,
+    /// overlapping, at one point, and NaN (which counts as touching, so that it reaches the forces).
+    #[test]
+    fn the_geometry_of_a_given_distance_is_the_geometry() {
+        for dx in [
+            [0.3_f64, 0.7],
+            [0.9, 0.05],
+            [-0.61, 0.2],
+            [1.2, 0.0],
+            [0.0, 0.0],
+            [f64::NAN, 0.1],
+        ] {
+            let d2 = dx[0] * dx[0] + dx[1] * dx[1];
+            let distance = d2.sqrt();
+            let given = ContactGeometry::from_distance(dx, d2, distance, 1.0 / distance, 0.5, 0.45);
+            let own = ContactGeometry::from_separation(dx, 0.5, 0.45);
+            assert_eq!(given.is_some(), own.is_some(), "{dx:?}");
+            assert_eq!(
+                given.is_some(),
+                dx != [1.2, 0.0] && dx != [0.0, 0.0],
+                "{dx:?}"
+            );
+            if dx[0].is_nan() {
+                assert!(given.unwrap().overlap.is_nan() && own.unwrap().overlap.is_nan());
+            } else {
+                assert_eq!(given, own, "{dx:?}");
+            }
+        }
     }
 
     #[test]

@@ -256,27 +256,6 @@ impl BlockStats {
     }
 }
 
-/// One pair as the serial loop treats it: a fresh history (the pair did not touch, `t` false) is zeroed, the
-/// kernel runs, the flag follows.
-#[inline(always)]
-fn evaluate_pair<F: Real, K: PairKernel<F>>(
-    a: &GrainHot,
-    b: &GrainHot,
-    c: &PairConst<F>,
-    laws: &K,
-    t: &mut bool,
-    h: &mut [F],
-    dt: F,
-) -> Option<PairForce> {
-    let fresh = !*t;
-    if fresh {
-        h.fill(F::zero());
-    }
-    let p = pair::evaluate(a, b, c, laws, h, fresh, dt);
-    *t = p.is_some();
-    p
-}
-
 /// One thread's share of the cross pairs in step 1: their list indices (ascending, from `p0` on) and the
 /// flags and histories of the list range `p0..` that holds them.
 struct CrossShare<'a, F> {
@@ -327,9 +306,9 @@ impl<F: Real, K: PairKernel<F>, const S: usize> vex::Body for CrossTask<'_, F, K
         let stride = stride_of::<S>(stride);
         for (o, &k) in out.iter_mut().zip(pairs) {
             let (k, l) = (k as usize, k as usize - p0);
-            let (a, b) = (&hot[i[k] as usize], &hot[j[k] as usize]);
+            let ab = (i[k] as usize, j[k] as usize);
             let h = &mut history[l * stride..(l + 1) * stride];
-            *o = evaluate_pair(a, b, &consts[k], laws, &mut touching[l], h, dt);
+            *o = pair::evaluate_pair(hot, ab, &consts[k], laws, &mut touching[l], h, dt);
         }
     }
 }
@@ -420,15 +399,20 @@ impl<F: Real, K: PairKernel<F>, const S: usize> vex::Body for BlockTask<'_, F, K
         };
         // The runs end at each cross pair and at the block's end.
         let ends = cross_at.iter().map(|&k| k as usize - p0).chain([i.len()]);
-        // The prefetch runs over the whole block, across the runs.
-        let mut next = pair::ahead(j);
         let mut from = 0;
         for (at, kept) in ends.zip(cross.iter().map(Some).chain([None])) {
             let (t, t_rest) = std::mem::take(&mut touching).split_at_mut(at - from);
             let (h, h_rest) = std::mem::take(&mut history).split_at_mut((at - from) * stride);
-            let members = (&i[from..at], &j[from..at], &consts[from..at]);
-            run.local(members, t, h, &mut next, hot, laws, dt, stride);
-            next.next();
+            let stretch = pair::Stretch {
+                i: &i[from..at],
+                j: &j[from..at],
+                consts: &consts[from..at],
+                touching: t,
+                history: h,
+            };
+            // The prefetch looks past the run, across the cross pairs, to the block's end.
+            let ahead = j.get(from + pair::PREFETCH_AHEAD..).unwrap_or_default();
+            pair::walk(stretch, ahead, hot, laws, dt, stride, &mut run);
             if let Some(Some(p)) = kept {
                 run.cross(i[at], j[at], p, consts[at].r_min);
             }
@@ -451,63 +435,18 @@ struct BlockRun<'a, 'b> {
     part: &'b mut BlockStats,
 }
 
-impl BlockRun<'_, '_> {
-    /// A run of pairs with no cross pair among them, in list order: each evaluated; a local pair added to both
-    /// grains, a pair with a fixed grain added to `i` and recorded for the fixed slot.
+impl<F> pair::Touched<F> for BlockRun<'_, '_> {
+    /// The touching pair `a < b` of the block, not a cross pair: added to both grains, or to `a` and
+    /// recorded for the fixed slot `b`.
     #[inline(always)]
-    #[allow(clippy::too_many_arguments)]
-    fn local<F: Real, K: PairKernel<F>>(
-        &mut self,
-        (i, j, consts): (&[u32], &[u32], &[PairConst<F>]),
-        touching: &mut [bool],
-        history: &mut [F],
-        next: &mut impl Iterator<Item = u32>,
-        hot: &[GrainHot],
-        laws: &K,
-        dt: F,
-        stride: usize,
-    ) {
-        let members = i.iter().zip(j).zip(consts).zip(touching.iter_mut());
-        match stride {
-            0 => {
-                for ((((&pi, &pj), c), t), next) in members.zip(next) {
-                    pair::prefetch(hot, next);
-                    if let Some(p) = evaluate_pair(
-                        &hot[pi as usize],
-                        &hot[pj as usize],
-                        c,
-                        laws,
-                        t,
-                        &mut [],
-                        dt,
-                    ) {
-                        self.add(pi, pj, &p, c.r_min);
-                    }
-                }
-            }
-            stride => {
-                let members = members.zip(history.chunks_exact_mut(stride));
-                for (((((&pi, &pj), c), t), h), next) in members.zip(next) {
-                    pair::prefetch(hot, next);
-                    if let Some(p) =
-                        evaluate_pair(&hot[pi as usize], &hot[pj as usize], c, laws, t, h, dt)
-                    {
-                        self.add(pi, pj, &p, c.r_min);
-                    }
-                }
-            }
-        }
-    }
-
-    /// The touching pair `pi < pj` of the block, not a cross pair: added to both grains, or to `pi` and
-    /// recorded for the fixed slot `pj`.
-    #[inline(always)]
-    fn add(&mut self, pi: u32, pj: u32, p: &PairForce, r_min: f64) {
-        let (a, b, s0) = (pi as usize, pj as usize, self.s0);
+    fn add(&mut self, a: usize, b: usize, p: &PairForce, c: &PairConst<F>) {
+        let (s0, r_min) = (self.s0, c.r_min);
         self.on_i(a, p);
         let fixed = b >= self.n_free;
         if fixed {
-            self.part.on_fixed.push((pj, [p.fx, p.fy, p.torque_j]));
+            self.part
+                .on_fixed
+                .push((b as u32, [p.fx, p.fy, p.torque_j]));
         } else {
             self.fx[b - s0] += p.fx;
             self.fy[b - s0] += p.fy;
@@ -515,7 +454,9 @@ impl BlockRun<'_, '_> {
         }
         self.part.count(a, b, p, r_min, fixed);
     }
+}
 
+impl BlockRun<'_, '_> {
     /// A touching cross pair's kept result, added to its `i`; its `j` is a free grain of a later block.
     #[inline(always)]
     fn cross(&mut self, pi: u32, pj: u32, p: &PairForce, r_min: f64) {

@@ -7,8 +7,8 @@
 //!   its body/collider sets holding the grains; its solver never acts on them;
 //! - [`native::NativeEngine`]: a hand-rolled cell list over the same arrays.
 //!
-//! *forces* is [`pair::evaluate`] and [`pair::apply`] over the pairs in canonical order (ascending slot pairs), so that the two
-//! engines, and one engine before and after a checkpoint, add the same numbers in the same order.
+//! *forces* is `pair::walk` and [`pair::ForceSink::apply`] over the pairs in canonical order (ascending slot
+//! pairs), so that the two engines, and one engine before and after a checkpoint, add the same numbers in the same order.
 
 mod blocks;
 pub mod native;

@@ -13,8 +13,8 @@ use super::{ContactStats, CAP_MARGIN};
 use crate::state::{GrainId, Grains};
 
 /// What one touching pair contributes: the force on `j` (minus that on `i`), both torques, and what the
-/// statistics need. Computed by [`evaluate`] from the grains alone, so that pairs can be evaluated in parallel
-/// and [`apply`]ed in pair order.
+/// statistics need. Computed by [`respond`] from the grains alone, so that pairs can be evaluated in parallel
+/// and [`ForceSink::apply`]ed in pair order.
 #[derive(Clone, Copy, Debug, Default)]
 pub struct PairForce {
     /// Force on `j`, x.
@@ -83,14 +83,6 @@ impl GrainHot {
 /// nothing), 10⁴ grains −1 %, the bench heap (2698 grains, in cache) +2 %, within the noise.
 pub(crate) const PREFETCH_AHEAD: usize = 16;
 
-/// The `j` of the pair [`PREFETCH_AHEAD`] places after each pair of `j` (slot 0 past the end), to zip with
-/// the pairs for [`prefetch`].
-#[inline(always)]
-pub(crate) fn ahead(j: &[u32]) -> impl Iterator<Item = u32> + '_ {
-    let later = j.get(PREFETCH_AHEAD..).unwrap_or(&[]);
-    later.iter().copied().chain(std::iter::repeat(0))
-}
-
 /// Asks the cache for the packed grain `slot` ahead of its use: a hint, which changes no result (a no-op
 /// off x86-64).
 #[inline(always)]
@@ -138,21 +130,22 @@ impl<F: Real> PairConst<F> {
     }
 }
 
-/// Evaluates the pair `i < j` from its packed grains `a` (slot `i`) and `b` (slot `j`) and its constants:
-/// `None` if it does not touch (then `history` is left alone, the caller drops it). `fresh` says the history
-/// was just created (zero). Geometry is formed in f64, then rounded to `F`.
+/// Evaluates the touching pair `i < j` from its packed grains `a` (slot `i`) and `b` (slot `j`), its
+/// constants and its geometry `geom` (formed in f64, then rounded to `F`, by the force loop):
+/// relative motion, the kernel, and what the statistics need. `fresh` says the history was just created
+/// (zero).
 #[inline(always)]
-pub fn evaluate<F: Real, K: PairKernel<F>>(
+#[allow(clippy::too_many_arguments)]
+pub fn respond<F: Real, K: PairKernel<F>>(
     a: &GrainHot,
     b: &GrainHot,
     c: &PairConst<F>,
+    geom: &ContactGeometry<F>,
     laws: &K,
     history: &mut [F],
     fresh: bool,
     dt: F,
-) -> Option<PairForce> {
-    let dx = [F::of(b.x - a.x), F::of(b.y - a.y)];
-    let geom = ContactGeometry::from_separation(dx, c.r_i, c.r_j)?;
+) -> PairForce {
     let kin = Kinematics {
         half: RelativeMotion {
             dv: [F::of(b.vx - a.vx), F::of(b.vy - a.vy)],
@@ -166,7 +159,7 @@ pub fn evaluate<F: Real, K: PairKernel<F>>(
         },
     };
     let r = laws.evaluate(
-        &geom,
+        geom,
         c.gamma_n,
         &kin,
         history,
@@ -176,7 +169,7 @@ pub fn evaluate<F: Real, K: PairKernel<F>>(
     let near = |value: F, cap: F| {
         cap > F::zero() && value.abs().to_f64() >= (1.0 - CAP_MARGIN) * cap.to_f64()
     };
-    Some(PairForce {
+    PairForce {
         fx: r.force_on_j[0].to_f64(),
         fy: r.force_on_j[1].to_f64(),
         torque_i: r.torque_i.to_f64(),
@@ -184,7 +177,61 @@ pub fn evaluate<F: Real, K: PairKernel<F>>(
         overlap: geom.overlap.to_f64(),
         sliding: near(r.f_t, r.friction_cap),
         rolling_at_cap: near(r.rolling_moment, r.rolling_cap),
-    })
+    }
+}
+
+/// Pairs whose distances the force loops form together ([`Separations`]). Force stage against the loop
+/// that took pairs one at a time, in-process paired blocks (docs/SPEED.md, "Session 12"): 4 lanes 1.06,
+/// 8 0.86, 16 0.82, 32 0.90 on the bench heap.
+pub(crate) const LANES: usize = 16;
+
+/// The separations of [`LANES`] consecutive pairs, formed before any of their kernels runs: the
+/// differences and squared lengths one pair at a time (each reads its own two grains), then the distances
+/// and their reciprocals in one loop over the lanes, which the compiler turns into vector square roots and
+/// divisions. A kernel's square root and the division that depends on it are the longest chain of its
+/// arithmetic (docs/SPEED.md, "Session 9"); formed here, they run several pairs to an instruction and no
+/// kernel waits on its own. The values are those the kernel would form (IEEE square root and division are
+/// exactly rounded in either unit), so the same bits ([`ContactGeometry::from_distance`]).
+struct Separations<F> {
+    dx: [[F; 2]; LANES],
+    d2: [F; LANES],
+    distance: [F; LANES],
+    inv: [F; LANES],
+}
+
+impl<F: Real> Separations<F> {
+    /// The separations of the pairs `(i[k], j[k])`, `j` minus `i`.
+    #[inline(always)]
+    fn of(hot: &[GrainHot], i: &[u32; LANES], j: &[u32; LANES]) -> Self {
+        let mut dx = [[F::zero(); 2]; LANES];
+        let mut d2 = [F::zero(); LANES];
+        for k in 0..LANES {
+            let (a, b) = (&hot[i[k] as usize], &hot[j[k] as usize]);
+            dx[k] = [F::of(b.x - a.x), F::of(b.y - a.y)];
+            d2[k] = dx[k][0] * dx[k][0] + dx[k][1] * dx[k][1];
+        }
+        let distance = d2.map(F::sqrt);
+        let inv = distance.map(F::recip);
+        Self {
+            dx,
+            d2,
+            distance,
+            inv,
+        }
+    }
+
+    /// The geometry of pair `k` with constants `c`, `None` if it does not touch.
+    #[inline(always)]
+    fn geometry(&self, k: usize, c: &PairConst<F>) -> Option<ContactGeometry<F>> {
+        ContactGeometry::from_distance(
+            self.dx[k],
+            self.d2[k],
+            self.distance[k],
+            self.inv[k],
+            c.r_i,
+            c.r_j,
+        )
+    }
 }
 
 /// Where the force loop adds pair results: the grains' force and torque columns (cleared first by the caller),
@@ -264,5 +311,323 @@ impl<'a> ForceSink<'a> {
             stats.force_on_fixed[1] -= p.fy;
         }
         self.deepest(i, j, overlap, r_min, stats);
+    }
+}
+
+/// A stretch of a pair list in list order, as a force loop walks it: the members, constants, flags and
+/// histories (`stride` values a pair) of each pair.
+pub(crate) struct Stretch<'a, F> {
+    /// Lower members.
+    pub(crate) i: &'a [u32],
+    /// Higher members.
+    pub(crate) j: &'a [u32],
+    /// The pairs' constants.
+    pub(crate) consts: &'a [PairConst<F>],
+    /// The pairs' touching flags.
+    pub(crate) touching: &'a mut [bool],
+    /// The pairs' histories.
+    pub(crate) history: &'a mut [F],
+}
+
+/// One pair as every force loop treats it: a fresh history (the pair did not touch, `t` false) is zeroed,
+/// the kernel runs on the geometry `geom` forms (`None`: it does not touch) and `touched` gets its result,
+/// the flag follows. Zeroing when a pair starts touching rather than when a contact ends measured a few
+/// percent faster.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn step_pair<F: Real, K: PairKernel<F>>(
+    hot: &[GrainHot],
+    (a, b): (usize, usize),
+    c: &PairConst<F>,
+    geom: impl FnOnce() -> Option<ContactGeometry<F>>,
+    laws: &K,
+    t: &mut bool,
+    h: &mut [F],
+    dt: F,
+    touched: &mut impl Touched<F>,
+) {
+    let fresh = !*t;
+    if fresh {
+        h.fill(F::zero());
+    }
+    // The geometry after the zeroing: formed first, it measured 5 % slower (docs/SPEED.md, "Session 12").
+    *t = match geom() {
+        Some(geom) => {
+            let p = respond(&hot[a], &hot[b], c, &geom, laws, h, fresh, dt);
+            touched.add(a, b, &p, c);
+            true
+        }
+        None => false,
+    };
+}
+
+/// [`step_pair`] forming its own geometry, for a loop that takes pairs one at a time: the result, `None`
+/// if the pair does not touch.
+#[inline(always)]
+pub(crate) fn evaluate_pair<F: Real, K: PairKernel<F>>(
+    hot: &[GrainHot],
+    (a, b): (usize, usize),
+    c: &PairConst<F>,
+    laws: &K,
+    t: &mut bool,
+    h: &mut [F],
+    dt: F,
+) -> Option<PairForce> {
+    let mut out = Kept(None);
+    let geom = || geometry(hot, (a, b), c);
+    step_pair(hot, (a, b), c, geom, laws, t, h, dt, &mut out);
+    out.0
+}
+
+/// Where a force loop puts each touching pair's result ([`walk`]).
+pub(crate) trait Touched<F> {
+    /// The touching pair of slots `i < j`, its result `p` and constants `c`.
+    fn add(&mut self, i: usize, j: usize, p: &PairForce, c: &PairConst<F>);
+}
+
+/// A pair's result kept as it is.
+struct Kept(Option<PairForce>);
+
+impl<F, T: Touched<F>> Touched<F> for &mut T {
+    #[inline(always)]
+    fn add(&mut self, i: usize, j: usize, p: &PairForce, c: &PairConst<F>) {
+        (**self).add(i, j, p, c)
+    }
+}
+
+impl<F> Touched<F> for Kept {
+    #[inline(always)]
+    fn add(&mut self, _: usize, _: usize, p: &PairForce, _: &PairConst<F>) {
+        self.0 = Some(*p);
+    }
+}
+
+/// The geometry of the pair of slots `(a, b)`, `None` if it does not touch.
+#[inline(always)]
+fn geometry<F: Real>(
+    hot: &[GrainHot],
+    (a, b): (usize, usize),
+    c: &PairConst<F>,
+) -> Option<ContactGeometry<F>> {
+    let (a, b) = (&hot[a], &hot[b]);
+    let dx = [F::of(b.x - a.x), F::of(b.y - a.y)];
+    ContactGeometry::from_separation(dx, c.r_i, c.r_j)
+}
+
+/// Walks `pairs` in list order, [`LANES`] at a time: the lanes' separations first ([`Separations`]), then
+/// each pair's kernel; `touched` gets every touching pair, in list order. The
+/// last `len mod LANES` pairs are taken one by one. `ahead` holds the `j` of the pairs [`PREFETCH_AHEAD`]
+/// on (it may run past the stretch, or end early): each group of lanes asks for the grains of the group
+/// that many pairs later.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn walk<F: Real, K: PairKernel<F>>(
+    pairs: Stretch<'_, F>,
+    ahead: &[u32],
+    hot: &[GrainHot],
+    laws: &K,
+    dt: F,
+    stride: usize,
+    mut touched: impl Touched<F>,
+) {
+    let Stretch {
+        i,
+        j,
+        consts,
+        touching,
+        history,
+    } = pairs;
+    let whole = i.len() / LANES * LANES;
+    let (i0, i1) = i.split_at(whole);
+    let (j0, j1) = j.split_at(whole);
+    let (c0, c1) = consts.split_at(whole);
+    let (t0, t1) = touching.split_at_mut(whole);
+    let later = ahead
+        .chunks_exact(LANES)
+        .map(Some)
+        .chain(std::iter::repeat(None));
+    let (mut h0, h1) = history.split_at_mut(whole * stride);
+    let lanes = i0
+        .chunks_exact(LANES)
+        .zip(j0.chunks_exact(LANES))
+        .zip(c0.chunks_exact(LANES))
+        .zip(t0.chunks_exact_mut(LANES));
+    for ((((il, jl), cl), tl), next) in lanes.zip(later) {
+        for &slot in next.into_iter().flatten() {
+            prefetch(hot, slot);
+        }
+        let (il, jl): (&[u32; LANES], &[u32; LANES]) =
+            (il.try_into().unwrap(), jl.try_into().unwrap());
+        let sep = Separations::of(hot, il, jl);
+        // The lanes' histories split off by slicing rather than in chunks, which a stride of 0 (a
+        // frictionless law set) would not allow; with the stride a constant the checks fold away.
+        let (hl, rest) = std::mem::take(&mut h0).split_at_mut(LANES * stride);
+        h0 = rest;
+        for (k, (t, c)) in tl.iter_mut().zip(cl).enumerate() {
+            let ab = (il[k] as usize, jl[k] as usize);
+            let h = &mut hl[k * stride..(k + 1) * stride];
+            let geom = || sep.geometry(k, c);
+            step_pair(hot, ab, c, geom, laws, t, h, dt, &mut touched);
+        }
+    }
+    let last = i1.iter().zip(j1).zip(c1).zip(t1);
+    for (k, (((&a, &b), c), t)) in last.enumerate() {
+        let ab = (a as usize, b as usize);
+        let h = &mut h1[k * stride..(k + 1) * stride];
+        let geom = || geometry(hot, ab, c);
+        step_pair(hot, ab, c, geom, laws, t, h, dt, &mut touched);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use rand::{RngExt, SeedableRng};
+    use rand_chacha::ChaCha8Rng;
+
+    use granpile_hooks::rolling::RollingConfig;
+    use granpile_hooks::tangential::TangentialConfig;
+    use granpile_hooks::LawConfig;
+
+    use super::*;
+
+    /// The bits of a value, every NaN counted as one (a NaN's payload is not a result).
+    fn bit(v: f64) -> u64 {
+        if v.is_nan() {
+            u64::MAX
+        } else {
+            v.to_bits()
+        }
+    }
+
+    /// The bits of what a touching pair gives.
+    fn bits(i: usize, j: usize, p: &PairForce) -> (usize, usize, [u64; 5], bool, bool) {
+        let values = [p.fx, p.fy, p.torque_i, p.torque_j, p.overlap].map(bit);
+        (i, j, values, p.sliding, p.rolling_at_cap)
+    }
+
+    /// Every touching pair's result, in the order the loop gives them.
+    #[derive(Default)]
+    struct Record(Vec<(usize, usize, [u64; 5], bool, bool)>);
+
+    impl Touched<f64> for Record {
+        fn add(&mut self, i: usize, j: usize, p: &PairForce, _: &PairConst<f64>) {
+            self.0.push(bits(i, j, p));
+        }
+    }
+
+    /// [`walk`] is the plain loop over the pairs, one at a time with the scalar geometry, bit for bit: the
+    /// results and their order, the flags and the histories, for stretches shorter than the lanes, of
+    /// whole groups of lanes and with the last pairs left over, strides 0, 1 and 2, fresh and continuing
+    /// contacts, pairs that do not touch, two grains at one point and a NaN grain.
+    #[test]
+    fn the_walk_by_lanes_is_the_plain_loop() {
+        let mut rng = ChaCha8Rng::seed_from_u64(12);
+        let rolling = LawConfig {
+            rolling: RollingConfig::fixed(0.05, 0.0),
+            ..Default::default()
+        };
+        let frictionless = LawConfig {
+            tangential: TangentialConfig::None,
+            ..Default::default()
+        };
+        let sets = [frictionless, LawConfig::default(), rolling];
+        let n = 40;
+        let (mut touching_seen, mut fresh_seen) = (0, 0);
+        for (stride, cfg) in sets.iter().enumerate() {
+            let laws = ContactLaws::compile(cfg).unwrap();
+            assert_eq!(laws.history_len(), stride);
+            for len in [
+                0,
+                1,
+                LANES - 1,
+                LANES,
+                LANES + 1,
+                2 * LANES,
+                3 * LANES + 5,
+                150,
+            ] {
+                let mut v = || rng.random_range(-1.0..1.0);
+                let mut hot: Vec<GrainHot> = (0..n)
+                    .map(|_| {
+                        GrainHot::predicted(2.0 * v(), 2.0 * v(), [v(), v(), v()], [v(), v(), v()])
+                    })
+                    .collect();
+                hot[7].x = hot[6].x;
+                hot[7].y = hot[6].y;
+                hot[9].y = f64::NAN;
+                let mut i: Vec<u32> = Vec::new();
+                let mut j: Vec<u32> = Vec::new();
+                while i.len() < len {
+                    let a = rng.random_range(0..n as u32 - 1);
+                    i.push(a);
+                    j.push(rng.random_range(a + 1..n as u32));
+                }
+                if len > LANES + 1 {
+                    (i[3], j[3], i[LANES], j[LANES]) = (6, 7, 9, 12);
+                }
+                let consts: Vec<PairConst<f64>> = (0..len)
+                    .map(|_| {
+                        let (r_i, r_j): (f64, f64) =
+                            (rng.random_range(0.4..0.6), rng.random_range(0.4..0.6));
+                        PairConst {
+                            r_i,
+                            r_j,
+                            gamma_n: rng.random_range(0.0..20.0),
+                            r_min: r_i.min(r_j),
+                            touches_fixed: false,
+                        }
+                    })
+                    .collect();
+                let touching: Vec<bool> = (0..len).map(|_| rng.random_bool(0.5)).collect();
+                let history: Vec<f64> = (0..len * stride)
+                    .map(|_| rng.random_range(-1e-3..1e-3))
+                    .collect();
+
+                let (mut t_walk, mut h_walk) = (touching.clone(), history.clone());
+                let mut got = Record::default();
+                let stretch = Stretch {
+                    i: &i,
+                    j: &j,
+                    consts: &consts,
+                    touching: &mut t_walk,
+                    history: &mut h_walk,
+                };
+                let ahead = j.get(PREFETCH_AHEAD..).unwrap_or_default();
+                walk(stretch, ahead, &hot, &laws, 1e-3, stride, &mut got);
+
+                let (mut t_plain, mut h_plain) = (touching.clone(), history.clone());
+                let mut want = Vec::new();
+                for k in 0..len {
+                    let (a, b) = (&hot[i[k] as usize], &hot[j[k] as usize]);
+                    let h = &mut h_plain[k * stride..(k + 1) * stride];
+                    let fresh = !t_plain[k];
+                    if fresh {
+                        h.fill(0.0);
+                    }
+                    let dx = [b.x - a.x, b.y - a.y];
+                    let c = &consts[k];
+                    let geom = ContactGeometry::from_separation(dx, c.r_i, c.r_j);
+                    t_plain[k] = geom.is_some();
+                    if let Some(geom) = geom {
+                        let p = respond(a, b, c, &geom, &laws, h, fresh, 1e-3);
+                        want.push(bits(i[k] as usize, j[k] as usize, &p));
+                        touching_seen += 1;
+                        fresh_seen += usize::from(fresh);
+                    }
+                }
+                assert_eq!(got.0, want, "stride {stride}, {len} pairs");
+                assert_eq!(t_walk, t_plain, "stride {stride}, {len} pairs");
+                let h_bits = |h: &[f64]| h.iter().copied().map(bit).collect::<Vec<_>>();
+                assert_eq!(
+                    h_bits(&h_walk),
+                    h_bits(&h_plain),
+                    "stride {stride}, {len} pairs"
+                );
+            }
+        }
+        assert!(
+            touching_seen > 100 && fresh_seen > 30,
+            "{touching_seen} {fresh_seen}"
+        );
     }
 }

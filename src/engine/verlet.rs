@@ -42,7 +42,7 @@ use granpile_hooks::kernel::{KernelVisitor, PairKernel};
 use granpile_hooks::{ContactLaws, HistoryLayout, Real};
 
 use super::blocks::{accumulate_blocks, Blocks};
-use super::pair::{self, ForceSink, GrainHot, PairConst};
+use super::pair::{self, ForceSink, GrainHot, PairConst, PairForce};
 use super::vex;
 use super::{ContactRecord, ContactStats};
 use crate::engine::step::{self, clear_forces, Packed};
@@ -496,7 +496,7 @@ impl<F: Real> VerletList<F> {
 
     /// Contact forces at the current positions, read from the packed grains ([`Packed`], written by the step's
     /// first half): clears the forces, refreshes the pair constants after a rebuild ([`PairConst`]), then
-    /// [`pair::evaluate`] and [`ForceSink::apply`] over every listed pair in order, advancing histories over
+    /// [`pair::walk`] and [`ForceSink::apply`] over every listed pair in order, advancing histories over
     /// `dt` (0: initial forces, no advance), counting into `stats` (reset first). The list must not be
     /// detached. Inlined into each engine's force stage, where grains, laws, list and statistics are fields of
     /// one struct: as a call of its own the loop measured 2–3% slower.
@@ -1024,9 +1024,8 @@ impl<F: Real> KernelVisitor<F> for BlockLoop<'_, F> {
     }
 }
 
-/// The force loop: [`pair::evaluate`] then [`ForceSink::apply`] over every listed pair in order. A pair that
-/// starts touching is evaluated as fresh, from zero history (zeroing there rather than when a contact ends
-/// measured a few percent faster).
+/// The force loop: every listed pair in list order ([`pair::walk`]), each touching one's results added to
+/// both grains and counted ([`ForceSink::apply`]).
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
 fn accumulate<F: Real, K: PairKernel<F>, const COUNT: bool>(
@@ -1046,76 +1045,31 @@ fn accumulate<F: Real, K: PairKernel<F>, const COUNT: bool>(
         history,
         ..
     } = list;
-    let mut sink = ForceSink::new(g);
-    if stride == 0 {
-        let pairs = i
-            .iter()
-            .zip(j.iter())
-            .zip(touching.iter_mut())
-            .zip(consts.iter());
-        for ((((&i, &j), t), c), next) in pairs.zip(pair::ahead(j)) {
-            pair::prefetch(hot, next);
-            *t = serial_pair::<F, K, COUNT>(&mut sink, hot, c, laws, i, j, !*t, &mut [], dt, stats);
-        }
-        return;
-    }
-    // The pairs with a pair `PREFETCH_AHEAD` places on, whose grain `j` is asked for ahead, then the last
-    // ones: each range zips slices of one length, which the compiler walks with one index (an iterator that
-    // ran out into zeros cost instructions at every pair).
-    let split = i.len().saturating_sub(pair::PREFETCH_AHEAD);
-    let (t0, t1) = touching.split_at_mut(split);
-    let (h0, h1) = history.split_at_mut(split * stride);
-    let later = &j[j.len() - split..];
-    let (i0, i1) = i.split_at(split);
-    let (j0, j1) = j.split_at(split);
-    let (c0, c1) = consts.split_at(split);
-    let pairs = i0
-        .iter()
-        .zip(j0)
-        .zip(t0)
-        .zip(c0)
-        .zip(h0.chunks_exact_mut(stride));
-    for (((((&i, &j), t), c), h), &next) in pairs.zip(later) {
-        pair::prefetch(hot, next);
-        *t = serial_pair::<F, K, COUNT>(&mut sink, hot, c, laws, i, j, !*t, h, dt, stats);
-    }
-    let pairs = i1
-        .iter()
-        .zip(j1)
-        .zip(t1)
-        .zip(c1)
-        .zip(h1.chunks_exact_mut(stride));
-    for ((((&i, &j), t), c), h) in pairs {
-        *t = serial_pair::<F, K, COUNT>(&mut sink, hot, c, laws, i, j, !*t, h, dt, stats);
-    }
+    let ahead = j.get(pair::PREFETCH_AHEAD..).unwrap_or_default();
+    let pairs = pair::Stretch {
+        i,
+        j,
+        consts,
+        touching,
+        history,
+    };
+    let sums = Sums::<COUNT> {
+        sink: ForceSink::new(g),
+        stats,
+    };
+    pair::walk(pairs, ahead, hot, laws, dt, stride, sums);
 }
 
-/// One pair of the serial loop: its history `h` zeroed first if it is `fresh` (it did not touch), then
-/// evaluated and, if touching, applied. Returns whether it touches.
-#[inline(always)]
-#[allow(clippy::too_many_arguments)]
-fn serial_pair<F: Real, K: PairKernel<F>, const COUNT: bool>(
-    sink: &mut ForceSink<'_>,
-    hot: &[GrainHot],
-    c: &PairConst<F>,
-    laws: &K,
-    i: u32,
-    j: u32,
-    fresh: bool,
-    h: &mut [F],
-    dt: F,
-    stats: &mut ContactStats,
-) -> bool {
-    if fresh {
-        h.fill(F::zero());
-    }
-    let (i, j) = (i as usize, j as usize);
-    match pair::evaluate(&hot[i], &hot[j], c, laws, h, fresh, dt) {
-        Some(p) => {
-            sink.apply::<COUNT>(i, j, &p, c.r_min, stats);
-            true
-        }
-        None => false,
+/// The serial loop's sums: the grains' forces and the statistics ([`ForceSink::apply`]).
+struct Sums<'a, 'b, const COUNT: bool> {
+    sink: ForceSink<'a>,
+    stats: &'b mut ContactStats,
+}
+
+impl<F, const COUNT: bool> pair::Touched<F> for Sums<'_, '_, COUNT> {
+    #[inline(always)]
+    fn add(&mut self, i: usize, j: usize, p: &PairForce, c: &PairConst<F>) {
+        self.sink.apply::<COUNT>(i, j, p, c.r_min, self.stats);
     }
 }
 

@@ -7,7 +7,7 @@
 //!   never integrates: bodies are only teleported to granpile's f64 positions when detection runs.
 //! - granpile: the f64 [`Grains`] state is integrated with the stages of [`crate::engine::step`]; the pairs live
 //!   in the Verlet list shared with the native engine (`engine/verlet.rs`: skin, canonical order,
-//!   history); contact geometry and forces come from [`crate::engine::pair::evaluate`] at the current f64
+//!   history); contact geometry and forces come from [`crate::engine::pair::respond`] at the current f64
 //!   positions every step (never from Rapier's f32 manifolds, never one step stale).
 //!
 //! ## Detection
