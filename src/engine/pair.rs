@@ -80,7 +80,8 @@ impl GrainHot {
 /// (10⁵ grains: 8.3 MB of packed grains) each such jump waited on memory. Force stage, one thread, blocks of
 /// 100 steps alternating with and without the prefetch in one run (paired medians, docs/SPEED.md): 10⁵
 /// grains −12 % at 16 ahead (−5 % at 4, −12 % to −15 % from 8 to 48; asking for `hot[i]` too adds
-/// nothing), 10⁴ grains −1 %, the bench heap (2698 grains, in cache) +2 %, within the noise.
+/// nothing), 10⁴ grains −1 %, the bench heap (2698 grains, in cache) +2 %, within the noise. Measured pair
+/// by pair; [`walk`] asks for a whole group of [`LANES`] at once, the group this many pairs on.
 pub(crate) const PREFETCH_AHEAD: usize = 16;
 
 /// Asks the cache for the packed grain `slot` ahead of its use: a hint, which changes no result (a no-op
@@ -379,14 +380,13 @@ pub(crate) fn evaluate_pair<F: Real, K: PairKernel<F>>(
     out.0
 }
 
-/// Where a force loop puts each touching pair's result ([`walk`]).
+/// Where a force loop puts each touching pair's result ([`walk`]). A trait method marked
+/// `#[inline(always)]` rather than a closure: with a closure the walk measured 1.04–1.07× the loop before
+/// it, with the method 0.88–0.92× (docs/SPEED.md, "Session 12").
 pub(crate) trait Touched<F> {
     /// The touching pair of slots `i < j`, its result `p` and constants `c`.
     fn add(&mut self, i: usize, j: usize, p: &PairForce, c: &PairConst<F>);
 }
-
-/// A pair's result kept as it is.
-struct Kept(Option<PairForce>);
 
 impl<F, T: Touched<F>> Touched<F> for &mut T {
     #[inline(always)]
@@ -394,6 +394,9 @@ impl<F, T: Touched<F>> Touched<F> for &mut T {
         (**self).add(i, j, p, c)
     }
 }
+
+/// A pair's result kept as it is ([`evaluate_pair`]).
+struct Kept(Option<PairForce>);
 
 impl<F> Touched<F> for Kept {
     #[inline(always)]
@@ -415,10 +418,10 @@ fn geometry<F: Real>(
 }
 
 /// Walks `pairs` in list order, [`LANES`] at a time: the lanes' separations first ([`Separations`]), then
-/// each pair's kernel; `touched` gets every touching pair, in list order. The
-/// last `len mod LANES` pairs are taken one by one. `ahead` holds the `j` of the pairs [`PREFETCH_AHEAD`]
-/// on (it may run past the stretch, or end early): each group of lanes asks for the grains of the group
-/// that many pairs later.
+/// each pair's kernel ([`step_pair`]); `touched` gets every touching pair, in list order. The last
+/// `len mod LANES` pairs are taken one by one. `ahead` holds the `j` of the pairs [`PREFETCH_AHEAD`] on (it
+/// may run past the stretch, or end early): each group of lanes asks for the grains of the group that many
+/// pairs later.
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
 pub(crate) fn walk<F: Real, K: PairKernel<F>>(
