@@ -337,9 +337,8 @@ struct BlockPairs<'a, F> {
 }
 
 /// Step 2 of one block, after the earlier blocks' cross results: its pairs in list order exactly as the serial
-/// loop runs them ([`BlockRun`]). The runs of pairs between two cross pairs are walked as the serial loop walks
-/// its list (the histories in chunks of the stride; indexed by pair, they cost 11 % more instructions in
-/// this loop: callgrind, 10⁴ grains, 2 threads), so that a pair is not tested for being a cross pair.
+/// loop runs them ([`BlockRun`]). The runs of pairs between two cross pairs are walked by the serial loop's
+/// own walk ([`pair::walk`]), so that a pair is not tested for being a cross pair.
 /// A function of its own, with the slices passed in, on purpose: written inside the parallel closure, with
 /// the slices captured, the same loop over one block took 1.77 s where this one takes 1.48 s (10⁴ grains,
 /// one thread, 6000 steps; the serial loop 0.98 s; docs/SPEED.md).
