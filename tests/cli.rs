@@ -239,6 +239,80 @@ fn bench_json_one_engine() {
     assert_eq!(engines[0]["precision"], "f64");
 }
 
+/// `bench` with several sizes and thread counts: one engine per configuration, timed round by round; the
+/// ratios are paired within rounds, the smaller heap steps more to the same particle-steps, and the engines
+/// of one size, whatever their thread counts, end in one state. The 2000-grain heap has enough pairs for
+/// the parallel force loop.
+#[test]
+fn bench_side_by_side_pairs_the_configurations_and_checks_determinism() {
+    let o = granpile(&[
+        "bench",
+        "--engine",
+        "native",
+        "--grains",
+        "300,2000",
+        "--threads",
+        "1,2",
+        "--steps",
+        "20",
+        "--repeats",
+        "3",
+        "--warmup",
+        "200",
+        "--json",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let v: Value = serde_json::from_slice(&o.stdout).unwrap();
+    let reports = v.as_array().unwrap();
+    assert_eq!(reports.len(), 1);
+    let r = &reports[0];
+    assert_eq!(r["engine"], "native");
+    assert_eq!(r["deterministic"], true);
+    let c = r["configurations"].as_array().unwrap();
+    let key = |e: &Value| {
+        (
+            e["grains_asked"].as_u64().unwrap(),
+            e["threads"].as_u64().unwrap(),
+        )
+    };
+    let keys: Vec<_> = c.iter().map(key).collect();
+    assert_eq!(keys, [(300, 1), (300, 2), (2000, 1), (2000, 2)]);
+    for e in c {
+        assert_eq!(e["samples"].as_array().unwrap().len(), 3);
+        assert!(num(e, "particle_steps_per_s") > 0.0);
+        // 20 steps of the largest heap's 2698 grains: ceil(20 × 2000 / 300) = 134 steps of the smaller.
+        let steps = if key(e).0 == 2000 { 20 } else { 134 };
+        assert_eq!(e["steps_per_block"], steps);
+        if key(e).0 == 300 {
+            assert_eq!(num(e, "vs_smallest"), 1.0);
+        }
+        if key(e).1 == 1 {
+            assert_eq!(num(e, "vs_first_threads"), 1.0);
+        }
+    }
+    assert_eq!(c[0]["state_hash"], c[1]["state_hash"]);
+    assert_eq!(c[2]["state_hash"], c[3]["state_hash"]);
+    assert_ne!(c[0]["state_hash"], c[2]["state_hash"]);
+    assert_eq!(c[2]["free_grains"], 2000);
+}
+
+#[test]
+fn bench_vs_lammps_takes_one_size() {
+    for (args, field) in [
+        (
+            &["bench", "--vs-lammps", "--grains", "100,200"][..],
+            "--grains",
+        ),
+        (&["bench", "--vs-lammps", "--threads", "1,2"], "--threads"),
+    ] {
+        let o = granpile(args);
+        let stderr = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {stderr}");
+        assert!(stderr.starts_with(&format!("error: {field}: ")), "{stderr}");
+        assert!(o.stdout.is_empty());
+    }
+}
+
 #[test]
 fn usage_errors_exit_2() {
     for args in [

@@ -175,6 +175,41 @@ pub(crate) fn time_block(
     Ok((rate, StageSeconds::of(&e.stage_times()).since(&before)))
 }
 
+/// Builds `kind` on `scenario` and lets the lattice fall and settle for `warmup` steps, removing grains
+/// that spill past the substrate (the timed blocks remove none, so that every block steps a fixed set of
+/// grains): the engine and the overlap guard of its timed blocks. `threads`: the force loop's, if not the
+/// default ([`engine::default_threads`]).
+pub(crate) fn settled_heap(
+    scenario: &Scenario,
+    kind: EngineKind,
+    precision: Precision,
+    warmup: u64,
+    threads: Option<usize>,
+) -> Result<(Box<dyn Engine>, Option<Guard>)> {
+    let s = scenario.clone().edit(|s| {
+        s.engine = kind;
+        s.precision = precision;
+    })?;
+    let prepared = s.prepare()?;
+    let mut e = engine::build(kind, precision, prepared.setup);
+    if let Some(n) = threads {
+        e.set_threads(n);
+    }
+    let guard = Some(Guard {
+        limits: s.overlap_guard,
+        field: "overlap_guard".into(),
+        k_n: s.laws.normal.k_n,
+    });
+    Driver {
+        removal: s.remove_below,
+        guard: guard.clone(),
+        until: Until::step(warmup),
+        ..Driver::default()
+    }
+    .run(e.as_mut(), &mut Heap { last: Some(warmup) })?;
+    Ok((e, guard))
+}
+
 /// Benchmarks one engine on `scenario`.
 pub fn bench_engine(
     scenario: &Scenario,
@@ -182,31 +217,7 @@ pub fn bench_engine(
     precision: Precision,
     opts: &BenchOptions,
 ) -> Result<EngineBench> {
-    let s = scenario.clone().edit(|s| {
-        s.engine = kind;
-        s.precision = precision;
-    })?;
-    let prepared = s.prepare()?;
-    let mut e = engine::build(kind, precision, prepared.setup);
-    let guard = Some(Guard {
-        limits: s.overlap_guard,
-        field: "overlap_guard".into(),
-        k_n: s.laws.normal.k_n,
-    });
-    // Warm-up, removing grains that spill past the substrate (the timed blocks remove none, so that every
-    // block steps a fixed set of grains).
-    Driver {
-        removal: s.remove_below,
-        guard: guard.clone(),
-        until: Until::step(opts.warmup),
-        ..Driver::default()
-    }
-    .run(
-        e.as_mut(),
-        &mut Heap {
-            last: Some(opts.warmup),
-        },
-    )?;
+    let (mut e, guard) = settled_heap(scenario, kind, precision, opts.warmup, None)?;
     let mut samples = Vec::with_capacity(opts.repeats);
     let mut stages = Vec::with_capacity(opts.repeats);
     for _ in 0..opts.repeats {

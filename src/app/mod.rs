@@ -3,5 +3,6 @@
 pub mod bench;
 pub mod cli;
 pub mod run;
+pub mod side_by_side;
 pub mod tradeoff;
 pub mod vs_lammps;

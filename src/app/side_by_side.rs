@@ -1,0 +1,297 @@
+//! `granpile bench --grains A,B,… --threads S,T,…`: the benchmark heap at several sizes and thread counts,
+//! timed side by side in one run.
+//!
+//! On a shared machine the same binary moves by more than the differences a scaling table or a thread
+//! speed-up has to show (1.6× between two runs of the 10³ heap, docs/SPEED.md, "Session 12"), so separate
+//! runs cannot measure them. Here every configuration (size × thread count) gets its own engine, settled as
+//! in a plain `bench`, and the timed blocks then go round by round: each round times one block of every
+//! configuration, one after the other, so a burst of load falls on the blocks of one round together. Each
+//! ratio is the median over rounds of the ratio of two blocks of the same round; blocks are sized to the
+//! same particle-steps (`--steps` steps of the largest heap), so that they take about the same time.
+//!
+//! The engines of one size step the same steps, so they must end in the same state whatever their thread
+//! counts: the state hashes are compared, the determinism check of the parallel force loop.
+
+use std::fmt;
+
+use serde::Serialize;
+
+use crate::app::bench::{bench_scenario, median, settled_heap, time_block};
+use crate::engine::{Engine, EngineKind, Precision};
+use crate::error::{Error, Result};
+use crate::protocol::driver::Guard;
+
+/// What to time side by side.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SideBySideOptions {
+    /// The engine.
+    pub engine: EngineKind,
+    /// Approximate free grains of each heap, ascending after deduplication.
+    pub sizes: Vec<usize>,
+    /// Force-loop threads of each configuration (0: all cores).
+    pub threads: Vec<usize>,
+    /// Timed steps of a block of the largest heap; smaller heaps step more, to the same particle-steps.
+    pub steps: u64,
+    /// Rounds.
+    pub rounds: usize,
+    /// Untimed steps before the first round, for every engine.
+    pub warmup: u64,
+}
+
+/// One configuration's result.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct Configuration {
+    /// Free grains asked for (`--grains`).
+    pub grains_asked: usize,
+    /// Force-loop threads.
+    pub threads: usize,
+    /// Grains stepped, free and fixed.
+    pub grains: usize,
+    /// Free grains.
+    pub free_grains: usize,
+    /// Contacts at the end.
+    pub contacts: usize,
+    /// Steps of each block.
+    pub steps_per_block: u64,
+    /// Rate of each round's block, particle-steps per second.
+    pub samples: Vec<f64>,
+    /// Median of `samples`.
+    pub particle_steps_per_s: f64,
+    /// Median over rounds of this block's rate over the smallest heap's with the same threads (the
+    /// scaling); 1 for the smallest heap.
+    pub vs_smallest: f64,
+    /// Median over rounds of this block's rate over the same heap's with the first thread count (the
+    /// speed-up); 1 for the first thread count.
+    pub vs_first_threads: f64,
+    /// [`Grains::state_hash`](crate::state::Grains::state_hash) at the end.
+    pub state_hash: String,
+}
+
+/// `bench --grains … --threads …` output.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct SideBySideReport {
+    /// The engine.
+    pub engine: EngineKind,
+    /// Untimed warm-up steps of every engine.
+    pub warmup_steps: u64,
+    /// Rounds timed.
+    pub rounds: usize,
+    /// Every configuration, by size, then thread count as given.
+    pub configurations: Vec<Configuration>,
+    /// Whether the engines of every size ended in one state whatever their thread counts.
+    pub deterministic: bool,
+}
+
+/// A configuration's engine while it runs.
+struct Running {
+    engine: Box<dyn Engine>,
+    guard: Option<Guard>,
+    size: usize,
+    threads: usize,
+    steps: u64,
+    samples: Vec<f64>,
+}
+
+/// The thread count `n` means (0: all cores).
+fn resolved(n: usize) -> usize {
+    if n == 0 {
+        std::thread::available_parallelism().map_or(1, |n| n.get())
+    } else {
+        n
+    }
+}
+
+/// Times the configurations of `opts` round by round (module docs).
+pub fn side_by_side(opts: &SideBySideOptions) -> Result<SideBySideReport> {
+    if opts.steps == 0 {
+        return Err(Error::input("--steps", "must be at least 1"));
+    }
+    if opts.rounds == 0 {
+        return Err(Error::input("--repeats", "must be at least 1"));
+    }
+    let mut sizes = opts.sizes.clone();
+    sizes.sort_unstable();
+    sizes.dedup();
+    let mut threads: Vec<usize> = Vec::new();
+    for t in opts.threads.iter().map(|&t| resolved(t)) {
+        if !threads.contains(&t) {
+            threads.push(t);
+        }
+    }
+    let Some(&largest) = sizes.last() else {
+        return Err(Error::input("--grains", "give at least one size"));
+    };
+    if threads.is_empty() {
+        return Err(Error::input("--threads", "give at least one thread count"));
+    }
+    let mut running = Vec::new();
+    for &size in &sizes {
+        let scenario = bench_scenario(size)?;
+        for &t in &threads {
+            let (engine, guard) =
+                settled_heap(&scenario, opts.engine, Precision::F64, opts.warmup, Some(t))?;
+            let steps = (opts.steps as f64 * largest as f64 / size as f64).ceil() as u64;
+            running.push(Running {
+                engine,
+                guard,
+                size,
+                threads: t,
+                steps: steps.max(1),
+                samples: Vec::with_capacity(opts.rounds),
+            });
+        }
+    }
+    for _ in 0..opts.rounds {
+        for r in &mut running {
+            let (rate, _) = time_block(r.engine.as_mut(), &r.guard, r.steps)?;
+            r.samples.push(rate);
+        }
+    }
+    let of = |size: usize, t: usize| {
+        running
+            .iter()
+            .find(|r| r.size == size && r.threads == t)
+            .expect("every size has every thread count")
+    };
+    let paired = |a: &Running, b: &Running| {
+        let ratios: Vec<f64> = a
+            .samples
+            .iter()
+            .zip(&b.samples)
+            .map(|(x, y)| x / y)
+            .collect();
+        median(&ratios)
+    };
+    let configurations: Vec<Configuration> = running
+        .iter()
+        .map(|r| {
+            let g = r.engine.grains();
+            Configuration {
+                grains_asked: r.size,
+                threads: r.threads,
+                grains: g.len(),
+                free_grains: g.n_free,
+                contacts: r.engine.stats().contacts,
+                steps_per_block: r.steps,
+                samples: r.samples.clone(),
+                particle_steps_per_s: median(&r.samples),
+                vs_smallest: paired(r, of(sizes[0], r.threads)),
+                vs_first_threads: paired(r, of(r.size, threads[0])),
+                state_hash: g.state_hash_hex(),
+            }
+        })
+        .collect();
+    let deterministic = sizes.iter().all(|&size| {
+        let first = &of(size, threads[0]).engine.grains().state_hash_hex();
+        threads
+            .iter()
+            .all(|&t| &of(size, t).engine.grains().state_hash_hex() == first)
+    });
+    Ok(SideBySideReport {
+        engine: opts.engine,
+        warmup_steps: opts.warmup,
+        rounds: opts.rounds,
+        configurations,
+        deterministic,
+    })
+}
+
+impl fmt::Display for SideBySideReport {
+    /// A table: one line per configuration with its median rate and the paired ratios.
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        writeln!(
+            f,
+            "{} engine, {} warm-up steps, {} rounds (each ratio: median over rounds of two blocks of one round)",
+            self.engine, self.warmup_steps, self.rounds
+        )?;
+        writeln!(
+            f,
+            "{:>8} {:>7} {:>8} {:>9} {:>6} {:>18} {:>12} {:>14}",
+            "grains",
+            "free",
+            "contacts",
+            "steps",
+            "thr",
+            "particle-steps/s",
+            "/ smallest",
+            "/ first thr"
+        )?;
+        for c in &self.configurations {
+            writeln!(
+                f,
+                "{:>8} {:>7} {:>8} {:>9} {:>6} {:>18.4e} {:>12.3} {:>14.3}",
+                c.grains,
+                c.free_grains,
+                c.contacts,
+                c.steps_per_block,
+                c.threads,
+                c.particle_steps_per_s,
+                c.vs_smallest,
+                c.vs_first_threads
+            )?;
+        }
+        let verdict = if self.deterministic {
+            "the same state hash for every thread count of each size"
+        } else {
+            "STATE HASHES DIFFER between thread counts of one size: the parallel force loop is not deterministic"
+        };
+        write!(f, "determinism: {verdict}")
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn opts(sizes: &[usize], threads: &[usize]) -> SideBySideOptions {
+        SideBySideOptions {
+            engine: EngineKind::Native,
+            sizes: sizes.to_vec(),
+            threads: threads.to_vec(),
+            steps: 5,
+            rounds: 2,
+            warmup: 10,
+        }
+    }
+
+    #[test]
+    fn repeated_sizes_and_thread_counts_are_one_configuration() {
+        let r = side_by_side(&opts(&[60, 30, 60], &[1, 1])).unwrap();
+        let keys: Vec<_> = r
+            .configurations
+            .iter()
+            .map(|c| (c.grains_asked, c.threads))
+            .collect();
+        assert_eq!(keys, [(30, 1), (60, 1)]);
+        // 5 steps of the 60-grain heap, 10 of the 30-grain one: the same particle-steps asked for.
+        assert_eq!(r.configurations[0].steps_per_block, 10);
+        assert_eq!(r.configurations[1].steps_per_block, 5);
+        assert!(r.deterministic);
+        assert_eq!(r.configurations[0].vs_smallest, 1.0);
+        assert_eq!(r.configurations[1].vs_first_threads, 1.0);
+    }
+
+    #[test]
+    fn empty_or_zero_requests_name_the_flag() {
+        let field = |o: &SideBySideOptions| match side_by_side(o) {
+            Err(Error::Input { field, .. }) => field,
+            other => panic!("{other:?}"),
+        };
+        assert_eq!(field(&opts(&[], &[1])), "--grains");
+        assert_eq!(field(&opts(&[30], &[])), "--threads");
+        assert_eq!(
+            field(&SideBySideOptions {
+                steps: 0,
+                ..opts(&[30], &[1])
+            }),
+            "--steps"
+        );
+        assert_eq!(
+            field(&SideBySideOptions {
+                rounds: 0,
+                ..opts(&[30], &[1])
+            }),
+            "--repeats"
+        );
+    }
+}
