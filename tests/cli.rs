@@ -241,8 +241,8 @@ fn bench_json_one_engine() {
 
 /// `bench` with several sizes and thread counts: one engine per configuration, timed round by round; the
 /// ratios are paired within rounds, the smaller heap steps more to the same particle-steps, and the engines
-/// of one size, whatever their thread counts, end in one state. The 2000-grain heap has enough pairs for
-/// the parallel force loop.
+/// of one size, whatever their thread counts, end in one state. (These heaps are below the parallel force
+/// loop's threshold; its bit-identity across thread counts is tested in `engine::verlet`.)
 #[test]
 fn bench_side_by_side_pairs_the_configurations_and_checks_determinism() {
     let o = granpile(&[
