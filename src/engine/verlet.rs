@@ -1075,9 +1075,8 @@ impl<F, const COUNT: bool> pair::Touched<F> for Sums<'_, '_, COUNT> {
 
 /// Fewer pairs than this are evaluated serially even with a pool (the split costs more than it saves).
 /// `bench --grains … --threads 1,2` (docs/SPEED.md, "Session 13"; paired rounds, two threads over one):
-/// 0.76–0.89 at 10³ free grains, 0.72–0.90 at 3 × 10³, 0.98 at 6 × 10³, 0.89 and 1.13 at 10⁴, 1.26 at
-/// 1.5 × 10⁴, 1.51 at 2 × 10⁴, 1.43 at 3 × 10⁴ and 1.56 at 10⁵, all with the threshold at 2048 pairs, which
-/// every one of these heaps passed.
+/// 0.76–0.89 at 10³ free grains, 0.72–0.90 at 3 × 10³, 0.98 at 6 × 10³, 0.89–1.13 at 10⁴, 1.26 at
+/// 1.5 × 10⁴, 1.51 at 2 × 10⁴, 1.43 at 3 × 10⁴ and 1.56 at 10⁵, with the threshold at 2048 pairs.
 const PAR_MIN_PAIRS: usize = if cfg!(test) { 16 } else { 32_768 };
 
 /// The shared pool of `n` threads (one per count, built on first use).

@@ -47,7 +47,8 @@ pub struct BenchArgs {
     /// speed-up), and their states compared at the end (the determinism check).
     #[arg(long, default_value = "0", value_delimiter = ',', allow_negative_numbers = true, value_parser = whole(0, 1024))]
     pub threads: Vec<u64>,
-    /// Print exactly one JSON object on stdout instead of a table.
+    /// Print exactly one JSON object on stdout instead of a table (side by side: one array, an object per
+    /// engine).
     #[arg(long)]
     pub json: bool,
 }
