@@ -801,3 +801,63 @@ fn deposition_progress_is_logged_against_the_expected_rows() {
     let o = granpile(&args(&["--quiet", "--progress", "always"]));
     assert_eq!(o.status.code(), Some(2));
 }
+
+/// `deposit` and `discharge` take `--threads` (the force loop's, 0: all cores) and give the same bits with
+/// any count. This L = 12 pile is below the parallel threshold, so this checks the flag; the parallel
+/// loop's bit-identity is tested in `engine::verlet`.
+#[test]
+fn deposit_and_discharge_take_a_thread_count() {
+    let dir = tempfile::tempdir().unwrap();
+    let hash = |v: &Value| v["state_hash"].as_str().unwrap().to_string();
+    let mut seen = Vec::new();
+    for t in ["1", "2"] {
+        let ckpt = dir.path().join(format!("t{t}.ckpt"));
+        let dep: Value = serde_json::from_str(&ok(&[
+            "deposit",
+            "--model",
+            "fixed",
+            "--length",
+            "12",
+            "--seed",
+            "1",
+            "--engine",
+            "native",
+            "--threads",
+            t,
+            "--out",
+            p(&ckpt),
+            "--json",
+            "--quiet",
+        ]))
+        .unwrap();
+        let dis: Value = serde_json::from_str(&ok(&[
+            "discharge",
+            p(&ckpt),
+            "--width",
+            "3",
+            "--threads",
+            t,
+            "--json",
+            "--quiet",
+        ]))
+        .unwrap();
+        seen.push((hash(&dep), hash(&dis[0])));
+    }
+    assert_eq!(seen[0], seen[1]);
+    assert_eq!(seen[0].0, hash(&pile().report));
+    refused(
+        &[
+            "deposit",
+            "--threads",
+            "-1",
+            "--model",
+            "fixed",
+            "--length",
+            "12",
+            "--seed",
+            "1",
+        ],
+        "--threads",
+        &["whole number"],
+    );
+}
