@@ -6,8 +6,9 @@
 //! runs cannot measure them. Here every configuration (size × thread count) gets its own engine, settled as
 //! in a plain `bench`, and the timed blocks then go round by round: each round times one block of every
 //! configuration, one after the other, so a burst of load falls on the blocks of one round together. Each
-//! ratio is the median over rounds of the ratio of two blocks of the same round; blocks are sized to the
-//! same particle-steps (`--steps` steps of the largest heap), so that they take about the same time.
+//! ratio is the median over rounds of the ratio of two blocks of the same round. Blocks are sized to the
+//! same free-grain steps (`--steps` steps of the largest heap; the fixed grains are 23–28 % of the slots
+//! at 10³–10⁵), so that they take about the same time.
 //!
 //! The engines of one size step the same steps, so they must end in the same state whatever their thread
 //! counts: the state hashes are compared, the determinism check of the parallel force loop.
@@ -30,7 +31,7 @@ pub struct SideBySideOptions {
     pub sizes: Vec<usize>,
     /// Force-loop threads of each configuration (0: all cores).
     pub threads: Vec<usize>,
-    /// Timed steps of a block of the largest heap; smaller heaps step more, to the same particle-steps.
+    /// Timed steps of a block of the largest heap; smaller heaps step more, to the same free-grain steps asked for.
     pub steps: u64,
     /// Rounds.
     pub rounds: usize,

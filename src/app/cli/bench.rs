@@ -17,8 +17,8 @@ pub struct BenchArgs {
     pub engine: Option<EngineKind>,
     /// Approximate number of free grains of the heap (rounded up to whole lattice rows). Several, separated
     /// by commas (`1000,10000,100000`): the heaps are timed side by side in one run, round by round, for a
-    /// scaling table whose ratios the machine's load does not move (blocks sized to the same particle-steps,
-    /// `--steps` steps of the largest).
+    /// scaling table whose ratios the machine's load does not move (blocks of about the same
+    /// particle-steps, `--steps` steps of the largest).
     #[arg(long, default_value = "2000", value_delimiter = ',', allow_negative_numbers = true, value_parser = whole(1, MAX_GRAINS as u64))]
     pub grains: Vec<u64>,
     /// Timed steps per repeat (side by side: per block of the largest heap).
