@@ -280,7 +280,7 @@ fn bench_side_by_side_pairs_the_configurations_and_checks_determinism() {
     for e in c {
         assert_eq!(e["samples"].as_array().unwrap().len(), 3);
         assert!(num(e, "particle_steps_per_s") > 0.0);
-        // 20 steps of the largest heap's 2698 grains: ceil(20 × 2000 / 300) = 134 steps of the smaller.
+        // 20 steps of the largest heap, ceil(20 × 2000 / 300) = 134 of the smaller (the grains asked for).
         let steps = if key(e).0 == 2000 { 20 } else { 134 };
         assert_eq!(e["steps_per_block"], steps);
         if key(e).0 == 300 {

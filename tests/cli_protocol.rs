@@ -49,7 +49,12 @@ fn p(path: &Path) -> &str {
     path.to_str().unwrap()
 }
 
-/// One deposited pile (fixed model, L = 12, seed 1, native), shared by the tests of this file.
+/// The `deposit` of the shared pile: fixed model, L = 12, seed 1, native.
+const DEPOSIT_PILE: [&str; 9] = [
+    "deposit", "--model", "fixed", "--length", "12", "--seed", "1", "--engine", "native",
+];
+
+/// One deposited pile ([`DEPOSIT_PILE`]), shared by the tests of this file.
 struct Pile {
     _dir: tempfile::TempDir,
     ckpt: PathBuf,
@@ -64,22 +69,17 @@ fn pile() -> &'static Pile {
         let ckpt = dir.path().join("piles").join("pile.ckpt");
         let picture = dir.path().join("pile.png");
         let out = ok(&[
-            "deposit",
-            "--model",
-            "fixed",
-            "--length",
-            "12",
-            "--seed",
-            "1",
-            "--engine",
-            "native",
-            "--out",
-            p(&ckpt),
-            "--picture",
-            p(&picture),
-            "--json",
-            "--quiet",
-        ]);
+            &DEPOSIT_PILE[..],
+            &[
+                "--out",
+                p(&ckpt),
+                "--picture",
+                p(&picture),
+                "--json",
+                "--quiet",
+            ],
+        ]
+        .concat());
         assert_eq!(out.lines().count(), 1, "exactly one JSON object: {out}");
         let report: Value = serde_json::from_str(&out).unwrap();
         Pile {
@@ -813,22 +813,10 @@ fn deposit_and_discharge_take_a_thread_count() {
     for t in ["1", "2"] {
         let ckpt = dir.path().join(format!("t{t}.ckpt"));
         let dep: Value = serde_json::from_str(&ok(&[
-            "deposit",
-            "--model",
-            "fixed",
-            "--length",
-            "12",
-            "--seed",
-            "1",
-            "--engine",
-            "native",
-            "--threads",
-            t,
-            "--out",
-            p(&ckpt),
-            "--json",
-            "--quiet",
-        ]))
+            &DEPOSIT_PILE[..],
+            &["--threads", t, "--out", p(&ckpt), "--json", "--quiet"],
+        ]
+        .concat()))
         .unwrap();
         let dis: Value = serde_json::from_str(&ok(&[
             "discharge",
@@ -846,17 +834,7 @@ fn deposit_and_discharge_take_a_thread_count() {
     assert_eq!(seen[0], seen[1]);
     assert_eq!(seen[0].0, hash(&pile().report));
     refused(
-        &[
-            "deposit",
-            "--threads",
-            "-1",
-            "--model",
-            "fixed",
-            "--length",
-            "12",
-            "--seed",
-            "1",
-        ],
+        &[&DEPOSIT_PILE[..], &["--threads", "-1"]].concat(),
         "--threads",
         &["whole number"],
     );

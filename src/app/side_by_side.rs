@@ -18,7 +18,7 @@ use std::fmt;
 use serde::Serialize;
 
 use crate::app::bench::{bench_scenario, median, settled_heap, time_block};
-use crate::engine::{Engine, EngineKind, Precision};
+use crate::engine::{self, Engine, EngineKind, Precision};
 use crate::error::{Error, Result};
 use crate::protocol::driver::Guard;
 
@@ -93,15 +93,6 @@ struct Running {
     samples: Vec<f64>,
 }
 
-/// The thread count `n` means (0: all cores).
-fn resolved(n: usize) -> usize {
-    if n == 0 {
-        std::thread::available_parallelism().map_or(1, |n| n.get())
-    } else {
-        n
-    }
-}
-
 /// Times the configurations of `opts` round by round (module docs).
 pub fn side_by_side(opts: &SideBySideOptions) -> Result<SideBySideReport> {
     if opts.steps == 0 {
@@ -114,7 +105,7 @@ pub fn side_by_side(opts: &SideBySideOptions) -> Result<SideBySideReport> {
     sizes.sort_unstable();
     sizes.dedup();
     let mut threads: Vec<usize> = Vec::new();
-    for t in opts.threads.iter().map(|&t| resolved(t)) {
+    for t in opts.threads.iter().map(|&t| engine::resolve_threads(t)) {
         if !threads.contains(&t) {
             threads.push(t);
         }
@@ -182,11 +173,11 @@ pub fn side_by_side(opts: &SideBySideOptions) -> Result<SideBySideReport> {
             }
         })
         .collect();
-    let deterministic = sizes.iter().all(|&size| {
-        let first = &of(size, threads[0]).engine.grains().state_hash_hex();
-        threads
+    let deterministic = configurations.iter().all(|c| {
+        configurations
             .iter()
-            .all(|&t| &of(size, t).engine.grains().state_hash_hex() == first)
+            .filter(|d| d.grains_asked == c.grains_asked)
+            .all(|d| d.state_hash == c.state_hash)
     });
     Ok(SideBySideReport {
         engine: opts.engine,
@@ -264,7 +255,7 @@ mod tests {
             .map(|c| (c.grains_asked, c.threads))
             .collect();
         assert_eq!(keys, [(30, 1), (60, 1)]);
-        // 5 steps of the 60-grain heap, 10 of the 30-grain one: the same particle-steps asked for.
+        // 5 steps of the 60-grain heap, 10 of the 30-grain one: the same free-grain steps asked for.
         assert_eq!(r.configurations[0].steps_per_block, 10);
         assert_eq!(r.configurations[1].steps_per_block, 5);
         assert!(r.deterministic);

@@ -339,12 +339,16 @@ pub fn default_threads() -> usize {
 /// results are bit-identical whatever the count. An engine stepped inside a rayon task (the sweep's, which
 /// already runs one task per core) stays serial.
 pub fn set_default_threads(n: usize) {
-    let n = if n == 0 {
+    DEFAULT_THREADS.store(resolve_threads(n), std::sync::atomic::Ordering::Relaxed);
+}
+
+/// The thread count `n` means: `n`, or all cores for 0.
+pub fn resolve_threads(n: usize) -> usize {
+    if n == 0 {
         std::thread::available_parallelism().map_or(1, |n| n.get())
     } else {
         n
-    };
-    DEFAULT_THREADS.store(n, std::sync::atomic::Ordering::Relaxed);
+    }
 }
 
 /// Builds an engine of the given kind (the Rapier engine with the default [`Detection`]).

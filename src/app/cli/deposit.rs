@@ -16,7 +16,7 @@ use granpile_hooks::LawConfig;
 
 use super::{
     cancel_on_signals, check_output, check_picture, frames, say, say_json, whole, ProgressArgs,
-    CHECKPOINT,
+    ThreadsArgs, CHECKPOINT,
 };
 use crate::check;
 use crate::engine::EngineKind;
@@ -45,10 +45,9 @@ pub struct DepositArgs {
     /// Engine (default: the scenario's, else native, the faster; both give the same pile bit for bit).
     #[arg(long, value_enum)]
     pub engine: Option<EngineKind>,
-    /// Threads of the force loop (0: all cores). Results are bit-identical whatever the count; scenes of
-    /// fewer than 32 768 listed pairs (about 10⁴ grains) run serially, where two threads measured slower.
-    #[arg(long, default_value_t = 0, allow_negative_numbers = true, value_parser = whole(0, 1024))]
-    pub threads: u64,
+    /// Force-loop threads.
+    #[command(flatten)]
+    pub threads: ThreadsArgs,
     /// A deposition scenario (scenarios/deposition/*.json); --model, --length, --seed and --engine given
     /// explicitly override it.
     #[arg(long, value_name = "FILE")]
@@ -90,7 +89,7 @@ pub struct DepositArgs {
 
 /// Runs `granpile deposit`.
 pub fn execute(a: DepositArgs) -> Result<()> {
-    crate::engine::set_default_threads(a.threads as usize);
+    a.threads.apply();
     let out = match (&a.out, &a.resume) {
         (Some(out), _) => out.clone(),
         (None, Some(resume)) => resume.clone(),

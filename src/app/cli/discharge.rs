@@ -7,7 +7,7 @@ use std::path::{Path, PathBuf};
 use clap::Args;
 
 use super::{
-    cancel_on_signals, check_output, frames, say, say_json, whole, OutputKind, ProgressArgs,
+    cancel_on_signals, check_output, frames, say, say_json, OutputKind, ProgressArgs, ThreadsArgs,
 };
 use crate::check;
 use crate::error::{Error, Result};
@@ -39,10 +39,9 @@ pub struct DischargeArgs {
     /// Print exactly one JSON array, one object per width in the order given, instead of a table.
     #[arg(long)]
     pub json: bool,
-    /// Threads of the force loop (0: all cores). Results are bit-identical whatever the count; scenes of
-    /// fewer than 32 768 listed pairs (about 10⁴ grains) run serially, where two threads measured slower.
-    #[arg(long, default_value_t = 0, allow_negative_numbers = true, value_parser = whole(0, 1024))]
-    pub threads: u64,
+    /// Force-loop threads.
+    #[command(flatten)]
+    pub threads: ThreadsArgs,
     /// Progress display.
     #[command(flatten)]
     pub progress: ProgressArgs,
@@ -67,7 +66,7 @@ pub struct DischargeArgs {
 /// and writes nothing for it; the table shows the widths finished before (`--json` prints nothing: a partial
 /// array would read as the whole answer).
 pub fn execute(a: DischargeArgs) -> Result<()> {
-    crate::engine::set_default_threads(a.threads as usize);
+    a.threads.apply();
     if let Some(dir) = &a.keep {
         check_output("--keep", dir, OutputKind::Folder { what: "kept piles" })?;
     }

@@ -99,6 +99,22 @@ pub fn execute(cli: Cli) -> Result<()> {
     }
 }
 
+/// `--threads` of the commands that step one pile (`deposit`, `discharge`).
+#[derive(Clone, Copy, Debug, Args)]
+pub struct ThreadsArgs {
+    /// Threads of the force loop (0: all cores). Results are bit-identical whatever the count; scenes of
+    /// fewer than 32 768 listed pairs (about 10⁴ grains) run serially, where two threads measured slower.
+    #[arg(long, default_value_t = 0, allow_negative_numbers = true, value_parser = whole(0, 1024))]
+    pub threads: u64,
+}
+
+impl ThreadsArgs {
+    /// Makes the engines built from now on use these threads.
+    pub fn apply(self) {
+        crate::engine::set_default_threads(self.threads as usize);
+    }
+}
+
 /// `--progress` and its alias `--quiet`, shared by the long commands.
 #[derive(Clone, Copy, Debug, Args)]
 pub struct ProgressArgs {
