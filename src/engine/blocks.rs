@@ -281,6 +281,7 @@ struct CrossTask<'a, F, K, const S: usize> {
     laws: &'a K,
     dt: F,
     stride: usize,
+    n_free: usize,
 }
 
 impl<F: Real, K: PairKernel<F>, const S: usize> vex::Body for CrossTask<'_, F, K, S> {
@@ -296,6 +297,7 @@ impl<F: Real, K: PairKernel<F>, const S: usize> vex::Body for CrossTask<'_, F, K
             laws,
             dt,
             stride,
+            n_free,
         } = self;
         let CrossShare {
             p0,
@@ -308,7 +310,8 @@ impl<F: Real, K: PairKernel<F>, const S: usize> vex::Body for CrossTask<'_, F, K
             let (k, l) = (k as usize, k as usize - p0);
             let ab = (i[k] as usize, j[k] as usize);
             let h = &mut history[l * stride..(l + 1) * stride];
-            *o = pair::evaluate_pair(hot, ab, &consts[k], laws, &mut touching[l], h, dt);
+            let (c, t) = (&consts[k], &mut touching[l]);
+            *o = pair::evaluate_pair(hot, ab, n_free, c, laws, t, h, dt);
         }
     }
 }
@@ -408,12 +411,13 @@ impl<F: Real, K: PairKernel<F>, const S: usize> vex::Body for BlockTask<'_, F, K
                 consts: &consts[from..at],
                 touching: t,
                 history: h,
+                n_free,
             };
             // The prefetch looks past the run, across the cross pairs, to the block's end.
             let ahead = j.get(from + pair::PREFETCH_AHEAD..).unwrap_or_default();
             pair::walk(stretch, ahead, hot, laws, dt, stride, &mut run);
             if let Some(Some(p)) = kept {
-                run.cross(i[at], j[at], p, consts[at].r_min);
+                run.cross(i[at], j[at], p, consts[at].r_min());
             }
             // Past the cross pair: its flag and history were advanced in step 1.
             touching = t_rest.get_mut(1..).unwrap_or_default();
@@ -434,12 +438,12 @@ struct BlockRun<'a, 'b> {
     part: &'b mut BlockStats,
 }
 
-impl<F> pair::Touched<F> for BlockRun<'_, '_> {
+impl<F: Real> pair::Touched<F> for BlockRun<'_, '_> {
     /// The touching pair `a < b` of the block, not a cross pair: added to both grains, or to `a` and
     /// recorded for the fixed slot `b`.
     #[inline(always)]
     fn add(&mut self, a: usize, b: usize, p: &PairForce, c: &PairConst<F>) {
-        let (s0, r_min) = (self.s0, c.r_min);
+        let (s0, r_min) = (self.s0, c.r_min());
         self.on_i(a, p);
         let fixed = b >= self.n_free;
         if fixed {
@@ -600,6 +604,7 @@ fn blocks_with<F: Real, K: PairKernel<F>, const S: usize>(
                 laws,
                 dt,
                 stride,
+                n_free,
             })
         });
 

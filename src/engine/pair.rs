@@ -100,9 +100,10 @@ pub(crate) fn prefetch(hot: &[GrainHot], slot: u32) {
 }
 
 /// The constants of a listed pair, computed once per rebuild of the pair list instead of at every step: both
-/// radii in the kernel's float type, the normal damping γ_n = [`ContactLaws::gamma_n`] of the pair's m_eff, and
-/// the smaller radius for the overlap guard's statistic. The kernel gets exactly the values it computed per
-/// step before, so the results are unchanged bit for bit.
+/// radii in the kernel's float type and the normal damping γ_n = [`ContactLaws::gamma_n`] of the pair's m_eff.
+/// The kernel gets exactly the values it computed per step before, so the results are unchanged bit for bit.
+/// Only what cannot be derived is stored (24 bytes in f64): the smaller radius comes from the two
+/// ([`Self::r_min`]) and whether the pair touches a fixed grain from its higher slot ([`touches_fixed`]).
 #[derive(Clone, Copy, Debug, Default)]
 pub struct PairConst<F> {
     /// R_i.
@@ -111,10 +112,6 @@ pub struct PairConst<F> {
     pub r_j: F,
     /// γ_n of the pair.
     pub gamma_n: F,
-    /// min(R_i, R_j) in f64.
-    pub r_min: f64,
-    /// The pair touches a fixed grain (it takes [`ContactLaws::fixed_pairs`] when the law set has one).
-    pub touches_fixed: bool,
 }
 
 impl<F: Real> PairConst<F> {
@@ -125,16 +122,29 @@ impl<F: Real> PairConst<F> {
             r_i: F::of(g.radius[i]),
             r_j: F::of(g.radius[j]),
             gamma_n: laws.gamma_n(F::of(g.effective_mass(i, j))),
-            r_min: g.radius[i].min(g.radius[j]),
-            touches_fixed: !(g.is_free(i) && g.is_free(j)),
         }
     }
+
+    /// min(R_i, R_j) in f64, the overlap guard's scale: the grains' own radii, since F is f64
+    /// ([`crate::engine::Precision`]).
+    #[inline(always)]
+    pub fn r_min(&self) -> f64 {
+        self.r_i.to_f64().min(self.r_j.to_f64())
+    }
+}
+
+/// Whether the listed pair of slots `i < j` touches a fixed grain (it then takes
+/// [`ContactLaws::fixed_pairs`] when the law set has one): fixed grains hold the slots from `n_free` on, so
+/// the higher slot says it.
+#[inline(always)]
+pub(crate) fn touches_fixed(j: usize, n_free: usize) -> bool {
+    j >= n_free
 }
 
 /// Evaluates the touching pair `i < j` from its packed grains `a` (slot `i`) and `b` (slot `j`), its
 /// constants and its geometry `geom` (formed in f64, then rounded to `F`, by the force loop):
 /// relative motion, the kernel, and what the statistics need. `fresh` says the history was just created
-/// (zero).
+/// (zero); `touches_fixed`, that one of the two is a fixed grain ([`touches_fixed`]).
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
 pub fn respond<F: Real, K: PairKernel<F>>(
@@ -145,6 +155,7 @@ pub fn respond<F: Real, K: PairKernel<F>>(
     laws: &K,
     history: &mut [F],
     fresh: bool,
+    touches_fixed: bool,
     dt: F,
 ) -> PairForce {
     let kin = Kinematics {
@@ -165,7 +176,7 @@ pub fn respond<F: Real, K: PairKernel<F>>(
         &kin,
         history,
         Advance { dt, fresh },
-        c.touches_fixed,
+        touches_fixed,
     );
     let near = |value: F, cap: F| {
         cap > F::zero() && value.abs().to_f64() >= (1.0 - CAP_MARGIN) * cap.to_f64()
@@ -316,7 +327,7 @@ impl<'a> ForceSink<'a> {
 }
 
 /// A stretch of a pair list in list order, as a force loop walks it: the members, constants, flags and
-/// histories (`stride` values a pair) of each pair.
+/// histories (`stride` values a pair) of each pair, and where the fixed slots begin.
 pub(crate) struct Stretch<'a, F> {
     /// Lower members.
     pub(crate) i: &'a [u32],
@@ -328,6 +339,8 @@ pub(crate) struct Stretch<'a, F> {
     pub(crate) touching: &'a mut [bool],
     /// The pairs' histories.
     pub(crate) history: &'a mut [F],
+    /// The first fixed slot (the grains' `n_free`): a pair whose `j` lies at or past it touches a fixed grain.
+    pub(crate) n_free: usize,
 }
 
 /// One pair as every force loop treats it: a fresh history (the pair did not touch, `t` false) is zeroed,
@@ -339,6 +352,7 @@ pub(crate) struct Stretch<'a, F> {
 fn step_pair<F: Real, K: PairKernel<F>>(
     hot: &[GrainHot],
     (a, b): (usize, usize),
+    n_free: usize,
     c: &PairConst<F>,
     geom: impl FnOnce() -> Option<ContactGeometry<F>>,
     laws: &K,
@@ -354,7 +368,8 @@ fn step_pair<F: Real, K: PairKernel<F>>(
     // The geometry after the zeroing: formed first, it measured 5 % slower (docs/SPEED.md, "Session 12").
     *t = match geom() {
         Some(geom) => {
-            let p = respond(&hot[a], &hot[b], c, &geom, laws, h, fresh, dt);
+            let fixed = touches_fixed(b, n_free);
+            let p = respond(&hot[a], &hot[b], c, &geom, laws, h, fresh, fixed, dt);
             touched.add(a, b, &p, c);
             true
         }
@@ -363,11 +378,13 @@ fn step_pair<F: Real, K: PairKernel<F>>(
 }
 
 /// [`step_pair`] forming its own geometry, for a loop that takes pairs one at a time: the result, `None`
-/// if the pair does not touch.
+/// if the pair does not touch (`n_free`: the first fixed slot).
 #[inline(always)]
+#[allow(clippy::too_many_arguments)]
 pub(crate) fn evaluate_pair<F: Real, K: PairKernel<F>>(
     hot: &[GrainHot],
     (a, b): (usize, usize),
+    n_free: usize,
     c: &PairConst<F>,
     laws: &K,
     t: &mut bool,
@@ -376,7 +393,7 @@ pub(crate) fn evaluate_pair<F: Real, K: PairKernel<F>>(
 ) -> Option<PairForce> {
     let mut out = Kept(None);
     let geom = || geometry(hot, (a, b), c);
-    step_pair(hot, (a, b), c, geom, laws, t, h, dt, &mut out);
+    step_pair(hot, (a, b), n_free, c, geom, laws, t, h, dt, &mut out);
     out.0
 }
 
@@ -439,6 +456,7 @@ pub(crate) fn walk<F: Real, K: PairKernel<F>>(
         consts,
         touching,
         history,
+        n_free,
     } = pairs;
     let whole = i.len() / LANES * LANES;
     let (i0, i1) = i.split_at(whole);
@@ -470,7 +488,7 @@ pub(crate) fn walk<F: Real, K: PairKernel<F>>(
             let ab = (il[k] as usize, jl[k] as usize);
             let h = &mut hl[k * stride..(k + 1) * stride];
             let geom = || sep.geometry(k, c);
-            step_pair(hot, ab, c, geom, laws, t, h, dt, &mut touched);
+            step_pair(hot, ab, n_free, c, geom, laws, t, h, dt, &mut touched);
         }
     }
     let last = i1.iter().zip(j1).zip(c1).zip(t1);
@@ -478,7 +496,7 @@ pub(crate) fn walk<F: Real, K: PairKernel<F>>(
         let ab = (a as usize, b as usize);
         let h = &mut h1[k * stride..(k + 1) * stride];
         let geom = || geometry(hot, ab, c);
-        step_pair(hot, ab, c, geom, laws, t, h, dt, &mut touched);
+        step_pair(hot, ab, n_free, c, geom, laws, t, h, dt, &mut touched);
     }
 }
 
@@ -576,8 +594,6 @@ mod tests {
                             r_i,
                             r_j,
                             gamma_n: rng.random_range(0.0..20.0),
-                            r_min: r_i.min(r_j),
-                            touches_fixed: false,
                         }
                     })
                     .collect();
@@ -594,6 +610,7 @@ mod tests {
                     consts: &consts,
                     touching: &mut t_walk,
                     history: &mut h_walk,
+                    n_free: n,
                 };
                 let ahead = j.get(PREFETCH_AHEAD..).unwrap_or_default();
                 walk(stretch, ahead, &hot, &laws, 1e-3, stride, &mut got);
@@ -612,7 +629,7 @@ mod tests {
                     let geom = ContactGeometry::from_separation(dx, c.r_i, c.r_j);
                     t_plain[k] = geom.is_some();
                     if let Some(geom) = geom {
-                        let p = respond(a, b, c, &geom, &laws, h, fresh, 1e-3);
+                        let p = respond(a, b, c, &geom, &laws, h, fresh, false, 1e-3);
                         want.push(bits(i[k] as usize, j[k] as usize, &p));
                         touching_seen += 1;
                         fresh_seen += usize::from(fresh);

@@ -1052,6 +1052,7 @@ fn accumulate<F: Real, K: PairKernel<F>, const COUNT: bool>(
         consts,
         touching,
         history,
+        n_free: g.n_free,
     };
     let sums = Sums::<COUNT> {
         sink: ForceSink::new(g),
@@ -1066,10 +1067,10 @@ struct Sums<'a, 'b, const COUNT: bool> {
     stats: &'b mut ContactStats,
 }
 
-impl<F, const COUNT: bool> pair::Touched<F> for Sums<'_, '_, COUNT> {
+impl<F: Real, const COUNT: bool> pair::Touched<F> for Sums<'_, '_, COUNT> {
     #[inline(always)]
     fn add(&mut self, i: usize, j: usize, p: &PairForce, c: &PairConst<F>) {
-        self.sink.apply::<COUNT>(i, j, p, c.r_min, self.stats);
+        self.sink.apply::<COUNT>(i, j, p, c.r_min(), self.stats);
     }
 }
 
