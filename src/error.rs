@@ -1,5 +1,6 @@
 //! The error type of granpile. Bad input (scenario, command line, checkpoint) exits with code 2 and names the
-//! field at fault and the fix, and so does a run whose state became NaN or infinite; I/O failures exit with code 1; a run stopped on request (SIGINT, SIGTERM, a
+//! field at fault and the fix, and so does a run whose state became NaN or infinite; I/O failures and a failed
+//! self-check exit with code 1; a run stopped on request (SIGINT, SIGTERM, a
 //! [`crate::protocol::Cancel`]) exits with code 130 and says what it kept and how to continue.
 
 use std::path::PathBuf;
@@ -41,6 +42,13 @@ pub enum Error {
         message: String,
         /// The last good state, written as a checkpoint, if the run had somewhere to write it.
         checkpoint: Option<PathBuf>,
+    },
+    /// A check of granpile itself failed (a defect, not an input): e.g. the side-by-side bench's engines of one
+    /// size ended in different states with different thread counts. Exit code 1.
+    #[error("{message}")]
+    SelfCheck {
+        /// What failed, with the values compared.
+        message: String,
     },
     /// A run stopped on request before its end: not a failure; exit code [`INTERRUPTED_EXIT`].
     #[error("interrupted: {message}")]
@@ -87,12 +95,12 @@ impl Error {
         matches!(self, Error::Interrupted { .. })
     }
 
-    /// Process exit code: 2 for bad input (including unreadable checkpoints) and a non-finite state, 1 for I/O failures, 130 for an
-    /// interruption.
+    /// Process exit code: 2 for bad input (including unreadable checkpoints) and a non-finite state, 1 for I/O
+    /// failures and a failed self-check, 130 for an interruption.
     pub fn exit_code(&self) -> i32 {
         match self {
             Error::Input { .. } | Error::Checkpoint { .. } | Error::NonFinite { .. } => 2,
-            Error::Io { .. } => 1,
+            Error::Io { .. } | Error::SelfCheck { .. } => 1,
             Error::Interrupted { .. } => INTERRUPTED_EXIT,
         }
     }

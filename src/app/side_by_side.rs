@@ -173,12 +173,7 @@ pub fn side_by_side(opts: &SideBySideOptions) -> Result<SideBySideReport> {
             }
         })
         .collect();
-    let deterministic = configurations.iter().all(|c| {
-        configurations
-            .iter()
-            .filter(|d| d.grains_asked == c.grains_asked)
-            .all(|d| d.state_hash == c.state_hash)
-    });
+    let deterministic = differing_sizes(&configurations).is_empty();
     Ok(SideBySideReport {
         engine: opts.engine,
         warmup_steps: opts.warmup,
@@ -186,6 +181,40 @@ pub fn side_by_side(opts: &SideBySideOptions) -> Result<SideBySideReport> {
         configurations,
         deterministic,
     })
+}
+
+impl SideBySideReport {
+    /// The state hashes of every size whose thread counts ended in different states, e.g. `10000 grains: 1
+    /// threads 3f…, 2 threads 9a…` (empty when [`Self::deterministic`]).
+    pub fn hashes(&self) -> String {
+        differing_sizes(&self.configurations)
+            .into_iter()
+            .map(|n| {
+                let each: Vec<String> = of_size(&self.configurations, n)
+                    .map(|c| format!("{} threads {}", c.threads, c.state_hash))
+                    .collect();
+                format!("{n} grains: {}", each.join(", "))
+            })
+            .collect::<Vec<_>>()
+            .join("; ")
+    }
+}
+
+/// The configurations of the size asked `n`.
+fn of_size(all: &[Configuration], n: usize) -> impl Iterator<Item = &Configuration> + Clone {
+    all.iter().filter(move |c| c.grains_asked == n)
+}
+
+/// The sizes asked whose configurations do not all share one state hash, in order.
+fn differing_sizes(all: &[Configuration]) -> Vec<usize> {
+    let mut sizes: Vec<usize> = all.iter().map(|c| c.grains_asked).collect();
+    sizes.dedup();
+    sizes.retain(|&n| {
+        let mut hashes = of_size(all, n).map(|c| &c.state_hash);
+        let first = hashes.next();
+        hashes.any(|h| Some(h) != first)
+    });
+    sizes
 }
 
 impl fmt::Display for SideBySideReport {
@@ -261,6 +290,43 @@ mod tests {
         assert!(r.deterministic);
         assert_eq!(r.configurations[0].vs_smallest, 1.0);
         assert_eq!(r.configurations[1].vs_first_threads, 1.0);
+    }
+
+    /// The determinism check compares hashes within a size only, and names each differing size with its
+    /// thread counts' hashes: the report a failing `bench` prints before it exits with code 1.
+    #[test]
+    fn differing_hashes_within_a_size_are_named() {
+        let config = |grains_asked, threads, hash: &str| Configuration {
+            grains_asked,
+            threads,
+            grains: grains_asked,
+            free_grains: grains_asked,
+            contacts: 0,
+            steps_per_block: 1,
+            samples: vec![1.0],
+            particle_steps_per_s: 1.0,
+            vs_smallest: 1.0,
+            vs_first_threads: 1.0,
+            state_hash: hash.into(),
+        };
+        let all = vec![
+            config(30, 1, "aa"),
+            config(30, 2, "aa"),
+            config(60, 1, "bb"),
+            config(60, 2, "cc"),
+            config(90, 1, "dd"),
+        ];
+        // Sizes differ from each other (30: aa, 90: dd); only 60 differs within itself.
+        assert_eq!(differing_sizes(&all), [60]);
+        assert!(differing_sizes(&all[..2]).is_empty());
+        let report = SideBySideReport {
+            engine: EngineKind::Native,
+            warmup_steps: 0,
+            rounds: 1,
+            configurations: all,
+            deterministic: false,
+        };
+        assert_eq!(report.hashes(), "60 grains: 1 threads bb, 2 threads cc");
     }
 
     #[test]

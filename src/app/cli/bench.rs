@@ -101,7 +101,18 @@ pub fn execute(a: BenchArgs) -> Result<()> {
     if a.json {
         say_json(&reports);
     }
-    Ok(())
+    // The report is out first, so that the rates and the differing hashes are kept.
+    match reports.iter().find(|r| !r.deterministic) {
+        Some(r) => Err(Error::SelfCheck {
+            message: format!(
+                "{} engine: the thread counts of one heap size ended in different states ({}): the parallel \
+                 force loop is not deterministic; please report it",
+                r.engine,
+                r.hashes()
+            ),
+        }),
+        None => Ok(()),
+    }
 }
 
 /// One heap at one thread count: the plain benchmark, or `--vs-lammps`.
