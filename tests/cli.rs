@@ -279,6 +279,9 @@ fn bench_side_by_side_pairs_the_configurations_and_checks_determinism() {
     assert_eq!(keys, [(300, 1), (300, 2), (2000, 1), (2000, 2)]);
     for e in c {
         assert_eq!(e["samples"].as_array().unwrap().len(), 3);
+        let contacts = e["contacts"].as_u64().unwrap();
+        assert!(e["sliding"].as_u64().unwrap() <= contacts);
+        assert!(e["rolling_at_cap"].as_u64().unwrap() <= contacts);
         assert!(num(e, "particle_steps_per_s") > 0.0);
         // 20 steps of the largest heap, ceil(20 × 2000 / 300) = 134 of the smaller (the grains asked for).
         let steps = if key(e).0 == 2000 { 20 } else { 134 };
@@ -294,6 +297,33 @@ fn bench_side_by_side_pairs_the_configurations_and_checks_determinism() {
     assert_eq!(c[2]["state_hash"], c[3]["state_hash"]);
     assert_ne!(c[0]["state_hash"], c[2]["state_hash"]);
     assert_eq!(c[2]["free_grains"], 2000);
+}
+
+/// Without `--engine` both engines' tables are printed, each ending its own line.
+#[test]
+fn bench_side_by_side_tables_end_their_lines() {
+    let o = granpile(&[
+        "bench",
+        "--grains",
+        "100,200",
+        "--threads",
+        "1",
+        "--steps",
+        "5",
+        "--repeats",
+        "1",
+        "--warmup",
+        "10",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let out = String::from_utf8(o.stdout).unwrap();
+    assert!(out.ends_with('\n'), "{out}");
+    let verdicts = out
+        .lines()
+        .filter(|l| l.starts_with("determinism: "))
+        .count();
+    let headers = out.lines().filter(|l| l.ends_with(" engine, 10 warm-up steps, 1 rounds (each ratio: median over rounds of two blocks of one round)")).count();
+    assert_eq!((verdicts, headers), (2, 2), "{out}");
 }
 
 #[test]

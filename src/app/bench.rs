@@ -77,6 +77,11 @@ pub struct EngineBench {
     pub stages_s: StageSeconds,
     /// Contacts at the end.
     pub contacts: usize,
+    /// Of those, sliding (at the Coulomb cap) and at the rolling cap: how far the heap still is from rest, which
+    /// the kernel's cost follows (the capped branches), so that rates of different heaps can be compared.
+    pub sliding: usize,
+    /// Contacts at the rolling cap at the end.
+    pub rolling_at_cap: usize,
     /// [`Grains::state_hash`](crate::state::Grains::state_hash) at the end: the same for every thread count
     /// (the determinism check of a parallel run).
     pub state_hash: String,
@@ -250,6 +255,8 @@ pub fn bench_engine(
         samples,
         stages_s: stages[at],
         contacts: e.stats().contacts,
+        sliding: e.stats().sliding,
+        rolling_at_cap: e.stats().rolling_at_cap,
         state_hash: g.state_hash_hex(),
     })
 }

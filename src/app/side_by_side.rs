@@ -52,6 +52,10 @@ pub struct Configuration {
     pub free_grains: usize,
     /// Contacts at the end.
     pub contacts: usize,
+    /// Of those, sliding at the end ([`crate::app::bench::EngineBench::sliding`]).
+    pub sliding: usize,
+    /// Of those, at the rolling cap at the end.
+    pub rolling_at_cap: usize,
     /// Steps of each block.
     pub steps_per_block: u64,
     /// Rate of each round's block, particle-steps per second.
@@ -164,6 +168,8 @@ pub fn side_by_side(opts: &SideBySideOptions) -> Result<SideBySideReport> {
                 grains: g.len(),
                 free_grains: g.n_free,
                 contacts: r.engine.stats().contacts,
+                sliding: r.engine.stats().sliding,
+                rolling_at_cap: r.engine.stats().rolling_at_cap,
                 steps_per_block: r.steps,
                 samples: r.samples.clone(),
                 particle_steps_per_s: median(&r.samples),
@@ -227,10 +233,11 @@ impl fmt::Display for SideBySideReport {
         )?;
         writeln!(
             f,
-            "{:>8} {:>7} {:>8} {:>9} {:>6} {:>18} {:>12} {:>14}",
+            "{:>8} {:>7} {:>8} {:>7} {:>9} {:>6} {:>18} {:>12} {:>14}",
             "grains",
             "free",
             "contacts",
+            "sliding",
             "steps",
             "thr",
             "particle-steps/s",
@@ -240,10 +247,11 @@ impl fmt::Display for SideBySideReport {
         for c in &self.configurations {
             writeln!(
                 f,
-                "{:>8} {:>7} {:>8} {:>9} {:>6} {:>18.4e} {:>12.3} {:>14.3}",
+                "{:>8} {:>7} {:>8} {:>7} {:>9} {:>6} {:>18.4e} {:>12.3} {:>14.3}",
                 c.grains,
                 c.free_grains,
                 c.contacts,
+                c.sliding,
                 c.steps_per_block,
                 c.threads,
                 c.particle_steps_per_s,
@@ -302,6 +310,8 @@ mod tests {
             grains: grains_asked,
             free_grains: grains_asked,
             contacts: 0,
+            sliding: 0,
+            rolling_at_cap: 0,
             steps_per_block: 1,
             samples: vec![1.0],
             particle_steps_per_s: 1.0,

@@ -94,7 +94,7 @@ pub fn execute(a: BenchArgs) -> Result<()> {
         };
         let report = side_by_side(&opts)?;
         if !a.json {
-            say(&report.to_string());
+            say(&format!("{report}\n"));
         }
         reports.push(report);
     }
