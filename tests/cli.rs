@@ -227,6 +227,17 @@ fn bench_json_is_one_object_with_both_engines() {
         for k in ["detection", "forces", "integration"] {
             assert!(num(&e["stages_s"], k) >= 0.0, "{k}");
         }
+        // The resident memory the engine added, per grain, where the system says it (Linux).
+        if cfg!(target_os = "linux") {
+            let bytes = e["memory_bytes"].as_u64().unwrap();
+            assert_eq!(num(e, "bytes_per_grain"), bytes as f64 / 116.0);
+        } else {
+            assert!(e["memory_bytes"].is_null() && e["bytes_per_grain"].is_null());
+        }
+    }
+    // The first engine of the process adds at least its own grains' columns.
+    if cfg!(target_os = "linux") {
+        assert!(engines[0]["memory_bytes"].as_u64().unwrap() > 0);
     }
 }
 

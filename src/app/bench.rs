@@ -17,6 +17,7 @@ use std::fmt;
 
 use serde::Serialize;
 
+use crate::app::memory;
 use crate::app::run::{StageSeconds, REMOVAL_CHECK_EVERY};
 use crate::engine::{self, Engine, EngineKind, Precision};
 use crate::error::{Error, Result};
@@ -82,6 +83,11 @@ pub struct EngineBench {
     pub sliding: usize,
     /// Contacts at the rolling cap at the end.
     pub rolling_at_cap: usize,
+    /// Resident memory the process grew by while the engine was built and warmed up, bytes
+    /// ([`crate::app::memory`]); `None` where the system does not say.
+    pub memory_bytes: Option<u64>,
+    /// `memory_bytes` per grain, free and fixed.
+    pub bytes_per_grain: Option<f64>,
     /// [`Grains::state_hash`](crate::state::Grains::state_hash) at the end: the same for every thread count
     /// (the determinism check of a parallel run).
     pub state_hash: String,
@@ -222,7 +228,8 @@ pub fn bench_engine(
     precision: Precision,
     opts: &BenchOptions,
 ) -> Result<EngineBench> {
-    let (mut e, guard) = settled_heap(scenario, kind, precision, opts.warmup, None)?;
+    let ((mut e, guard), memory_bytes) =
+        memory::grown_by(|| settled_heap(scenario, kind, precision, opts.warmup, None))?;
     let mut samples = Vec::with_capacity(opts.repeats);
     let mut stages = Vec::with_capacity(opts.repeats);
     for _ in 0..opts.repeats {
@@ -257,6 +264,8 @@ pub fn bench_engine(
         contacts: e.stats().contacts,
         sliding: e.stats().sliding,
         rolling_at_cap: e.stats().rolling_at_cap,
+        memory_bytes,
+        bytes_per_grain: memory::per_grain(memory_bytes, g.len()),
         state_hash: g.state_hash_hex(),
     })
 }
@@ -282,7 +291,7 @@ impl fmt::Display for BenchReport {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         writeln!(
             f,
-            "{:<8} {:<9} {:>7} {:>7} {:>7} {:>18} {:>10} {:>10} {:>12}",
+            "{:<8} {:<9} {:>7} {:>7} {:>7} {:>18} {:>10} {:>10} {:>12} {:>8}",
             "engine",
             "precision",
             "grains",
@@ -291,7 +300,8 @@ impl fmt::Display for BenchReport {
             "particle-steps/s",
             "detection",
             "forces",
-            "integration"
+            "integration",
+            "B/grain"
         )?;
         for e in &self.engines {
             let s = e.stages_s;
@@ -299,7 +309,7 @@ impl fmt::Display for BenchReport {
             let pct = |x: f64| format!("{:.0}%", 100.0 * x / total);
             writeln!(
                 f,
-                "{:<8} {:<9} {:>7} {:>7} {:>7} {:>18.4e} {:>10} {:>10} {:>12}",
+                "{:<8} {:<9} {:>7} {:>7} {:>7} {:>18.4e} {:>10} {:>10} {:>12} {:>8}",
                 e.engine.to_string(),
                 e.precision.to_string(),
                 e.grains,
@@ -308,7 +318,8 @@ impl fmt::Display for BenchReport {
                 e.particle_steps_per_s,
                 pct(s.detection),
                 pct(s.forces),
-                pct(s.integration)
+                pct(s.integration),
+                memory::shown(e.bytes_per_grain)
             )?;
         }
         Ok(())

@@ -2,6 +2,7 @@
 
 pub mod bench;
 pub mod cli;
+pub mod memory;
 pub mod run;
 pub mod side_by_side;
 pub mod tradeoff;

@@ -18,6 +18,7 @@ use std::fmt;
 use serde::Serialize;
 
 use crate::app::bench::{bench_scenario, median, settled_heap, time_block};
+use crate::app::memory;
 use crate::engine::{self, Engine, EngineKind, Precision};
 use crate::error::{Error, Result};
 use crate::protocol::driver::Guard;
@@ -56,6 +57,11 @@ pub struct Configuration {
     pub sliding: usize,
     /// Of those, at the rolling cap at the end.
     pub rolling_at_cap: usize,
+    /// Resident memory the process grew by while this configuration's engine was built and warmed up (the
+    /// earlier ones alive), bytes ([`crate::app::memory`]); `None` where the system does not say.
+    pub memory_bytes: Option<u64>,
+    /// `memory_bytes` per grain, free and fixed.
+    pub bytes_per_grain: Option<f64>,
     /// Steps of each block.
     pub steps_per_block: u64,
     /// Rate of each round's block, particle-steps per second.
@@ -95,6 +101,7 @@ struct Running {
     threads: usize,
     steps: u64,
     samples: Vec<f64>,
+    memory_bytes: Option<u64>,
 }
 
 /// Times the configurations of `opts` round by round (module docs).
@@ -124,8 +131,9 @@ pub fn side_by_side(opts: &SideBySideOptions) -> Result<SideBySideReport> {
     for &size in &sizes {
         let scenario = bench_scenario(size)?;
         for &t in &threads {
-            let (engine, guard) =
-                settled_heap(&scenario, opts.engine, Precision::F64, opts.warmup, Some(t))?;
+            let ((engine, guard), memory_bytes) = memory::grown_by(|| {
+                settled_heap(&scenario, opts.engine, Precision::F64, opts.warmup, Some(t))
+            })?;
             let steps = (opts.steps as f64 * largest as f64 / size as f64).ceil() as u64;
             running.push(Running {
                 engine,
@@ -134,6 +142,7 @@ pub fn side_by_side(opts: &SideBySideOptions) -> Result<SideBySideReport> {
                 threads: t,
                 steps: steps.max(1),
                 samples: Vec::with_capacity(opts.rounds),
+                memory_bytes,
             });
         }
     }
@@ -170,6 +179,8 @@ pub fn side_by_side(opts: &SideBySideOptions) -> Result<SideBySideReport> {
                 contacts: r.engine.stats().contacts,
                 sliding: r.engine.stats().sliding,
                 rolling_at_cap: r.engine.stats().rolling_at_cap,
+                memory_bytes: r.memory_bytes,
+                bytes_per_grain: memory::per_grain(r.memory_bytes, g.len()),
                 steps_per_block: r.steps,
                 samples: r.samples.clone(),
                 particle_steps_per_s: median(&r.samples),
@@ -233,7 +244,7 @@ impl fmt::Display for SideBySideReport {
         )?;
         writeln!(
             f,
-            "{:>8} {:>7} {:>8} {:>7} {:>9} {:>6} {:>18} {:>12} {:>14}",
+            "{:>8} {:>7} {:>8} {:>7} {:>9} {:>6} {:>18} {:>12} {:>14} {:>8}",
             "grains",
             "free",
             "contacts",
@@ -242,12 +253,13 @@ impl fmt::Display for SideBySideReport {
             "thr",
             "particle-steps/s",
             "/ smallest",
-            "/ first thr"
+            "/ first thr",
+            "B/grain"
         )?;
         for c in &self.configurations {
             writeln!(
                 f,
-                "{:>8} {:>7} {:>8} {:>7} {:>9} {:>6} {:>18.4e} {:>12.3} {:>14.3}",
+                "{:>8} {:>7} {:>8} {:>7} {:>9} {:>6} {:>18.4e} {:>12.3} {:>14.3} {:>8}",
                 c.grains,
                 c.free_grains,
                 c.contacts,
@@ -256,7 +268,8 @@ impl fmt::Display for SideBySideReport {
                 c.threads,
                 c.particle_steps_per_s,
                 c.vs_smallest,
-                c.vs_first_threads
+                c.vs_first_threads,
+                memory::shown(c.bytes_per_grain)
             )?;
         }
         let verdict = if self.deterministic {
@@ -312,6 +325,8 @@ mod tests {
             contacts: 0,
             sliding: 0,
             rolling_at_cap: 0,
+            memory_bytes: None,
+            bytes_per_grain: None,
             steps_per_block: 1,
             samples: vec![1.0],
             particle_steps_per_s: 1.0,
