@@ -57,12 +57,9 @@ mod tests {
 
     #[test]
     fn a_live_allocation_is_counted() {
-        if resident_bytes().is_none() {
-            // Off Linux the figure is absent; nothing to measure.
-            assert!(
-                !cfg!(target_os = "linux"),
-                "/proc/self/status unreadable on Linux"
-            );
+        if !cfg!(target_os = "linux") {
+            // Off Linux the figure is absent: nothing to measure.
+            assert_eq!(resident_bytes(), None);
             return;
         }
         let size = 128 << 20;
