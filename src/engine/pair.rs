@@ -81,8 +81,11 @@ impl GrainHot {
 /// 100 steps alternating with and without the prefetch in one run (paired medians, docs/SPEED.md): 10⁵
 /// grains −12 % at 16 ahead (−5 % at 4, −12 % to −15 % from 8 to 48; asking for `hot[i]` too adds
 /// nothing), 10⁴ grains −1 %, the bench heap (2698 grains, in cache) +2 %, within the noise. Measured pair
-/// by pair; [`walk`] asks for a whole group of [`LANES`] at once, the group this many pairs on.
-pub(crate) const PREFETCH_AHEAD: usize = 16;
+/// by pair; [`walk`] asks for a whole group of [`LANES`] at once, the group this many pairs on. Two groups on
+/// against one, force stage in blocks of 50 steps alternating in one run (docs/SPEED.md, "Session 14"): 10⁵
+/// grains 0.988 and 0.981 (33 and 29 of 40 pairs faster; 3 groups 0.971, 4 0.983, 6 0.996), the bench
+/// heap 0.9995 and the clogged L = 100 discharge 1.0002, both in cache.
+pub(crate) const PREFETCH_AHEAD: usize = 2 * LANES;
 
 /// Asks the cache for the packed grain `slot` ahead of its use: a hint, which changes no result (a no-op
 /// off x86-64).
