@@ -319,7 +319,7 @@ impl fmt::Display for BenchReport {
                 pct(s.detection),
                 pct(s.forces),
                 pct(s.integration),
-                memory::shown(e.bytes_per_grain)
+                memory::table_cell(e.bytes_per_grain)
             )?;
         }
         Ok(())

@@ -39,7 +39,7 @@ pub fn per_grain(bytes: Option<u64>, grains: usize) -> Option<f64> {
 }
 
 /// A bytes-per-grain figure for a table: whole bytes, or `-` where unknown.
-pub fn shown(bytes_per_grain: Option<f64>) -> String {
+pub fn table_cell(bytes_per_grain: Option<f64>) -> String {
     bytes_per_grain.map_or_else(|| "-".into(), |b| format!("{b:.0}"))
 }
 

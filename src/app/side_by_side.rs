@@ -202,13 +202,16 @@ pub fn side_by_side(opts: &SideBySideOptions) -> Result<SideBySideReport> {
 
 impl SideBySideReport {
     /// The state hashes of every size whose thread counts ended in different states, e.g. `10000 grains: 1
-    /// threads 3f…, 2 threads 9a…` (empty when [`Self::deterministic`]).
-    pub fn hashes(&self) -> String {
+    /// thread 3f…, 2 threads 9a…` (empty when [`Self::deterministic`]).
+    pub fn differing_hashes(&self) -> String {
         differing_sizes(&self.configurations)
             .into_iter()
             .map(|n| {
                 let each: Vec<String> = of_size(&self.configurations, n)
-                    .map(|c| format!("{} threads {}", c.threads, c.state_hash))
+                    .map(|c| {
+                        let plural = if c.threads == 1 { "" } else { "s" };
+                        format!("{} thread{plural} {}", c.threads, c.state_hash)
+                    })
                     .collect();
                 format!("{n} grains: {}", each.join(", "))
             })
@@ -269,7 +272,7 @@ impl fmt::Display for SideBySideReport {
                 c.particle_steps_per_s,
                 c.vs_smallest,
                 c.vs_first_threads,
-                memory::shown(c.bytes_per_grain)
+                memory::table_cell(c.bytes_per_grain)
             )?;
         }
         let verdict = if self.deterministic {
@@ -351,7 +354,10 @@ mod tests {
             configurations: all,
             deterministic: false,
         };
-        assert_eq!(report.hashes(), "60 grains: 1 threads bb, 2 threads cc");
+        assert_eq!(
+            report.differing_hashes(),
+            "60 grains: 1 thread bb, 2 threads cc"
+        );
     }
 
     #[test]

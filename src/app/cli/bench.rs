@@ -108,7 +108,7 @@ pub fn execute(a: BenchArgs) -> Result<()> {
                 "{} engine: the thread counts of one heap size ended in different states ({}): the parallel \
                  force loop is not deterministic; please report it",
                 r.engine,
-                r.hashes()
+                r.differing_hashes()
             ),
         }),
         None => Ok(()),
