@@ -60,10 +60,9 @@ pub struct EngineBench {
     pub precision: Precision,
     /// Median over blocks of (free + fixed grains) × steps / wall time.
     pub particle_steps_per_s: f64,
-    /// Grains stepped, free and fixed.
-    pub grains: usize,
-    /// Free grains.
-    pub free_grains: usize,
+    /// The heap at the end: grains, contacts, memory, state hash.
+    #[serde(flatten)]
+    pub heap: HeapEnd,
     /// Timed steps per block.
     pub steps: u64,
     /// Timed blocks.
@@ -76,12 +75,22 @@ pub struct EngineBench {
     pub samples: Vec<f64>,
     /// Stage split of the median block, seconds.
     pub stages_s: StageSeconds,
+}
+
+/// A benchmark heap at the end of its timed blocks, as both `bench` reports give it (flattened into their
+/// JSON objects).
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct HeapEnd {
+    /// Grains stepped, free and fixed.
+    pub grains: usize,
+    /// Free grains.
+    pub free_grains: usize,
     /// Contacts at the end.
     pub contacts: usize,
-    /// Of those, sliding (at the Coulomb cap) and at the rolling cap: how far the heap still is from rest, which
-    /// the kernel's cost follows (the capped branches), so that rates of different heaps can be compared.
+    /// Of those, sliding (at the Coulomb cap): how far the heap still is from rest, which the kernel's cost
+    /// follows (the capped branches), so that rates of different heaps can be compared.
     pub sliding: usize,
-    /// Contacts at the rolling cap at the end.
+    /// Of those, at the rolling cap.
     pub rolling_at_cap: usize,
     /// Resident memory the process grew by while the engine was built and warmed up, bytes
     /// ([`crate::app::memory`]); `None` where the system does not say.
@@ -91,6 +100,34 @@ pub struct EngineBench {
     /// [`Grains::state_hash`](crate::state::Grains::state_hash) at the end: the same for every thread count
     /// (the determinism check of a parallel run).
     pub state_hash: String,
+}
+
+impl HeapEnd {
+    /// Engine `e` as it is now; `memory_bytes` as measured when it was built ([`memory::grown_by`]).
+    pub(crate) fn of(e: &dyn Engine, memory_bytes: Option<u64>) -> Self {
+        let (g, stats) = (e.grains(), e.stats());
+        Self {
+            grains: g.len(),
+            free_grains: g.n_free,
+            contacts: stats.contacts,
+            sliding: stats.sliding,
+            rolling_at_cap: stats.rolling_at_cap,
+            memory_bytes,
+            bytes_per_grain: memory::per_grain(memory_bytes, g.len()),
+            state_hash: g.state_hash_hex(),
+        }
+    }
+}
+
+/// Refuses timed blocks of no steps or no blocks at all, naming the flag.
+pub(crate) fn check_blocks(steps: u64, repeats: usize) -> Result<()> {
+    if steps == 0 {
+        return Err(Error::input("--steps", "must be at least 1"));
+    }
+    if repeats == 0 {
+        return Err(Error::input("--repeats", "must be at least 1"));
+    }
+    Ok(())
 }
 
 /// `bench --json` output.
@@ -248,36 +285,23 @@ pub fn bench_engine(
         }
         best
     });
-    let g = e.grains();
     Ok(EngineBench {
         engine: kind,
         precision,
         particle_steps_per_s: rate,
-        grains: g.len(),
-        free_grains: g.n_free,
+        heap: HeapEnd::of(e.as_ref(), memory_bytes),
         steps: opts.steps,
         repeats: opts.repeats,
         warmup_steps: opts.warmup,
         dt: e.dt(),
         samples,
         stages_s: stages[at],
-        contacts: e.stats().contacts,
-        sliding: e.stats().sliding,
-        rolling_at_cap: e.stats().rolling_at_cap,
-        memory_bytes,
-        bytes_per_grain: memory::per_grain(memory_bytes, g.len()),
-        state_hash: g.state_hash_hex(),
     })
 }
 
 /// Runs the benchmark for every engine asked for.
 pub fn bench(opts: &BenchOptions) -> Result<BenchReport> {
-    if opts.steps == 0 {
-        return Err(Error::input("--steps", "must be at least 1"));
-    }
-    if opts.repeats == 0 {
-        return Err(Error::input("--repeats", "must be at least 1"));
-    }
+    check_blocks(opts.steps, opts.repeats)?;
     let scenario = bench_scenario(opts.grains)?;
     let mut engines = Vec::new();
     for &kind in &opts.engines {
@@ -312,14 +336,14 @@ impl fmt::Display for BenchReport {
                 "{:<8} {:<9} {:>7} {:>7} {:>7} {:>18.4e} {:>10} {:>10} {:>12} {:>8}",
                 e.engine.to_string(),
                 e.precision.to_string(),
-                e.grains,
-                e.free_grains,
+                e.heap.grains,
+                e.heap.free_grains,
                 e.steps,
                 e.particle_steps_per_s,
                 pct(s.detection),
                 pct(s.forces),
                 pct(s.integration),
-                memory::table_cell(e.bytes_per_grain)
+                memory::table_cell(e.heap.bytes_per_grain)
             )?;
         }
         Ok(())

@@ -17,7 +17,7 @@ use std::fmt;
 
 use serde::Serialize;
 
-use crate::app::bench::{bench_scenario, median, settled_heap, time_block};
+use crate::app::bench::{bench_scenario, check_blocks, median, settled_heap, time_block, HeapEnd};
 use crate::app::memory;
 use crate::engine::{self, Engine, EngineKind, Precision};
 use crate::error::{Error, Result};
@@ -47,21 +47,10 @@ pub struct Configuration {
     pub grains_asked: usize,
     /// Force-loop threads.
     pub threads: usize,
-    /// Grains stepped, free and fixed.
-    pub grains: usize,
-    /// Free grains.
-    pub free_grains: usize,
-    /// Contacts at the end.
-    pub contacts: usize,
-    /// Of those, sliding at the end ([`crate::app::bench::EngineBench::sliding`]).
-    pub sliding: usize,
-    /// Of those, at the rolling cap at the end.
-    pub rolling_at_cap: usize,
-    /// Resident memory the process grew by while this configuration's engine was built and warmed up (the
-    /// earlier ones alive), bytes ([`crate::app::memory`]); `None` where the system does not say.
-    pub memory_bytes: Option<u64>,
-    /// `memory_bytes` per grain, free and fixed.
-    pub bytes_per_grain: Option<f64>,
+    /// The heap at the end: grains, contacts, memory (grown while this configuration's engine was built and
+    /// warmed up, the earlier ones alive), state hash.
+    #[serde(flatten)]
+    pub heap: HeapEnd,
     /// Steps of each block.
     pub steps_per_block: u64,
     /// Rate of each round's block, particle-steps per second.
@@ -74,8 +63,6 @@ pub struct Configuration {
     /// Median over rounds of this block's rate over the same heap's with the first thread count (the
     /// speed-up); 1 for the first thread count.
     pub vs_first_threads: f64,
-    /// [`Grains::state_hash`](crate::state::Grains::state_hash) at the end.
-    pub state_hash: String,
 }
 
 /// `bench --grains … --threads …` output.
@@ -106,12 +93,7 @@ struct Running {
 
 /// Times the configurations of `opts` round by round (module docs).
 pub fn side_by_side(opts: &SideBySideOptions) -> Result<SideBySideReport> {
-    if opts.steps == 0 {
-        return Err(Error::input("--steps", "must be at least 1"));
-    }
-    if opts.rounds == 0 {
-        return Err(Error::input("--repeats", "must be at least 1"));
-    }
+    check_blocks(opts.steps, opts.rounds)?;
     let mut sizes = opts.sizes.clone();
     sizes.sort_unstable();
     sizes.dedup();
@@ -169,25 +151,15 @@ pub fn side_by_side(opts: &SideBySideOptions) -> Result<SideBySideReport> {
     };
     let configurations: Vec<Configuration> = running
         .iter()
-        .map(|r| {
-            let g = r.engine.grains();
-            Configuration {
-                grains_asked: r.size,
-                threads: r.threads,
-                grains: g.len(),
-                free_grains: g.n_free,
-                contacts: r.engine.stats().contacts,
-                sliding: r.engine.stats().sliding,
-                rolling_at_cap: r.engine.stats().rolling_at_cap,
-                memory_bytes: r.memory_bytes,
-                bytes_per_grain: memory::per_grain(r.memory_bytes, g.len()),
-                steps_per_block: r.steps,
-                samples: r.samples.clone(),
-                particle_steps_per_s: median(&r.samples),
-                vs_smallest: paired(r, of(sizes[0], r.threads)),
-                vs_first_threads: paired(r, of(r.size, threads[0])),
-                state_hash: g.state_hash_hex(),
-            }
+        .map(|r| Configuration {
+            grains_asked: r.size,
+            threads: r.threads,
+            heap: HeapEnd::of(r.engine.as_ref(), r.memory_bytes),
+            steps_per_block: r.steps,
+            samples: r.samples.clone(),
+            particle_steps_per_s: median(&r.samples),
+            vs_smallest: paired(r, of(sizes[0], r.threads)),
+            vs_first_threads: paired(r, of(r.size, threads[0])),
         })
         .collect();
     let deterministic = differing_sizes(&configurations).is_empty();
@@ -210,7 +182,7 @@ impl SideBySideReport {
                 let each: Vec<String> = of_size(&self.configurations, n)
                     .map(|c| {
                         let plural = if c.threads == 1 { "" } else { "s" };
-                        format!("{} thread{plural} {}", c.threads, c.state_hash)
+                        format!("{} thread{plural} {}", c.threads, c.heap.state_hash)
                     })
                     .collect();
                 format!("{n} grains: {}", each.join(", "))
@@ -230,7 +202,7 @@ fn differing_sizes(all: &[Configuration]) -> Vec<usize> {
     let mut sizes: Vec<usize> = all.iter().map(|c| c.grains_asked).collect();
     sizes.dedup();
     sizes.retain(|&n| {
-        let mut hashes = of_size(all, n).map(|c| &c.state_hash);
+        let mut hashes = of_size(all, n).map(|c| &c.heap.state_hash);
         let first = hashes.next();
         hashes.any(|h| Some(h) != first)
     });
@@ -263,16 +235,16 @@ impl fmt::Display for SideBySideReport {
             writeln!(
                 f,
                 "{:>8} {:>7} {:>8} {:>7} {:>9} {:>6} {:>18.4e} {:>12.3} {:>14.3} {:>8}",
-                c.grains,
-                c.free_grains,
-                c.contacts,
-                c.sliding,
+                c.heap.grains,
+                c.heap.free_grains,
+                c.heap.contacts,
+                c.heap.sliding,
                 c.steps_per_block,
                 c.threads,
                 c.particle_steps_per_s,
                 c.vs_smallest,
                 c.vs_first_threads,
-                memory::table_cell(c.bytes_per_grain)
+                memory::table_cell(c.heap.bytes_per_grain)
             )?;
         }
         let verdict = if self.deterministic {
@@ -323,19 +295,21 @@ mod tests {
         let config = |grains_asked, threads, hash: &str| Configuration {
             grains_asked,
             threads,
-            grains: grains_asked,
-            free_grains: grains_asked,
-            contacts: 0,
-            sliding: 0,
-            rolling_at_cap: 0,
-            memory_bytes: None,
-            bytes_per_grain: None,
+            heap: HeapEnd {
+                grains: grains_asked,
+                free_grains: grains_asked,
+                contacts: 0,
+                sliding: 0,
+                rolling_at_cap: 0,
+                memory_bytes: None,
+                bytes_per_grain: None,
+                state_hash: hash.into(),
+            },
             steps_per_block: 1,
             samples: vec![1.0],
             particle_steps_per_s: 1.0,
             vs_smallest: 1.0,
             vs_first_threads: 1.0,
-            state_hash: hash.into(),
         };
         let all = vec![
             config(30, 1, "aa"),
