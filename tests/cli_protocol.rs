@@ -331,6 +331,7 @@ fn discharge_runs_every_width_on_a_fresh_copy_of_the_pile() {
             "outcome",
             "discharged",
             "simulated_time",
+            "flow_time",
             "equilibrium",
         ] {
             assert!(r.get(key).is_some(), "{key} missing from {r}");

@@ -202,6 +202,43 @@ fn a_wide_orifice_empties_the_centre() {
         .any(|(x, r)| x.abs() < *r));
 }
 
+/// `flow_time` is the time of the check that removed the last grain: a run limited to half a check
+/// interval before it ends at that check with every grain of the full run out, one limited to a check and a
+/// half before it ends one check earlier with fewer out.
+#[test]
+fn the_flow_ends_at_the_check_that_removes_the_last_grain() {
+    let src = &pile(EngineKind::Native).checkpoint;
+    let cfg = DischargeConfig::default();
+    let cadence = cfg.equilibrium.check_every as f64 * src.settings.dt;
+    let run = |max_time: f64| {
+        let cfg = DischargeConfig {
+            max_time,
+            ..cfg.clone()
+        };
+        protocol::discharge(src, 2.0, &cfg, &ProtocolOptions::default())
+            .unwrap()
+            .result
+    };
+    let full = run(cfg.max_time);
+    let out = |r: &protocol::DischargeResult| r.discharged + r.fell_off_ends;
+    assert_eq!(full.outcome, DischargeEnd::Clogged, "{full:?}");
+    assert!(out(&full) > 0, "{full:?}");
+    let flow = full.flow_time;
+    assert!(flow >= 2.0 * cadence, "{full:?}");
+    // A clogged pile settles after its flow: at least one check without a removal.
+    assert!(flow < full.simulated_time - 0.5 * cadence, "{full:?}");
+
+    let at_last = run(flow - 0.5 * cadence);
+    assert_eq!(out(&at_last), out(&full), "{at_last:?}");
+    assert_eq!(at_last.flow_time.to_bits(), flow.to_bits());
+    assert!((at_last.simulated_time - flow).abs() < 1e-9, "{at_last:?}");
+
+    let before = run(flow - 1.5 * cadence);
+    assert_eq!(before.outcome, DischargeEnd::TimeLimit, "{before:?}");
+    assert!(out(&before) < out(&full), "{before:?}");
+    assert!(before.flow_time <= before.simulated_time);
+}
+
 /// The free gap between the remaining substrate disks is w on the lattice of 2 d_s, and the next lattice
 /// value above w otherwise; the discharge reports it.
 #[test]

@@ -77,6 +77,13 @@ pub struct DischargeResult {
     pub precision: Precision,
     /// Simulated time of the discharge.
     pub simulated_time: f64,
+    /// Simulated time from the opening to the last check that removed a grain (0 when none left): the flow.
+    /// The rest of `simulated_time` is spent settling, until the equilibrium criteria hold (`clogged`) or
+    /// through the `empty_hold` (`emptied`). Known to one check interval (`equilibrium.check_every` steps),
+    /// the cadence of the removals. A clogging discharge usually spends most of its steps settling
+    /// (docs/SPEED.md, "Session 15").
+    #[serde(default)]
+    pub flow_time: f64,
     /// Steps of the discharge.
     pub steps: u64,
     /// Wall time (s).
@@ -96,7 +103,7 @@ impl fmt::Display for DischargeResult {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         write!(
             f,
-            "w = {} (gap {}): {}, h = {:.4} (h0 = {:.4}), {} discharged, {} off the ends, t = {:.2} in {:.2} s",
+            "w = {} (gap {}): {}, h = {:.4} (h0 = {:.4}), {} discharged, {} off the ends, t = {:.2} (flow {:.2}) in {:.2} s",
             self.width,
             self.gap.map_or("-".into(), |g| format!("{g:.4}")),
             self.outcome,
@@ -105,6 +112,7 @@ impl fmt::Display for DischargeResult {
             self.discharged,
             self.fell_off_ends,
             self.simulated_time,
+            self.flow_time,
             self.wall_time_s
         )
     }
@@ -198,6 +206,7 @@ pub fn discharge(
         start: (engine.time(), engine.steps()),
         discharged: 0,
         off_ends: 0,
+        last_exit: 0.0,
         empty_since: None,
         last_eq: None,
         max_overlap: MaxOverlap::default(),
@@ -232,6 +241,7 @@ pub fn discharge(
         engine: kind,
         precision,
         simulated_time: engine.time() - flow.start.0,
+        flow_time: flow.last_exit,
         steps: engine.steps() - flow.start.1,
         wall_time_s: wall.elapsed().as_secs_f64(),
         equilibrium: flow.last_eq,
@@ -285,6 +295,8 @@ struct Outflow<'a> {
     start: (f64, u64),
     discharged: usize,
     off_ends: usize,
+    /// Time since the opening of the last check that removed a grain.
+    last_exit: f64,
     /// Since when no grain covers x = 0.
     empty_since: Option<f64>,
     last_eq: Option<EquilibriumReport>,
@@ -303,6 +315,10 @@ impl Protocol for Outflow<'_> {
     }
 
     fn check(&mut self, engine: &mut dyn Engine, found: Found) -> Result<Option<DischargeEnd>> {
+        let t = engine.time() - self.start.0;
+        if !found.fallen.is_empty() {
+            self.last_exit = t;
+        }
         for f in &found.fallen {
             if f.x.abs() <= self.half {
                 self.discharged += 1;
@@ -310,7 +326,6 @@ impl Protocol for Outflow<'_> {
                 self.off_ends += 1;
             }
         }
-        let t = engine.time() - self.start.0;
         let covered = centre_covered(engine.grains());
         if covered {
             self.empty_since = None;

@@ -319,6 +319,10 @@ pub struct DischargeRecord {
     pub arch: Option<ArchSummary>,
     /// Simulated time of the discharge (`None` for a failed run).
     pub simulated_time: Option<f64>,
+    /// Simulated time of its flow, up to the last grain that left ([`crate::protocol::DischargeResult`]'s
+    /// `flow_time`; absent for a failed run and in records written before it was kept).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub flow_time: Option<f64>,
     /// Wall time of the pile's deposition (s; 0 when the pile was reused from an earlier run).
     pub deposition_wall_s: f64,
     /// Wall time of the discharge (s).
@@ -1526,6 +1530,7 @@ fn failed_pile_record(plan: &PilePlan, width: f64, failure: &Failure) -> Dischar
         scenario_hash: plan.scenario_hash.clone(),
         arch: None,
         simulated_time: None,
+        flow_time: None,
         deposition_wall_s: 0.0,
         discharge_wall_s: 0.0,
         deposition_cpu_s: None,
@@ -1762,6 +1767,7 @@ fn discharge_one(
         version: VERSION.to_string(),
         scenario_hash: plan.scenario_hash.clone(),
         simulated_time: Some(r.simulated_time),
+        flow_time: Some(r.flow_time),
         deposition_wall_s,
         discharge_wall_s: r.wall_time_s,
         deposition_cpu_s,

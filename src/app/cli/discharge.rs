@@ -209,13 +209,13 @@ impl fmt::Display for Table<'_> {
         )?;
         writeln!(
             f,
-            "{:>8} {:>8} {:>9} {:>10} {:>10} {:>12} {:>9}",
-            "w", "gap", "h", "outcome", "discharged", "sim. time", "wall s"
+            "{:>8} {:>8} {:>9} {:>10} {:>10} {:>12} {:>10} {:>9}",
+            "w", "gap", "h", "outcome", "discharged", "sim. time", "flow time", "wall s"
         )?;
         for r in self.1 {
             writeln!(
                 f,
-                "{:>8} {:>8} {:>9.4} {:>10} {:>10} {:>12.2} {:>9.2}",
+                "{:>8} {:>8} {:>9.4} {:>10} {:>10} {:>12.2} {:>10.2} {:>9.2}",
                 r.width,
                 r.gap.map_or("-".into(), |g| format!("{g:.4}")),
                 r.h,
@@ -226,6 +226,7 @@ impl fmt::Display for Table<'_> {
                 },
                 r.discharged,
                 r.simulated_time,
+                r.flow_time,
                 r.wall_time_s
             )?;
         }
