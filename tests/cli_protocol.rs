@@ -301,6 +301,77 @@ fn a_time_limit_is_reported_and_the_pile_refused_for_discharge() {
     );
 }
 
+/// `--checks DIR`: one JSON line per equilibrium check, every `check_every` steps in order, with the grains
+/// out so far; the last line is the result's `equilibrium` and grain counts; a plot beside it. A file where
+/// the folder goes is refused before any work.
+#[test]
+fn discharge_writes_every_equilibrium_check() {
+    let pile = pile();
+    let dir = tempfile::tempdir().unwrap();
+    let checks = dir.path().join("checks");
+    let out = ok(&[
+        "discharge",
+        p(&pile.ckpt),
+        "--width",
+        "1,4",
+        "--json",
+        "--quiet",
+        "--checks",
+        p(&checks),
+    ]);
+    let v: Value = serde_json::from_str(&out).unwrap();
+    for r in v.as_array().unwrap() {
+        let w = num(r, "width");
+        let text = std::fs::read_to_string(checks.join(format!("w{w}.jsonl"))).unwrap();
+        let lines: Vec<Value> = text
+            .lines()
+            .map(|l| serde_json::from_str(l).unwrap())
+            .collect();
+        // MODEL §5.3's cadence: a check every `check_every` steps, the last one ending the run.
+        let every = r["steps"].as_u64().unwrap() / lines.len() as u64;
+        assert_eq!(
+            every * lines.len() as u64,
+            r["steps"].as_u64().unwrap(),
+            "{w}"
+        );
+        let dt = num(r, "simulated_time") / r["steps"].as_u64().unwrap() as f64;
+        for (k, c) in lines.iter().enumerate() {
+            let t = (k + 1) as f64 * every as f64 * dt;
+            assert!((num(c, "t") - t).abs() < 1e-6 * t, "{w}: check {k} at {c}");
+        }
+        let counts = |c: &Value| {
+            (
+                c["discharged"].as_u64().unwrap(),
+                c["fell_off_ends"].as_u64().unwrap(),
+            )
+        };
+        assert!(
+            lines.windows(2).all(|p| counts(&p[0]) <= counts(&p[1])),
+            "{w}"
+        );
+        let last = lines.last().unwrap();
+        assert_eq!(last["equilibrium"], r["equilibrium"], "{w}");
+        assert_eq!(last["discharged"], r["discharged"], "{w}");
+        assert_eq!(last["fell_off_ends"], r["fell_off_ends"], "{w}");
+        let png = std::fs::read(checks.join(format!("w{w}.png"))).unwrap();
+        assert_eq!(&png[..8], b"\x89PNG\r\n\x1a\n", "{w}");
+    }
+    let file = dir.path().join("a-file");
+    std::fs::write(&file, "x").unwrap();
+    refused(
+        &[
+            "discharge",
+            p(&pile.ckpt),
+            "--width",
+            "1",
+            "--checks",
+            p(&file),
+        ],
+        "--checks",
+        &["is a file; give a folder"],
+    );
+}
+
 #[test]
 fn discharge_runs_every_width_on_a_fresh_copy_of_the_pile() {
     let pile = pile();

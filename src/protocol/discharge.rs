@@ -135,6 +135,23 @@ pub struct DischargeOutcome {
     pub result: DischargeResult,
     /// The remaining pile (also written to the run's checkpoint path, if any).
     pub checkpoint: Checkpoint,
+    /// Every equilibrium check of the run, in order (`granpile discharge --checks`): the last is the
+    /// result's `equilibrium`.
+    pub checks: Vec<CheckRecord>,
+}
+
+/// One equilibrium check of a discharge: when, how many grains had left by then, and every criterion
+/// (MODEL §5.3). A clogged run's checks show which criterion held last, and how its settling went.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct CheckRecord {
+    /// Simulated time since the opening.
+    pub t: f64,
+    /// Grains that had left through the orifice.
+    pub discharged: usize,
+    /// Grains that had fallen past the substrate ends.
+    pub fell_off_ends: usize,
+    /// The criteria.
+    pub equilibrium: EquilibriumReport,
 }
 
 /// Discharges the pile recorded in the checkpoint file at `path` through an orifice of width `width`.
@@ -208,7 +225,7 @@ pub fn discharge(
         off_ends: 0,
         last_exit: 0.0,
         empty_since: None,
-        last_eq: None,
+        checks: Vec::new(),
         max_overlap: MaxOverlap::default(),
     };
     let outcome = match driver.run(engine.as_mut(), &mut flow)?.stop {
@@ -244,7 +261,7 @@ pub fn discharge(
         flow_time: flow.last_exit,
         steps: engine.steps() - flow.start.1,
         wall_time_s: wall.elapsed().as_secs_f64(),
-        equilibrium: flow.last_eq,
+        equilibrium: flow.checks.last().map(|c| c.equilibrium.clone()),
         max_overlap: flow.max_overlap,
         state_hash: g.state_hash_hex(),
     };
@@ -258,7 +275,11 @@ pub fn discharge(
     if let Some(path) = &opts.checkpoint {
         checkpoint.save(path)?;
     }
-    Ok(DischargeOutcome { result, checkpoint })
+    Ok(DischargeOutcome {
+        result,
+        checkpoint,
+        checks: flow.checks,
+    })
 }
 
 /// Refuses a deposition that is not finished at equilibrium: an unfinished one names the command that finishes
@@ -299,7 +320,8 @@ struct Outflow<'a> {
     last_exit: f64,
     /// Since when no grain covers x = 0.
     empty_since: Option<f64>,
-    last_eq: Option<EquilibriumReport>,
+    /// Every check so far (the last one is the result's `equilibrium`).
+    checks: Vec<CheckRecord>,
     max_overlap: MaxOverlap,
 }
 
@@ -326,15 +348,20 @@ impl Protocol for Outflow<'_> {
                 self.off_ends += 1;
             }
         }
+        let eq = found.equilibrium.expect("asked for at every check");
+        let holds = eq.holds;
+        self.checks.push(CheckRecord {
+            t,
+            discharged: self.discharged,
+            fell_off_ends: self.off_ends,
+            equilibrium: eq,
+        });
         let covered = centre_covered(engine.grains());
         if covered {
             self.empty_since = None;
         } else if t - *self.empty_since.get_or_insert(t) >= self.cfg.empty_hold {
             return Ok(Some(DischargeEnd::Emptied));
         }
-        let eq = found.equilibrium.expect("asked for at every check");
-        let holds = eq.holds;
-        self.last_eq = Some(eq);
         Ok(if holds {
             Some(if covered {
                 DischargeEnd::Clogged
@@ -354,7 +381,7 @@ impl Protocol for Outflow<'_> {
             engine.time() - self.start.0,
             self.discharged,
             height_at_centre(engine.grains()),
-            self.last_eq.as_ref().map_or(String::new(), |e| e.summary())
+            (self.checks.last()).map_or(String::new(), |c| c.equilibrium.summary())
         )
     }
 

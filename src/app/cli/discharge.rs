@@ -13,7 +13,10 @@ use crate::check;
 use crate::error::{Error, Result};
 use crate::io::checkpoint::Checkpoint;
 use crate::io::frames::check_dir as check_frames_dir;
+use crate::io::{fsio, plot};
 use crate::protocol::discharge::pile_at_equilibrium;
+use crate::protocol::discharge::CheckRecord;
+use crate::protocol::equilibrium::{Criterion, EquilibriumReport};
 use crate::protocol::orifice::{orifice, widest_orifice};
 use crate::protocol::{self, DischargeConfig, DischargeEnd, DischargeResult, Fidelity};
 
@@ -48,6 +51,11 @@ pub struct DischargeArgs {
     /// Write each remaining pile as `DIR/w<W>.ckpt`.
     #[arg(long, value_name = "DIR")]
     pub keep: Option<PathBuf>,
+    /// Write every equilibrium check of each width into DIR: `w<W>.jsonl` (one line a check: `t` since the
+    /// opening, grains out, every criterion with its value and threshold) and `w<W>.png` (each criterion over
+    /// its threshold against t, on a log scale: the run clogs once all are below 1 and no contact is at a cap).
+    #[arg(long, value_name = "DIR")]
+    pub checks: Option<PathBuf>,
     /// Write a frame series of the discharge into DIR (`DIR/w<W>/` for each of several widths): PNG frames,
     /// an animated GIF and a VTK series (frames.pvd + .vtu) that ParaView plays as a movie.
     #[arg(long, value_name = "DIR")]
@@ -69,6 +77,15 @@ pub fn execute(a: DischargeArgs) -> Result<()> {
     a.threads.apply();
     if let Some(dir) = &a.keep {
         check_output("--keep", dir, OutputKind::Folder { what: "kept piles" })?;
+    }
+    if let Some(dir) = &a.checks {
+        check_output(
+            "--checks",
+            dir,
+            OutputKind::Folder {
+                what: "check records",
+            },
+        )?;
     }
     let source = Checkpoint::load(&a.checkpoint)?;
     let shown = a.checkpoint.display().to_string();
@@ -133,6 +150,9 @@ pub fn execute(a: DischargeArgs) -> Result<()> {
         };
         let outcome = protocol::discharge(&source, w, &cfg, &opts);
         let finished = frames::finish_discharge(recorder, outcome.as_ref().ok(), &source);
+        if let (Some(dir), Ok(o)) = (&a.checks, &outcome) {
+            write_checks(dir, w, &o.checks)?;
+        }
         match outcome {
             Ok(o) => {
                 results.push(o.result);
@@ -174,11 +194,50 @@ pub fn execute(a: DischargeArgs) -> Result<()> {
     if let Some(dir) = &a.keep {
         text += &format!("kept the remaining piles in {}\n", dir.display());
     }
+    if let Some(dir) = &a.checks {
+        text += &format!("wrote the equilibrium checks to {}\n", dir.display());
+    }
     for f in &series {
         text += &format!("{f}\n");
     }
     say(&text);
     Ok(())
+}
+
+/// Writes a discharge's checks as `dir/w<W>.jsonl` and `dir/w<W>.png` (`--checks`), each atomically.
+fn write_checks(dir: &Path, w: f64, checks: &[CheckRecord]) -> Result<()> {
+    let mut lines = Vec::new();
+    for c in checks {
+        serde_json::to_writer(&mut lines, c).expect("check records serialise to JSON");
+        lines.push(b'\n');
+    }
+    fsio::atomic_write(&dir.join(format!("w{w}.jsonl")), &lines)?;
+    let over = |f: fn(&EquilibriumReport) -> Criterion| -> Vec<(f64, f64)> {
+        let ratio = |k: Criterion| k.value / k.threshold;
+        checks
+            .iter()
+            .map(|c| (c.t, ratio(f(&c.equilibrium))))
+            .collect()
+    };
+    let series = [
+        ("kinetic energy", over(|e| e.kinetic_energy)),
+        ("net force", over(|e| e.force)),
+        ("net torque", over(|e| e.torque)),
+        ("substrate, vertical", over(|e| e.substrate_vertical)),
+        ("substrate, horizontal", over(|e| e.substrate_horizontal)),
+    ];
+    let shown: Vec<(&str, &[(f64, f64)])> = series.iter().map(|(n, p)| (*n, &p[..])).collect();
+    match plot::time_series(
+        &dir.join(format!("w{w}.png")),
+        &format!("discharge w = {w}: each criterion / its threshold (holds below 1)"),
+        "t since the opening (sqrt(d/g))",
+        &shown,
+        true,
+    ) {
+        // No check, or every value 0 (nothing moves): the records say so, there is nothing to draw.
+        Err(Error::Input { field, .. }) if field == "series" => Ok(()),
+        r => r,
+    }
 }
 
 /// The file name of a kept pile for width `w`: `w<W>.ckpt` with W in Rust's shortest form (`w2.ckpt`,
