@@ -80,8 +80,9 @@ pub struct DischargeResult {
     /// Simulated time from the opening to the last check that removed a grain (0 when none left): the flow.
     /// The rest of `simulated_time` is spent settling, until the equilibrium criteria hold (`clogged`) or
     /// through the `empty_hold` (`emptied`). Known to one check interval (`equilibrium.check_every` steps),
-    /// the cadence of the removals. A clogging discharge usually spends most of its steps settling
-    /// (docs/SPEED.md, "Session 15").
+    /// the cadence of the removals. In the L = 100 cost sweep the clogged discharges spent 98.6–100 % of
+    /// their simulated time settling (docs/SPEED.md, "Session 15"). Read as 0 from results written before it
+    /// was recorded.
     #[serde(default)]
     pub flow_time: f64,
     /// Steps of the discharge.
