@@ -230,7 +230,7 @@ fn bench_json_is_one_object_with_both_engines() {
         // The resident memory the engine added, per grain, where the system says it (Linux).
         if cfg!(target_os = "linux") {
             let bytes = e["memory_bytes"].as_u64().unwrap();
-            assert_eq!(num(e, "bytes_per_grain"), bytes as f64 / 116.0);
+            assert_eq!(num(e, "bytes_per_grain"), bytes as f64 / num(e, "grains"));
         } else {
             assert!(e["memory_bytes"].is_null() && e["bytes_per_grain"].is_null());
         }

@@ -226,18 +226,20 @@ fn write_checks(dir: &Path, w: f64, checks: &[CheckRecord]) -> Result<()> {
         ("substrate, vertical", over(|e| e.substrate_vertical)),
         ("substrate, horizontal", over(|e| e.substrate_horizontal)),
     ];
+    // A log axis; with no check, or every value 0 (no free grain left), there is nothing to draw and the
+    // records say so (as `run` does for a run at rest).
+    let drawable = |p: &[(f64, f64)]| p.iter().any(|&(_, y)| y.is_finite() && y > 0.0);
+    if !series.iter().any(|(_, p)| drawable(p)) {
+        return Ok(());
+    }
     let shown: Vec<(&str, &[(f64, f64)])> = series.iter().map(|(n, p)| (*n, &p[..])).collect();
-    match plot::time_series(
+    plot::time_series(
         &dir.join(format!("w{w}.png")),
         &format!("discharge w = {w}: each criterion / its threshold (holds below 1)"),
         "t since the opening (sqrt(d/g))",
         &shown,
         true,
-    ) {
-        // No check, or every value 0 (nothing moves): the records say so, there is nothing to draw.
-        Err(Error::Input { field, .. }) if field == "series" => Ok(()),
-        r => r,
-    }
+    )
 }
 
 /// The file name of a kept pile for width `w`: `w<W>.ckpt` with W in Rust's shortest form (`w2.ckpt`,
