@@ -11,7 +11,7 @@ use std::io::IsTerminal;
 use std::sync::Mutex;
 use std::time::{Duration, Instant};
 
-use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
+use indicatif::{MultiProgress, ProgressBar, ProgressDrawTarget, ProgressStyle};
 
 /// When to show progress (`--progress`).
 #[derive(
@@ -78,6 +78,19 @@ impl Total {
     }
 }
 
+/// Where displays that run at the same time share the terminal (the widths of one `discharge` run side by
+/// side): each bar keeps a line of its own instead of overwriting the others'. Log lines need no board: each
+/// is one `eprintln!`, labelled with its display's label.
+#[derive(Clone, Debug, Default)]
+pub struct Board(MultiProgress);
+
+impl Board {
+    /// An empty board on stderr.
+    pub fn new() -> Self {
+        Self::default()
+    }
+}
+
 /// A progress display (module docs). Shared by threads (`&self` everywhere).
 #[derive(Debug)]
 pub struct Progress {
@@ -107,10 +120,21 @@ impl Progress {
 
     /// A display of `unit`s (`"steps"`, `"rows"`; empty for tasks) against `total`.
     pub fn with_total(mode: ProgressMode, label: &str, unit: &str, total: Total) -> Self {
+        Self::on_board(None, mode, label, unit, total)
+    }
+
+    /// [`Self::with_total`], its terminal bar a line of `board` (if given) among the board's other bars.
+    pub fn on_board(
+        board: Option<&Board>,
+        mode: ProgressMode,
+        label: &str,
+        unit: &str,
+        total: Total,
+    ) -> Self {
         let terminal = std::io::stderr().is_terminal();
         let (bar, log) = match (mode, terminal) {
             (ProgressMode::Never, _) => (None, None),
-            (_, true) => (Some(terminal_bar(label, unit, total)), None),
+            (_, true) => (Some(terminal_bar(board, label, unit, total)), None),
             (_, false) => (
                 None,
                 Some(Mutex::new(LogState {
@@ -233,11 +257,19 @@ impl Progress {
     }
 }
 
-/// The terminal bar: position against a (possibly estimated) length, or a spinner for unknown work.
-fn terminal_bar(label: &str, unit: &str, total: Total) -> ProgressBar {
+/// The terminal bar: position against a (possibly estimated) length, or a spinner for unknown work; a line
+/// of `board` if given, else alone on stderr.
+fn terminal_bar(board: Option<&Board>, label: &str, unit: &str, total: Total) -> ProgressBar {
+    let new_bar = |length| {
+        let bar = ProgressBar::with_draw_target(length, ProgressDrawTarget::stderr());
+        match board {
+            Some(b) => b.0.add(bar),
+            None => bar,
+        }
+    };
     let bar = match total.units() {
         Some(n) => {
-            let bar = ProgressBar::with_draw_target(Some(n), ProgressDrawTarget::stderr());
+            let bar = new_bar(Some(n));
             let template = format!(
                 "{{prefix}} [{{elapsed_precise}}] {{wide_bar}} {{pos}}/{}{{len}} {unit} ETA {}{{eta}} {{msg}}",
                 total.mark(),
@@ -249,7 +281,7 @@ fn terminal_bar(label: &str, unit: &str, total: Total) -> ProgressBar {
             bar
         }
         None => {
-            let bar = ProgressBar::with_draw_target(None, ProgressDrawTarget::stderr());
+            let bar = new_bar(None);
             if let Ok(style) =
                 ProgressStyle::with_template("{spinner} {prefix} [{elapsed_precise}] {msg}")
             {

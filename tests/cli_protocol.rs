@@ -442,6 +442,62 @@ fn discharge_runs_every_width_on_a_fresh_copy_of_the_pile() {
     assert!(is_png(&png));
 }
 
+/// `--jobs N` runs N widths at once, each on its own copy of the pile: every result (but the wall times) and
+/// every kept pile is that of the widths run one after another, and the array keeps the order given.
+#[test]
+fn discharge_runs_widths_at_once_with_the_results_of_one_after_another() {
+    let pile = pile();
+    let dir = tempfile::tempdir().unwrap();
+    let run = |jobs: &str| {
+        let keep = dir.path().join(format!("kept{jobs}"));
+        let out = ok(&[
+            "discharge",
+            p(&pile.ckpt),
+            "--width",
+            "4,1,3,2",
+            "--jobs",
+            jobs,
+            "--json",
+            "--quiet",
+            "--keep",
+            p(&keep),
+        ]);
+        let mut v: Value = serde_json::from_str(&out).unwrap();
+        for r in v.as_array_mut().unwrap() {
+            let r = r.as_object_mut().unwrap();
+            assert!(r.remove("wall_time_s").is_some(), "{r:?}");
+        }
+        (v, keep)
+    };
+    let (one, kept_one) = run("1");
+    let (three, kept_three) = run("3");
+    assert_eq!(one, three);
+    let widths: Vec<f64> = one
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|r| num(r, "width"))
+        .collect();
+    assert_eq!(widths, [4.0, 1.0, 3.0, 2.0]);
+    for w in ["4", "1", "3", "2"] {
+        let name = format!("w{w}.ckpt");
+        // The checkpoint's payload (after its three header lines), less the discharge's wall time.
+        let payload = |dir: &Path| {
+            let text = std::fs::read_to_string(dir.join(&name)).unwrap();
+            let mut v: Value = serde_json::from_str(text.splitn(4, '\n').nth(3).unwrap()).unwrap();
+            let record = v["protocol"]["discharge"].as_object_mut().unwrap();
+            assert!(record.remove("wall_time_s").is_some());
+            v
+        };
+        assert!(payload(&kept_one) == payload(&kept_three), "{name}");
+    }
+    refused(
+        &["discharge", p(&pile.ckpt), "--width", "1,2", "--jobs", "0"],
+        "--jobs",
+        &["whole number"],
+    );
+}
+
 #[test]
 fn discharge_prints_a_table() {
     let text = ok(&["discharge", p(&pile().ckpt), "--width", "1,2", "--quiet"]);

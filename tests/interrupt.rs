@@ -310,6 +310,16 @@ fn interrupted_at_first_progress_line(args: &[&str], sig: libc::c_int) -> Output
 
 #[test]
 fn a_discharge_stops_on_sigterm_and_writes_nothing_for_the_cut_width() {
+    discharge_stops_on_sigterm("1");
+}
+
+#[test]
+fn a_discharge_of_two_widths_at_once_stops_on_sigterm_and_writes_nothing_for_either() {
+    discharge_stops_on_sigterm("2");
+}
+
+/// A discharge of seven widths, `jobs` at once, stopped by SIGTERM at its first progress line.
+fn discharge_stops_on_sigterm(jobs: &str) {
     let dir = tempfile::tempdir().unwrap();
     let pile = dir.path().join("pile.ckpt");
     ok(&[
@@ -331,6 +341,8 @@ fn a_discharge_stops_on_sigterm_and_writes_nothing_for_the_cut_width() {
             p(&pile),
             "--width",
             "1,1.5,2,2.5,3,3.5,4",
+            "--jobs",
+            jobs,
             "--keep",
             p(&keep),
         ],
@@ -339,10 +351,16 @@ fn a_discharge_stops_on_sigterm_and_writes_nothing_for_the_cut_width() {
     let stderr = text(&out.stderr);
     assert_eq!(out.status.code(), Some(130), "{stderr}");
     let last = stderr.lines().last().unwrap();
-    assert!(
+    // One width at a time (`--jobs 1`) the message names the width cut; with two at once, both.
+    let cut = if jobs == "1" {
         last.starts_with("interrupted: the discharge stopped ")
             && last.contains("nothing written for it")
-            && last.contains("run the remaining widths again"),
+    } else {
+        last.starts_with("interrupted: the discharges stopped (w = ")
+            && last.contains("nothing written for them")
+    };
+    assert!(
+        cut && last.contains("run the remaining widths again"),
         "{stderr}"
     );
     // The widths finished before the cut are in the table and kept; none after it.

@@ -214,7 +214,11 @@ pub fn discharge(
             k_n: settings.laws.normal.k_n,
         }),
         cancel: opts.cancel.clone(),
-        display: driver::spinner(opts.progress, &format!("discharge w = {width}")),
+        display: driver::spinner(
+            opts.progress,
+            opts.board.as_ref(),
+            &format!("discharge w = {width}"),
+        ),
         frames: opts.frames.clone(),
         ..Driver::default()
     };

@@ -41,7 +41,7 @@ use crate::engine::Engine;
 use crate::error::{Error, Result};
 use crate::io::checkpoint::Checkpoint;
 use crate::io::frames::SharedFrames;
-use crate::progress::{Progress, ProgressMode, Total};
+use crate::progress::{Board, Progress, ProgressMode, Total};
 use crate::state::GrainId;
 
 /// A cancel request, shared by clones: set it from anywhere (a SIGINT handler, another thread) and the run
@@ -394,10 +394,15 @@ fn remove_below(engine: &mut dyn Engine, y: f64) -> Vec<Fallen> {
     fallen
 }
 
-/// A display of unknown length (a discharge, which ends when it clogs or empties), labelled `label`; `None`
-/// when `mode` shows nothing.
-pub fn spinner(mode: impl Into<ProgressMode>, label: &str) -> Option<Progress> {
-    shown(Progress::with_total(
+/// A display of unknown length (a discharge, which ends when it clogs or empties), labelled `label`, its
+/// bar a line of `board` if given; `None` when `mode` shows nothing.
+pub fn spinner(
+    mode: impl Into<ProgressMode>,
+    board: Option<&Board>,
+    label: &str,
+) -> Option<Progress> {
+    shown(Progress::on_board(
+        board,
         mode.into(),
         label,
         "steps",

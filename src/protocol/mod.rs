@@ -38,7 +38,7 @@ use granpile_hooks::LawConfig;
 use crate::engine::EngineKind;
 use crate::error::{Error, Result};
 use crate::io::checkpoint::Checkpoint;
-use crate::progress::ProgressMode;
+use crate::progress::{Board, ProgressMode};
 use crate::scenario::{parse, DEFAULT_ENGINE};
 
 pub use config::{DepositionConfig, DischargeConfig, EquilibriumConfig, SurfaceConfig};
@@ -53,6 +53,9 @@ pub use fidelity::Fidelity;
 pub struct ProtocolOptions {
     /// Progress on stderr ([`ProgressMode`]; default none).
     pub progress: ProgressMode,
+    /// The board the display's terminal bar joins, when several runs show progress at once (the widths of
+    /// one `discharge` run side by side); `None`: the bar is alone on stderr.
+    pub board: Option<Board>,
     /// Where to write the final state (and intermediate ones, if the config asks for them).
     pub checkpoint: Option<PathBuf>,
     /// Stops the run before its next step once set (a deposition writes its checkpoint, resumable).

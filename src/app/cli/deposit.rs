@@ -127,6 +127,7 @@ pub fn execute(a: DepositArgs) -> Result<()> {
     let recorder = frames::deposit(a.frames.as_deref(), a.every, &scenario)?;
     let outcome = deposition.run(&ProtocolOptions {
         progress: a.progress.mode(),
+        board: None,
         checkpoint: Some(out.clone()),
         cancel: cancel_on_signals()?,
         frames: recorder.clone(),

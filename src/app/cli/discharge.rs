@@ -3,17 +3,21 @@
 use std::collections::HashSet;
 use std::fmt;
 use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+use std::sync::Mutex;
 
 use clap::Args;
 
 use super::{
-    cancel_on_signals, check_output, frames, say, say_json, OutputKind, ProgressArgs, ThreadsArgs,
+    cancel_on_signals, check_output, frames, say, say_json, whole, OutputKind, ProgressArgs,
+    ThreadsArgs,
 };
 use crate::check;
 use crate::error::{Error, Result};
 use crate::io::checkpoint::Checkpoint;
 use crate::io::frames::check_dir as check_frames_dir;
 use crate::io::{fsio, plot};
+use crate::progress::Board;
 use crate::protocol::discharge::pile_at_equilibrium;
 use crate::protocol::discharge::CheckRecord;
 use crate::protocol::equilibrium::{Criterion, EquilibriumReport};
@@ -42,6 +46,11 @@ pub struct DischargeArgs {
     /// Print exactly one JSON array, one object per width in the order given, instead of a table.
     #[arg(long)]
     pub json: bool,
+    /// Widths run at once, ≥ 1 (default: all cores, at most one a width). Each runs on its own copy of the
+    /// pile, so every result is that of the widths run one after another, bit for bit. With `--threads 0`
+    /// (the default) the cores are shared out: each width's force loop gets cores / N threads.
+    #[arg(long, value_name = "N", allow_negative_numbers = true, value_parser = whole(1, 4096))]
+    pub jobs: Option<u64>,
     /// Force-loop threads.
     #[command(flatten)]
     pub threads: ThreadsArgs,
@@ -70,11 +79,21 @@ pub struct DischargeArgs {
     pub every: Option<f64>,
 }
 
-/// Runs `granpile discharge`. Interrupted (SIGINT, SIGTERM), it stops the running width before its next step
-/// and writes nothing for it; the table shows the widths finished before (`--json` prints nothing: a partial
+/// Runs `granpile discharge`. Interrupted (SIGINT, SIGTERM), it stops the running widths before their next
+/// step and writes nothing for them; the table shows the widths finished (`--json` prints nothing: a partial
 /// array would read as the whole answer).
 pub fn execute(a: DischargeArgs) -> Result<()> {
-    a.threads.apply();
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let jobs = a
+        .jobs
+        .map_or(cores, |n| n as usize)
+        .min(a.widths.len())
+        .max(1);
+    if a.threads.threads == 0 {
+        crate::engine::set_default_threads((cores / jobs).max(1));
+    } else {
+        a.threads.apply();
+    }
     if let Some(dir) = &a.keep {
         check_output("--keep", dir, OutputKind::Folder { what: "kept piles" })?;
     }
@@ -134,9 +153,8 @@ pub fn execute(a: DischargeArgs) -> Result<()> {
         ..DischargeConfig::default()
     };
     let cancel = cancel_on_signals()?;
-    let mut results: Vec<DischargeResult> = Vec::with_capacity(a.widths.len());
-    let mut series = Vec::new();
-    for &w in &a.widths {
+    let board = (jobs > 1).then(Board::new);
+    let run_width = |w: f64| -> Result<Finished> {
         let dir = a
             .frames
             .as_ref()
@@ -144,44 +162,40 @@ pub fn execute(a: DischargeArgs) -> Result<()> {
         let recorder = frames::discharge(dir.as_deref(), a.every, &source, w)?;
         let opts = protocol::ProtocolOptions {
             progress: a.progress.mode(),
+            board: board.clone(),
             checkpoint: a.keep.as_ref().map(|d| d.join(kept_name(w))),
             cancel: cancel.clone(),
             frames: recorder.clone(),
         };
         let outcome = protocol::discharge(&source, w, &cfg, &opts);
         let finished = frames::finish_discharge(recorder, outcome.as_ref().ok(), &source);
-        if let (Some(dir), Ok(o)) = (&a.checks, &outcome) {
+        let o = outcome?;
+        if let Some(dir) = &a.checks {
             write_checks(dir, w, &o.checks)?;
         }
-        match outcome {
-            Ok(o) => {
-                results.push(o.result);
-                series.extend(finished?);
+        Ok((o.result, finished?))
+    };
+    let ends = run_widths(&a.widths, jobs, run_width);
+
+    let mut results: Vec<DischargeResult> = Vec::with_capacity(a.widths.len());
+    let mut series = Vec::new();
+    let mut cut = Vec::new();
+    for (&w, end) in a.widths.iter().zip(ends) {
+        match end {
+            Some(Ok((result, frames))) => {
+                results.push(result);
+                series.extend(frames);
             }
-            Err(Error::Interrupted { message, .. }) => {
-                if !a.json {
-                    say(&Table(&a.checkpoint, &results).to_string());
-                }
-                let done: Vec<String> = results.iter().map(|r| r.width.to_string()).collect();
-                return Err(Error::interrupted(
-                    format!(
-                        "{message} at w = {w}; nothing written for it; finished before it: {}; run the \
-                         remaining widths again",
-                        if done.is_empty() {
-                            "none".to_string()
-                        } else {
-                            format!(
-                                "w = {}{}",
-                                done.join(", "),
-                                if a.json { "" } else { " (table above)" }
-                            )
-                        }
-                    ),
-                    None,
-                ));
-            }
-            Err(e) => return Err(e),
+            Some(Err(Error::Interrupted { message, .. })) => cut.push((w, message)),
+            Some(Err(e)) => return Err(e),
+            None => {}
         }
+    }
+    if !cut.is_empty() {
+        if !a.json {
+            say(&Table(&a.checkpoint, &results).to_string());
+        }
+        return Err(interrupted(&cut, &results, a.json));
     }
     if a.json {
         say_json(&results);
@@ -202,6 +216,72 @@ pub fn execute(a: DischargeArgs) -> Result<()> {
     }
     say(&text);
     Ok(())
+}
+
+/// What a finished width gives: its result and, with `--frames`, the summary of its frame series.
+type Finished = (DischargeResult, Option<crate::io::frames::FrameSummary>);
+
+/// Runs `run` for each of `widths` on `jobs` threads, each taking the next width not yet started, and returns
+/// each width's end in the order given: `None` for a width not started because another had failed or been
+/// interrupted. Each run is independent (its own copy of the pile), so the order in which they run changes no
+/// result.
+fn run_widths<T: Send>(
+    widths: &[f64],
+    jobs: usize,
+    run: impl Fn(f64) -> Result<T> + Sync,
+) -> Vec<Option<Result<T>>> {
+    let ends: Vec<Mutex<Option<Result<T>>>> = widths.iter().map(|_| Mutex::new(None)).collect();
+    let next = AtomicUsize::new(0);
+    let stop = AtomicBool::new(false);
+    let worker = || {
+        while !stop.load(Ordering::Relaxed) {
+            let k = next.fetch_add(1, Ordering::Relaxed);
+            let Some(&w) = widths.get(k) else { break };
+            let end = run(w);
+            if end.is_err() {
+                stop.store(true, Ordering::Relaxed);
+            }
+            *ends[k].lock().unwrap_or_else(|e| e.into_inner()) = Some(end);
+        }
+    };
+    std::thread::scope(|s| {
+        for _ in 1..jobs {
+            s.spawn(worker);
+        }
+        worker();
+    });
+    ends.into_iter()
+        .map(|m| m.into_inner().unwrap_or_else(|e| e.into_inner()))
+        .collect()
+}
+
+/// The error of an interrupted `discharge`: the widths `cut` short (with what each one's run said), those
+/// finished, and what to do.
+fn interrupted(cut: &[(f64, String)], finished: &[DischargeResult], json: bool) -> Error {
+    let at = match cut {
+        [(w, message)] => format!("{message} at w = {w}; nothing written for it"),
+        _ => {
+            let each: Vec<String> = cut.iter().map(|(w, m)| format!("w = {w}: {m}")).collect();
+            format!(
+                "the discharges stopped ({}); nothing written for them",
+                each.join("; ")
+            )
+        }
+    };
+    let done = if finished.is_empty() {
+        "none".to_string()
+    } else {
+        let widths: Vec<String> = finished.iter().map(|r| r.width.to_string()).collect();
+        format!(
+            "w = {}{}",
+            widths.join(", "),
+            if json { "" } else { " (table above)" }
+        )
+    };
+    Error::interrupted(
+        format!("{at}; finished: {done}; run the remaining widths again"),
+        None,
+    )
 }
 
 /// Writes a discharge's checks as `dir/w<W>.jsonl` and `dir/w<W>.png` (`--checks`), each atomically.
@@ -302,4 +382,33 @@ fn pile_fidelity(source: &Checkpoint) -> Fidelity {
         .get("fidelity")
         .and_then(|v| serde_json::from_value(v.clone()).ok())
         .unwrap_or_default()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Every width's end comes back in the order given, whatever the number of threads; after a failure no
+    /// width starts, so one thread leaves every later width `None`.
+    #[test]
+    fn widths_end_in_the_order_given_and_none_start_after_a_failure() {
+        let widths = [5.0, 1.0, 4.0, 2.0, 3.0];
+        for jobs in [1, 2, 7] {
+            let ends = run_widths(&widths, jobs, |w| Ok(2.0 * w));
+            let got: Vec<f64> = ends.into_iter().map(|e| e.unwrap().unwrap()).collect();
+            assert_eq!(got, [10.0, 2.0, 8.0, 4.0, 6.0], "{jobs} threads");
+        }
+        let fails_at_4 = |w: f64| {
+            if w == 4.0 {
+                Err(Error::input("--width", "no"))
+            } else {
+                Ok(w)
+            }
+        };
+        let ends = run_widths(&widths, 1, fails_at_4);
+        assert!(matches!(ends[0], Some(Ok(w)) if w == 5.0));
+        assert!(matches!(ends[1], Some(Ok(w)) if w == 1.0));
+        assert!(matches!(ends[2], Some(Err(Error::Input { .. }))));
+        assert!(ends[3].is_none() && ends[4].is_none());
+    }
 }
