@@ -84,9 +84,10 @@ impl GrainHot {
 /// by pair; [`walk`] asks for a whole group of [`LANES`] at once, the group this many pairs on. Two groups on
 /// against one, force stage in blocks of 50 steps alternating in one run (docs/SPEED.md, "Session 14"): 10⁵
 /// grains 0.988 and 0.981 (33 and 29 of 40 pairs faster; 3 groups 0.971, 4 0.983, 6 0.996), the bench
-/// heap 0.9995 and the clogged L = 100 discharge 1.0002, both in cache. Three groups against two, repeated
-/// at 10⁵ grains in session 16: 0.995 (52 of 98 pairs faster), neutral; two were kept.
-pub(crate) const PREFETCH_AHEAD: usize = 2 * LANES;
+/// heap 0.9995 and the clogged L = 100 discharge 1.0002, both in cache. Three groups against two (session
+/// 16, one thread, pinned): 10⁵ grains 0.978 and 0.978 on a quiet host (30 and 31 of 48 pairs faster;
+/// 0.995 with another benchmark on the other core), the bench heap 1.0004 and the clogged discharge 0.9996.
+pub(crate) const PREFETCH_AHEAD: usize = 3 * LANES;
 
 /// Asks the cache for the packed grain `slot` ahead of its use: a hint, which changes no result (a no-op
 /// off x86-64).

@@ -223,8 +223,8 @@ type Finished = (DischargeResult, Option<crate::io::frames::FrameSummary>);
 
 /// Runs `run` for each of `widths` on `jobs` threads, each taking the next width not yet started, and returns
 /// each width's end in the order given: `None` for a width not started because another had failed or been
-/// interrupted. Each run is independent (its own copy of the pile), so the order in which they run changes no
-/// result.
+/// interrupted (a width already running then runs to its own end). Each run is independent (its own copy of
+/// the pile), so the order in which they run changes no result.
 fn run_widths<T: Send>(
     widths: &[f64],
     jobs: usize,
