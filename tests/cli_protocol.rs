@@ -353,8 +353,7 @@ fn discharge_writes_every_equilibrium_check() {
         assert_eq!(last["equilibrium"], r["equilibrium"], "{w}");
         assert_eq!(last["discharged"], r["discharged"], "{w}");
         assert_eq!(last["fell_off_ends"], r["fell_off_ends"], "{w}");
-        let png = std::fs::read(checks.join(format!("w{w}.png"))).unwrap();
-        assert_eq!(&png[..8], b"\x89PNG\r\n\x1a\n", "{w}");
+        assert!(is_png(&checks.join(format!("w{w}.png"))), "{w}");
     }
     let file = dir.path().join("a-file");
     std::fs::write(&file, "x").unwrap();

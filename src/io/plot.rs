@@ -44,10 +44,22 @@ pub fn register_font() {
     });
 }
 
+/// Whether [`time_series`] draws the point `(x, y)`: finite, and y > 0 on a logarithmic axis.
+fn drawn(x: f64, y: f64, log_y: bool) -> bool {
+    x.is_finite() && y.is_finite() && (!log_y || y > 0.0)
+}
+
+/// Whether [`time_series`] has any point of `series` to draw (it errors otherwise), for a caller that skips
+/// the picture instead.
+pub fn has_points(series: &[(&str, &[(f64, f64)])], log_y: bool) -> bool {
+    (series.iter()).any(|(_, pts)| pts.iter().any(|&(x, y)| drawn(x, y, log_y)))
+}
+
 /// Plots each series `(name, points)` as a line against x, with a legend of the names, to a PNG at `path`.
 ///
 /// Non-finite points are skipped; with `log_y` the y axis is logarithmic and points with y ≤ 0 are skipped
-/// too (a kinetic energy of exactly 0 at the start of a run, say). Errors when no point is left to draw.
+/// too (a kinetic energy of exactly 0 at the start of a run, say). Errors when no point is left to draw
+/// ([`has_points`]).
 pub fn time_series(
     path: &Path,
     title: &str,
@@ -67,7 +79,7 @@ pub fn time_series(
             let pts = pts
                 .iter()
                 .copied()
-                .filter(|(x, y)| x.is_finite() && y.is_finite() && (!log_y || *y > 0.0))
+                .filter(|&(x, y)| drawn(x, y, log_y))
                 .collect();
             (*name, pts)
         })

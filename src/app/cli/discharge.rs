@@ -308,11 +308,10 @@ fn write_checks(dir: &Path, w: f64, checks: &[CheckRecord]) -> Result<()> {
     ];
     // A log axis; with no check, or every value 0 (no free grain left), there is nothing to draw and the
     // records say so (as `run` does for a run at rest).
-    let drawable = |p: &[(f64, f64)]| p.iter().any(|&(_, y)| y.is_finite() && y > 0.0);
-    if !series.iter().any(|(_, p)| drawable(p)) {
+    let shown: Vec<(&str, &[(f64, f64)])> = series.iter().map(|(n, p)| (*n, &p[..])).collect();
+    if !plot::has_points(&shown, true) {
         return Ok(());
     }
-    let shown: Vec<(&str, &[(f64, f64)])> = series.iter().map(|(n, p)| (*n, &p[..])).collect();
     plot::time_series(
         &dir.join(format!("w{w}.png")),
         &format!("discharge w = {w}: each criterion / its threshold (holds below 1)"),
