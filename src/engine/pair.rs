@@ -202,6 +202,38 @@ pub fn respond<F: Real, K: PairKernel<F>>(
 /// 8 0.86, 16 0.82, 32 0.90 on the bench heap.
 pub(crate) const LANES: usize = 16;
 
+/// The packed grains of one group of [`LANES`] pairs, the group's slots checked against them once: one
+/// maximum over the 32 slots (a few vector instructions) instead of a check at each of the four reads a
+/// pair makes. The checks a pair made cost 5–7 % of the force stage (docs/SPEED.md, "Session 17").
+struct Group<'a> {
+    hot: &'a [GrainHot],
+    i: &'a [u32; LANES],
+    j: &'a [u32; LANES],
+}
+
+impl<'a> Group<'a> {
+    /// The group of the pairs `(i[k], j[k])`; panics if a slot lies beyond `hot` (as indexing would).
+    #[inline(always)]
+    fn new(hot: &'a [GrainHot], i: &'a [u32; LANES], j: &'a [u32; LANES]) -> Self {
+        let top = i.iter().chain(j).fold(0, |m, &s| m.max(s));
+        assert!(
+            (top as usize) < hot.len(),
+            "pair list names slot {top} of {} packed grains",
+            hot.len()
+        );
+        Self { hot, i, j }
+    }
+
+    /// The packed grains of pair `k`: `i`'s, then `j`'s.
+    #[inline(always)]
+    fn grains(&self, k: usize) -> (&'a GrainHot, &'a GrainHot) {
+        let (a, b) = (self.i[k] as usize, self.j[k] as usize);
+        // SAFETY: `new` checked every slot of `i` and `j` against `hot.len()`, and the three fields are
+        // shared borrows that no one can change.
+        unsafe { (self.hot.get_unchecked(a), self.hot.get_unchecked(b)) }
+    }
+}
+
 /// The separations of [`LANES`] consecutive pairs, formed before any of their kernels runs: the
 /// differences and squared lengths one pair at a time (each reads its own two grains), then the distances
 /// and their reciprocals in one loop over the lanes, which the compiler turns into vector square roots and
@@ -217,13 +249,13 @@ struct Separations<F> {
 }
 
 impl<F: Real> Separations<F> {
-    /// The separations of the pairs `(i[k], j[k])`, `j` minus `i`.
+    /// The separations of the group's pairs, `j` minus `i`.
     #[inline(always)]
-    fn of(hot: &[GrainHot], i: &[u32; LANES], j: &[u32; LANES]) -> Self {
+    fn of(group: &Group<'_>) -> Self {
         let mut dx = [[F::zero(); 2]; LANES];
         let mut d2 = [F::zero(); LANES];
         for k in 0..LANES {
-            let (a, b) = (&hot[i[k] as usize], &hot[j[k] as usize]);
+            let (a, b) = group.grains(k);
             dx[k] = [F::of(b.x - a.x), F::of(b.y - a.y)];
             d2[k] = dx[k][0] * dx[k][0] + dx[k][1] * dx[k][1];
         }
@@ -286,13 +318,20 @@ impl<'a> ForceSink<'a> {
         r_min: f64,
         stats: &mut ContactStats,
     ) {
+        // One check for the six sums instead of one each (docs/SPEED.md, "Session 17"). The shortest
+        // column's length does not change during a loop, so the compiler computes it once.
+        let n = self.fx.len().min(self.fy.len()).min(self.torque.len());
+        assert!(i.max(j) < n, "pair ({i}, {j}) beyond the {n} grains");
         let (fx, fy) = (p.fx, p.fy);
-        self.fx[i] -= fx;
-        self.fy[i] -= fy;
-        self.fx[j] += fx;
-        self.fy[j] += fy;
-        self.torque[i] += p.torque_i;
-        self.torque[j] += p.torque_j;
+        // SAFETY: `i` and `j` are below the length of each of the three columns (checked just above).
+        unsafe {
+            *self.fx.get_unchecked_mut(i) -= fx;
+            *self.fy.get_unchecked_mut(i) -= fy;
+            *self.fx.get_unchecked_mut(j) += fx;
+            *self.fy.get_unchecked_mut(j) += fy;
+            *self.torque.get_unchecked_mut(i) += p.torque_i;
+            *self.torque.get_unchecked_mut(j) += p.torque_j;
+        }
         if COUNT {
             self.count(i, j, p, r_min, stats);
         } else {
@@ -348,14 +387,16 @@ pub(crate) struct Stretch<'a, F> {
     pub(crate) n_free: usize,
 }
 
-/// One pair as every force loop treats it: a fresh history (the pair did not touch, `t` false) is zeroed,
-/// the kernel runs on the geometry `geom` forms (`None`: it does not touch) and `touched` gets its result,
-/// the flag follows. Zeroing when a pair starts touching rather than when a contact ends measured a few
+/// One pair of the slots `a`, `b` as every force loop treats it: a fresh history (the pair did not touch,
+/// `t` false) is zeroed, the kernel runs on the geometry `geom` forms (`None`: it does not touch) and the
+/// packed grains `grains` gives, `touched` gets its result, and the flag follows. The grains are asked for
+/// only once the pair touches: taken before the test, they measured about 2 % slower (docs/SPEED.md,
+/// "Session 17"). Zeroing when a pair starts touching rather than when a contact ends measured a few
 /// percent faster.
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
-fn step_pair<F: Real, K: PairKernel<F>>(
-    hot: &[GrainHot],
+fn step_pair<'g, F: Real, K: PairKernel<F>>(
+    grains: impl FnOnce() -> (&'g GrainHot, &'g GrainHot),
     (a, b): (usize, usize),
     n_free: usize,
     c: &PairConst<F>,
@@ -374,7 +415,8 @@ fn step_pair<F: Real, K: PairKernel<F>>(
     *t = match geom() {
         Some(geom) => {
             let fixed = touches_fixed(b, n_free);
-            let p = respond(&hot[a], &hot[b], c, &geom, laws, h, fresh, fixed, dt);
+            let (ga, gb) = grains();
+            let p = respond(ga, gb, c, &geom, laws, h, fresh, fixed, dt);
             touched.add(a, b, &p, c);
             true
         }
@@ -398,7 +440,8 @@ pub(crate) fn evaluate_pair<F: Real, K: PairKernel<F>>(
 ) -> Option<PairForce> {
     let mut out = Kept(None);
     let geom = || geometry(hot, (a, b), c);
-    step_pair(hot, (a, b), n_free, c, geom, laws, t, h, dt, &mut out);
+    let grains = || (&hot[a], &hot[b]);
+    step_pair(grains, (a, b), n_free, c, geom, laws, t, h, dt, &mut out);
     out.0
 }
 
@@ -484,7 +527,8 @@ pub(crate) fn walk<F: Real, K: PairKernel<F>>(
         }
         let (il, jl): (&[u32; LANES], &[u32; LANES]) =
             (il.try_into().unwrap(), jl.try_into().unwrap());
-        let sep = Separations::of(hot, il, jl);
+        let group = Group::new(hot, il, jl);
+        let sep = Separations::of(&group);
         // The lanes' histories split off by slicing rather than in chunks, which a stride of 0 (a
         // frictionless law set) would not allow; on the bench heap this measured as fast as chunks.
         let (hl, rest) = std::mem::take(&mut h0).split_at_mut(LANES * stride);
@@ -493,7 +537,8 @@ pub(crate) fn walk<F: Real, K: PairKernel<F>>(
             let ab = (il[k] as usize, jl[k] as usize);
             let h = &mut hl[k * stride..(k + 1) * stride];
             let geom = || sep.geometry(k, c);
-            step_pair(hot, ab, n_free, c, geom, laws, t, h, dt, &mut touched);
+            let grains = || group.grains(k);
+            step_pair(grains, ab, n_free, c, geom, laws, t, h, dt, &mut touched);
         }
     }
     let last = i1.iter().zip(j1).zip(c1).zip(t1);
@@ -501,7 +546,8 @@ pub(crate) fn walk<F: Real, K: PairKernel<F>>(
         let ab = (a as usize, b as usize);
         let h = &mut h1[k * stride..(k + 1) * stride];
         let geom = || geometry(hot, ab, c);
-        step_pair(hot, ab, n_free, c, geom, laws, t, h, dt, &mut touched);
+        let grains = || (&hot[ab.0], &hot[ab.1]);
+        step_pair(grains, ab, n_free, c, geom, laws, t, h, dt, &mut touched);
     }
 }
 
@@ -515,6 +561,7 @@ mod tests {
     use granpile_hooks::LawConfig;
 
     use super::*;
+    use crate::state::GrainSpec;
 
     /// The bits of a value, every NaN counted as one (a NaN's payload is not a result).
     fn bit(v: f64) -> u64 {
@@ -539,6 +586,42 @@ mod tests {
         fn add(&mut self, i: usize, j: usize, p: &PairForce, _: &PairConst<f64>) {
             self.0.push(bits(i, j, p));
         }
+    }
+
+    /// A pair list naming a slot beyond the packed grains panics in a group of lanes, as indexing did,
+    /// instead of reading past them.
+    #[test]
+    #[should_panic(expected = "pair list names slot 40 of 40 packed grains")]
+    fn a_group_with_a_slot_beyond_the_grains_panics() {
+        let laws = ContactLaws::compile(&LawConfig::default()).unwrap();
+        let hot = vec![GrainHot::default(); 40];
+        let i: Vec<u32> = (0..LANES as u32).collect();
+        let mut j: Vec<u32> = (1..=LANES as u32).collect();
+        j[LANES - 1] = 40;
+        let consts = vec![PairConst::default(); LANES];
+        let (mut touching, mut history) = (vec![false; LANES], vec![0.0; LANES]);
+        let stretch = Stretch {
+            i: &i,
+            j: &j,
+            consts: &consts,
+            touching: &mut touching,
+            history: &mut history,
+            n_free: 40,
+        };
+        walk(stretch, &[], &hot, &laws, 1e-3, 1, Record::default());
+    }
+
+    /// A pair beyond the force columns panics in [`ForceSink::apply`] instead of writing past them.
+    #[test]
+    #[should_panic(expected = "pair (2, 5) beyond the 5 grains")]
+    fn a_sum_beyond_the_grains_panics() {
+        let mut g = Grains::default();
+        for k in 0..5 {
+            g.push(&GrainSpec::at_rest([k as f64, 0.0], 0.5, 1.0, false));
+        }
+        let mut sink = ForceSink::new(&mut g);
+        let mut stats = ContactStats::default();
+        sink.apply::<true>(2, 5, &PairForce::default(), 0.5, &mut stats);
     }
 
     /// [`walk`] is the plain loop over the pairs, one at a time with the scalar geometry, bit for bit: the
