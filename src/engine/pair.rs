@@ -205,7 +205,7 @@ pub(crate) const LANES: usize = 16;
 /// The packed grains of one group of [`LANES`] pairs, the group's slots checked against them once: one
 /// maximum over the 32 slots (a few vector instructions) instead of a check at each of the four reads a
 /// pair makes. With no check at all the force stage took 0.93–0.95 of its time; with this one and the
-/// sums' one a pair ([`ForceSink::apply`]), 0.96–0.98 on a loaded host (docs/SPEED.md, "Session 17").
+/// sums' one a pair ([`ForceSink::apply`]), 0.94–0.99 on a loaded host (docs/SPEED.md, "Session 17").
 struct Group<'a> {
     hot: &'a [GrainHot],
     i: &'a [u32; LANES],
